@@ -1,0 +1,290 @@
+"""The learned-motion model: plain data that the library stores and playback runs.
+
+A :class:`LearnedMotion` is a network of unit pattern generators, one
+:class:`JointModel` per robot joint. Each joint has
+
+* a discrete, goal-directed part (``DiscretePart``): the offset trajectory,
+  a critically damped system driven by a *schedule of goals* (the raise, hold
+  and lower of an arm are goal changes);
+* a rhythmic part (``RhythmicPart``): M Hopf oscillators centred on the
+  discrete output, each at ``freq_ratio[i]`` times the shared clock frequency
+  ``omega`` and locked to the clock at phase offset ``phase[i]``, with an
+  amplitude that follows a schedule (so waving can start and stop).
+
+Schedules are piecewise constant: value ``k`` becomes the target at
+``times[k]`` seconds of motion time (``times[0] == 0``); the dynamics make the
+output move smoothly between targets. Everything is numbers and lists, so a
+motion round-trips through JSON exactly (floats are written with ``repr``
+precision by :mod:`json`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+SCHEMA_VERSION = 1
+
+
+def _arr(value, name: str, ndim: int) -> np.ndarray:
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"field {name!r} must be numeric") from None
+    if a.ndim != ndim:
+        raise ValueError(f"field {name!r} must be {ndim}-D, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"field {name!r} holds non-finite values")
+    return a
+
+
+def _schedule_times(t: np.ndarray, name: str) -> None:
+    if t.size == 0 or t[0] != 0.0:
+        raise ValueError(f"field {name!r} must start at 0")
+    if np.any(np.diff(t) <= 0):
+        raise ValueError(f"field {name!r} must be strictly increasing")
+
+
+def _num(d: dict, key: str, where: str, positive: bool = False) -> float:
+    if key not in d:
+        raise ValueError(f"{where}: missing field {key!r}")
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ValueError(f"{where}: field {key!r} must be a finite number, got {v!r}")
+    if positive and v <= 0:
+        raise ValueError(f"{where}: field {key!r} must be positive, got {v!r}")
+    return float(v)
+
+
+@dataclass
+class DiscretePart:
+    """Goal-directed part of one joint's UPG.
+
+    Attributes
+    ----------
+    y0 : float
+        Initial output (degrees).
+    goal_times : ndarray, shape (K,)
+        Motion time (s) at which each goal becomes the target; starts at 0.
+    goals : ndarray, shape (K,)
+        Goals in degrees.
+    b : float
+        Stiffness (1/s) of the critically damped system ``v' = -(b^2/4)(y-g) - b v``.
+    d : float
+        Rate (1/s) of the soft-start go signal ``h' = d (1 - h)``.
+    """
+
+    y0: float
+    goal_times: np.ndarray
+    goals: np.ndarray
+    b: float = 20.0
+    d: float = 10.0
+
+    def __post_init__(self) -> None:
+        self.goal_times = _arr(self.goal_times, "goal_times", 1)
+        self.goals = _arr(self.goals, "goals", 1)
+        _schedule_times(self.goal_times, "goal_times")
+        if self.goals.shape != self.goal_times.shape:
+            raise ValueError("fields 'goals' and 'goal_times' must have the same length")
+        if not (self.b > 0 and self.d > 0):
+            raise ValueError("fields 'b' and 'd' must be positive")
+
+
+@dataclass
+class RhythmicPart:
+    """Oscillators of one joint's UPG network (M oscillators, possibly 0).
+
+    Attributes
+    ----------
+    freq_ratio : ndarray, shape (M,)
+        Each oscillator's frequency over the clock's (1, 2, 3 ... for harmonics).
+    phase : ndarray, shape (M,)
+        Phase offset (rad) relative to ``freq_ratio[i]`` times the clock phase.
+    amp_times : ndarray, shape (Ka,)
+        Motion time (s) at which each amplitude column becomes the target; starts at 0.
+    amplitudes : ndarray, shape (M, Ka)
+        Target amplitude (degrees, the limit-cycle radius sqrt(mu)); >= 0, 0 = off.
+    a : float
+        Radial convergence gain of the Hopf oscillators.
+    c : float
+        Rate (1/s) at which the amplitude follows its target.
+    """
+
+    freq_ratio: np.ndarray
+    phase: np.ndarray
+    amp_times: np.ndarray
+    amplitudes: np.ndarray
+    a: float = 10.0
+    c: float = 5.0
+
+    def __post_init__(self) -> None:
+        self.freq_ratio = _arr(self.freq_ratio, "freq_ratio", 1)
+        self.phase = _arr(self.phase, "phase", 1)
+        self.amp_times = _arr(self.amp_times, "amp_times", 1)
+        self.amplitudes = _arr(self.amplitudes, "amplitudes", 2)
+        _schedule_times(self.amp_times, "amp_times")
+        m = self.freq_ratio.shape[0]
+        if self.phase.shape != (m,):
+            raise ValueError("field 'phase' must have one entry per oscillator")
+        if self.amplitudes.shape != (m, self.amp_times.shape[0]):
+            raise ValueError(f"field 'amplitudes' must have shape ({m}, {self.amp_times.shape[0]})")
+        if np.any(self.freq_ratio <= 0):
+            raise ValueError("field 'freq_ratio' must be positive")
+        if np.any(self.amplitudes < 0):
+            raise ValueError("field 'amplitudes' must be >= 0")
+        if not (self.a > 0 and self.c > 0):
+            raise ValueError("fields 'a' and 'c' must be positive")
+
+    @property
+    def n_oscillators(self) -> int:
+        return int(self.freq_ratio.shape[0])
+
+    @classmethod
+    def empty(cls) -> "RhythmicPart":
+        """No oscillators (a purely discrete joint)."""
+        return cls(np.zeros(0), np.zeros(0), np.zeros(1), np.zeros((0, 1)))
+
+
+@dataclass
+class JointModel:
+    """The UPG network of one joint."""
+
+    name: str
+    discrete: DiscretePart
+    rhythmic: RhythmicPart
+
+
+@dataclass
+class LearnedMotion:
+    """A whole-robot learned motion.
+
+    Attributes
+    ----------
+    joints : tuple of JointModel
+        One per modelled joint; joints of the robot not listed hold their rest pose.
+    omega : float
+        Clock angular frequency (rad/s) at tempo 1: the motion's fundamental.
+    duration : float
+        Length (s) of the demonstration; playback loops or stops after it.
+    dt : float
+        Integration step (s) the model was trained and evaluated with.
+    meta : dict
+        JSON-safe: robot profile, optimiser and settings, seed, metrics, source.
+    """
+
+    joints: tuple[JointModel, ...]
+    omega: float
+    duration: float
+    dt: float = 0.005
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.joints = tuple(self.joints)
+        names = [j.name for j in self.joints]
+        if len(set(names)) != len(names):
+            raise ValueError("joint names must be unique")
+        if not (math.isfinite(self.omega) and self.omega > 0):
+            raise ValueError("field 'omega' must be positive")
+        if not (self.duration > 0 and self.dt > 0):
+            raise ValueError("fields 'duration' and 'dt' must be positive")
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    def joint(self, name: str) -> JointModel:
+        for j in self.joints:
+            if j.name == name:
+                return j
+        raise KeyError(f"motion has no joint {name!r}")
+
+    # --- plain-data form -----------------------------------------------------
+    def to_dict(self) -> dict:
+        """JSON-safe dict (lists of floats), including ``schema_version``."""
+        return {
+            "schema_version": SCHEMA_VERSION,
+            "omega": float(self.omega),
+            "duration": float(self.duration),
+            "dt": float(self.dt),
+            "meta": self.meta,
+            "joints": [
+                {
+                    "name": j.name,
+                    "discrete": {
+                        "y0": float(j.discrete.y0),
+                        "goal_times": j.discrete.goal_times.tolist(),
+                        "goals": j.discrete.goals.tolist(),
+                        "b": float(j.discrete.b),
+                        "d": float(j.discrete.d),
+                    },
+                    "rhythmic": {
+                        "freq_ratio": j.rhythmic.freq_ratio.tolist(),
+                        "phase": j.rhythmic.phase.tolist(),
+                        "amp_times": j.rhythmic.amp_times.tolist(),
+                        "amplitudes": j.rhythmic.amplitudes.tolist(),
+                        "a": float(j.rhythmic.a),
+                        "c": float(j.rhythmic.c),
+                    },
+                }
+                for j in self.joints
+            ],
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "LearnedMotion":
+        """Validate and build; ``ValueError`` names the joint and field at fault."""
+        if not isinstance(data, dict):
+            raise ValueError("motion must be a JSON object")
+        version = data.get("schema_version")
+        if version != SCHEMA_VERSION:
+            raise ValueError(f"unsupported motion schema_version {version!r} (this version reads {SCHEMA_VERSION})")
+        joints_raw = data.get("joints")
+        if not isinstance(joints_raw, list):
+            raise ValueError("field 'joints' must be a list")
+        joints = []
+        for i, jd in enumerate(joints_raw):
+            where = f"joints[{i}]"
+            if not isinstance(jd, dict) or not isinstance(jd.get("name"), str):
+                raise ValueError(f"{where}: must be an object with a string 'name'")
+            where = f"joint {jd['name']!r}"
+            dd, rd = jd.get("discrete"), jd.get("rhythmic")
+            if not isinstance(dd, dict) or not isinstance(rd, dict):
+                raise ValueError(f"{where}: needs 'discrete' and 'rhythmic' objects")
+            try:
+                disc = DiscretePart(
+                    y0=_num(dd, "y0", where), goal_times=dd.get("goal_times"), goals=dd.get("goals"),
+                    b=_num(dd, "b", where, True), d=_num(dd, "d", where, True),
+                )
+                n_osc = len(rd.get("freq_ratio") or [])
+                n_knots = len(rd.get("amp_times") or [])
+                amps = np.asarray(rd.get("amplitudes", []), dtype=np.float64)
+                if amps.size == 0:
+                    amps = amps.reshape(n_osc, n_knots)
+                rhy = RhythmicPart(
+                    freq_ratio=rd.get("freq_ratio"), phase=rd.get("phase"), amp_times=rd.get("amp_times"),
+                    amplitudes=amps, a=_num(rd, "a", where, True), c=_num(rd, "c", where, True),
+                )
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{where}: {exc}") from None
+            joints.append(JointModel(jd["name"], disc, rhy))
+        meta = data.get("meta", {})
+        if not isinstance(meta, dict):
+            raise ValueError("field 'meta' must be an object")
+        return cls(
+            joints=tuple(joints), omega=_num(data, "omega", "motion", True),
+            duration=_num(data, "duration", "motion", True), dt=_num(data, "dt", "motion", True), meta=meta,
+        )
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=1)
+
+    @classmethod
+    def from_json(cls, text: str) -> "LearnedMotion":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"not JSON: {exc}") from None
+        return cls.from_dict(data)

@@ -1,0 +1,28 @@
+"""Shared fixtures. Tests needing the real recordings skip when ../shared is absent."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+REPO = Path(__file__).resolve().parent.parent
+MSR_DIR = REPO.parent / "shared" / "data" / "msr_action3d"
+
+
+@pytest.fixture(scope="session")
+def msr_dir() -> Path:
+    """Folder of the real MSR Action3D recordings (skip with a reason if absent)."""
+    if not MSR_DIR.is_dir() or not any(MSR_DIR.glob("*_skeleton3D.txt")):
+        pytest.skip(f"real recordings not found at {MSR_DIR} (needs the project's ../shared/data)")
+    return MSR_DIR
+
+
+@pytest.fixture(scope="session")
+def msr_files(msr_dir: Path) -> list[Path]:
+    """All MSR skeleton files, sorted."""
+    return sorted(msr_dir.glob("*_skeleton3D.txt"))
