@@ -1,0 +1,1 @@
+"""Real-time playback: engine, safety layer and the sink interface."""
