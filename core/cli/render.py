@@ -1,0 +1,172 @@
+"""``python -m core render MOTION -o OUT.png|OUT.mp4``: MuJoCo offscreen render of a playback.
+
+MOTION is a learned-motion JSON (played by the UPG motion player), a
+joint-angle trajectory CSV (``time`` then robot joint columns, degrees), or
+``demo`` (a built-in arm wave). The playback runs through the same physics
+as the live preview, at the engine rate, and frames are taken at ``--fps``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from core.errors import InputFormatError, UPGError
+from core.robot import RobotProfile, load_profile
+from core.trajectory import JointTrajectory
+from core.upg.model import LearnedMotion
+
+DEMO_SECONDS = 4.0
+
+
+class DemoTargets:
+    """The built-in arm wave as a target stepper: ``step(dt) -> (n_joints,)`` degrees."""
+
+    def __init__(self, profile: RobotProfile):
+        from core.io.mujoco_preview import demo_wave_deg
+
+        self._wave = demo_wave_deg
+        self.profile = profile
+        self.t = 0.0
+
+    def step(self, dt: float) -> np.ndarray:
+        self.t += dt
+        return self._wave(self.profile, self.t)
+
+
+class TrajectoryTargets:
+    """A joint-angle trajectory replayed in time, linearly interpolated.
+
+    Robot joints the trajectory lacks, and joints whose column has no valid
+    sample, hold the rest pose; gaps (empty cells) are bridged between the
+    neighbouring valid samples. After the last sample the pose holds.
+    """
+
+    def __init__(self, trajectory: JointTrajectory, profile: RobotProfile):
+        self.profile = profile
+        self.times = np.asarray(trajectory.times, dtype=np.float64)
+        self.t = float(self.times[0])
+        self.columns: list[tuple[int, np.ndarray, np.ndarray]] = []
+        for name in trajectory.joints:
+            if name not in profile.joint_names:
+                continue
+            col = np.asarray(trajectory.column(name), dtype=np.float64)
+            ok = np.isfinite(col)
+            if ok.any():
+                self.columns.append((profile.joint_names.index(name), self.times[ok], col[ok]))
+        self.rest = profile.rest_deg.copy()
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1] - self.times[0])
+
+    def at(self, t: float) -> np.ndarray:
+        """Targets at trajectory time ``t`` (s), shape (n_joints,) degrees."""
+        out = self.rest.copy()
+        for k, ts, vs in self.columns:
+            out[k] = np.interp(t, ts, vs)
+        return out
+
+    def step(self, dt: float) -> np.ndarray:
+        self.t += dt
+        return self.at(self.t)
+
+
+class MotionTargets:
+    """A learned motion stepped by :class:`core.upg.player.MotionPlayer`, in profile joint order.
+
+    Robot joints the motion does not model hold their rest pose.
+    """
+
+    def __init__(self, motion: LearnedMotion, profile: RobotProfile, loop: bool = True,
+                 path: str | Path = "<motion>"):
+        from core.upg.player import MotionPlayer
+
+        unknown = [n for n in motion.joint_names if n not in profile.joint_names]
+        if unknown:
+            raise InputFormatError(f"motion joints {', '.join(unknown)} are not joints of robot "
+                                   f"{profile.name!r} ({', '.join(profile.joint_names)})", path)
+        rest = dict(zip(profile.joint_names, profile.rest_deg.tolist()))
+        self.player = MotionPlayer(motion, joint_names=profile.joint_names, loop=loop, rest=rest)
+
+    def step(self, dt: float) -> np.ndarray:
+        return np.asarray(self.player.step(dt), dtype=np.float64)
+
+
+def load_targets(motion: str, profile: RobotProfile, loop: bool = True):
+    """MOTION argument -> (target stepper with ``step(dt) -> (n_joints,)`` degrees, natural length in s).
+
+    Raises
+    ------
+    InputFormatError
+        Missing file, unknown type, malformed content (the message names the file).
+    """
+    if motion == "demo":
+        return DemoTargets(profile), DEMO_SECONDS
+    path = Path(motion)
+    if not path.exists():
+        raise InputFormatError("no such file (MOTION is a learned-motion .json, a trajectory .csv, or 'demo')", path)
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        from core.io.trajectory_csv import read_trajectory_csv
+
+        trajectory = read_trajectory_csv(path, joints=profile.joint_names)
+        if trajectory.n_frames < 1:
+            raise InputFormatError("trajectory has no rows", path)
+        source = TrajectoryTargets(trajectory, profile)
+        return source, max(source.duration, 1.0 / 30.0)
+    if suffix == ".json":
+        try:
+            learned = LearnedMotion.from_json(path.read_text(encoding="utf-8"))
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise InputFormatError(f"not a learned motion: {exc}", path) from None
+        return MotionTargets(learned, profile, loop=loop, path=path), float(learned.duration)
+    raise InputFormatError("unknown MOTION type: expected a .json learned motion, a .csv trajectory, or 'demo'", path)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("render", help="render a motion offscreen with MuJoCo to PNG or MP4",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("motion", metavar="MOTION", help="learned-motion .json, trajectory .csv, or 'demo'")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="OUT.png (last frame or --sheet) or OUT.mp4")
+    p.add_argument("--seconds", type=float, default=None, help="playback length (default: the motion's length)")
+    p.add_argument("--width", type=int, default=320)
+    p.add_argument("--height", type=int, default=240)
+    p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
+    p.add_argument("--rate", type=float, default=100.0, help="engine tick rate in Hz (default 100)")
+    p.add_argument("--camera", default="front_side", help="front_side (default), front or side")
+    p.add_argument("--robot", default="bioloid", help="robot profile name or path (default bioloid)")
+    p.add_argument("--sheet", type=int, default=0, metavar="N", help="PNG: contact sheet of N frames")
+    p.add_argument("--once", action="store_true", help="learned motion: play once, then hold (default: loop)")
+    p.add_argument("--no-physics", action="store_true", help="pose the model kinematically (no servo lag or sag)")
+    p.add_argument("--shadows", action="store_true", help="draw shadows and reflections (slower)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    out = Path(args.output)
+    if out.suffix.lower() not in (".png", ".mp4"):
+        raise UPGError(f"{out}: output must end in .png or .mp4")
+    for name in ("seconds", "fps", "rate"):
+        value = getattr(args, name)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise UPGError(f"--{name} must be a positive number, got {value}")
+    profile = load_profile(args.robot)
+    source, natural = load_targets(args.motion, profile, loop=not args.once)
+    seconds = args.seconds if args.seconds is not None else natural
+    from core.io.mujoco_preview import MujocoPreview
+    from core.io.mujoco_render import render_to_file
+
+    started = time.perf_counter()
+    with MujocoPreview(profile, width=args.width, height=args.height, physics=not args.no_physics,
+                       camera=args.camera, shadows=args.shadows, reflections=args.shadows,
+                       multisample=4) as preview:
+        info = render_to_file(out, preview, source.step, seconds, fps=args.fps, rate_hz=args.rate,
+                              sheet=args.sheet)
+    print(f"wrote {info['path']}: {info['frames']} frame(s), {info['width']}x{info['height']}, "
+          f"{seconds:.2f} s of playback in {time.perf_counter() - started:.1f} s")
+    return 0
