@@ -12,6 +12,7 @@ import importlib
 
 # topic -> (module, help)
 TOPICS: dict[str, tuple[str, str]] = {
+    "formats": ("core.io.formats", "file readers/writers and the demo performer"),
     "capture": ("core.capture.bench", "skeleton -> angles throughput (batch) and live per-frame latency"),
     "playback": ("core.upg.bench", "on-line UPG tick cost and batch rollout throughput"),
     "learn": ("core.optim.bench", "learners on the MSR clips: the paper's Table 1"),

@@ -38,14 +38,17 @@ def read_msr(path: str | Path, fps: float = MSR_FPS) -> SkeletonClip:
     Raises
     ------
     InputFormatError
-        Wrong column count, non-numeric or non-finite values, or a truncated
-        file (line count not a multiple of 20); the message names file and line.
+        Missing file, wrong column count, non-numeric or non-finite values,
+        or a truncated file (line count not a multiple of 20); the message
+        names file and line.
     """
     path = Path(path)
     try:
         text = path.read_text(encoding="ascii", errors="strict")
     except UnicodeDecodeError as exc:
         raise InputFormatError(f"not an MSR skeleton text file (non-ASCII byte at offset {exc.start})", path) from None
+    except FileNotFoundError:
+        raise InputFormatError("file not found", path) from None
     rows: list[tuple[float, float, float]] = []
     for lineno, line in enumerate(text.splitlines(), start=1):
         parts = line.split()
@@ -88,7 +91,20 @@ def _msr_name_meta(name: str) -> dict:
 
 
 def write_msr(clip: SkeletonClip, path: str | Path) -> None:
-    """Write a Kinect v1 clip in MSR text format (lost frames as all zeros)."""
+    """Write a Kinect v1 clip in MSR text format, atomically.
+
+    Parameters
+    ----------
+    clip : SkeletonClip
+        Kinect v1 joint set, positions shape (n_frames, 20, 3) in metres.
+    path : str or Path
+
+    Notes
+    -----
+    MSR has no per-joint validity: a lost frame is written as all zeros, and
+    a single invalid joint in an otherwise valid frame is written as zeros too
+    (which reads back as a valid joint at the origin). Times are not stored.
+    """
     if clip.joint_set.name != KINECT_V1.name:
         raise ValueError("MSR files hold Kinect v1 (20-joint) skeletons only")
     pos = np.where(clip.valid[..., None], clip.positions, 0.0)
