@@ -176,7 +176,12 @@ class RobotProfile:
         repaired = np.zeros((n, len(self.joints)), dtype=bool)
         sources = self.source_map()
         for k, (spec, src) in enumerate(zip(self.joints, sources)):
-            if src is None or src not in human.joints:
+            if src is None:
+                # A joint nobody drives holds its rest pose: a defined, valid target.
+                out[:, k] = spec.rest_deg
+                valid[:, k] = True
+                continue
+            if src not in human.joints:
                 out[:, k] = spec.rest_deg
                 continue
             c = human.joints.index(src)

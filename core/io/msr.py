@@ -49,6 +49,41 @@ def read_msr(path: str | Path, fps: float = MSR_FPS) -> SkeletonClip:
         raise InputFormatError(f"not an MSR skeleton text file (non-ASCII byte at offset {exc.start})", path) from None
     except FileNotFoundError:
         raise InputFormatError("file not found", path) from None
+    pos = _fast_parse(text)
+    if pos is None:
+        pos = _checked_parse(text, path)
+    lost = np.all(pos == 0.0, axis=(1, 2))
+    valid = np.repeat(~lost[:, None], _JOINTS, axis=1)
+    times = np.arange(pos.shape[0]) / fps
+    return SkeletonClip(joint_set=KINECT_V1, times=times, positions=pos, valid=valid, source=str(path),
+                        meta={"format": "msr", "fps": fps, **_msr_name_meta(path.name)})
+
+
+def _fast_parse(text: str) -> np.ndarray | None:
+    """Vectorised parse of a well-formed file; None if anything looks off.
+
+    The line-by-line parser below is the reference (it names the bad line);
+    this path only accepts files it can prove well formed, so it never hides
+    an error: every line must have exactly 4 finite numbers.
+    """
+    lines = text.split("\n")
+    while lines and not lines[-1].strip():
+        lines.pop()
+    if not lines or len(lines) % _JOINTS:
+        return None
+    try:
+        values = np.array(text.split(), dtype=np.float64)
+    except ValueError:
+        return None
+    if values.size != 4 * len(lines) or not np.all(np.isfinite(values)):
+        return None
+    # A total of 4 per line on average does not prove 4 on every line.
+    if any(len(line.split()) != 4 for line in lines):
+        return None
+    return values.reshape(-1, _JOINTS, 4)[..., :3].copy()
+
+
+def _checked_parse(text: str, path: Path) -> np.ndarray:
     rows: list[tuple[float, float, float]] = []
     for lineno, line in enumerate(text.splitlines(), start=1):
         parts = line.split()
@@ -72,12 +107,7 @@ def read_msr(path: str | Path, fps: float = MSR_FPS) -> SkeletonClip:
         raise InputFormatError(
             f"truncated: {len(rows)} joint lines is not a multiple of {_JOINTS} (last frame incomplete)",
             path, len(text.splitlines()))
-    pos = np.asarray(rows, dtype=np.float64).reshape(-1, _JOINTS, 3)
-    lost = np.all(pos == 0.0, axis=(1, 2))
-    valid = np.repeat(~lost[:, None], _JOINTS, axis=1)
-    times = np.arange(pos.shape[0]) / fps
-    return SkeletonClip(joint_set=KINECT_V1, times=times, positions=pos, valid=valid, source=str(path),
-                        meta={"format": "msr", "fps": fps, **_msr_name_meta(path.name)})
+    return np.asarray(rows, dtype=np.float64).reshape(-1, _JOINTS, 3)
 
 
 def _msr_name_meta(name: str) -> dict:

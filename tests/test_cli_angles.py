@@ -1,0 +1,127 @@
+"""``python -m core angles`` and ``python -m core bench capture`` as real subprocesses."""
+
+from __future__ import annotations
+
+import csv
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from core.robot import load_profile
+from core.trajectory import HUMAN_ANGLES
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def run_core(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "core", *args], cwd=REPO, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def read_rows(path: Path) -> tuple[list[str], list[list[str]]]:
+    with open(path, newline="") as fh:
+        rows = [r for r in csv.reader(fh) if r and not r[0].startswith("#")]
+    return rows[0], rows[1:]
+
+
+def test_msr_file_to_bioloid_csv(msr_files: list[Path], tmp_path: Path) -> None:
+    src = next(p for p in msr_files if p.name.startswith("a01_s01_e01"))
+    out = tmp_path / "out.csv"
+    proc = run_core("angles", str(src), "-o", str(out))
+    assert proc.returncode == 0, proc.stderr
+    header, rows = read_rows(out)
+    assert header == ["time", *load_profile("bioloid").joint_names]
+    n_lines = len(src.read_text().split())
+    assert len(rows) == n_lines // 4 // 20
+    times = [float(r[0]) for r in rows]
+    assert times[0] == 0.0 and times[1] == pytest.approx(1 / 15)
+    assert all(math.isfinite(float(v)) for r in rows for v in r)  # no lost frames in this file
+    # One summary line: frames, duration, lost/repaired, joints.
+    summary = proc.stdout.strip().splitlines()
+    assert len(summary) == 1 and f"{len(rows)} frames" in summary[0] and "0 lost" in summary[0]
+    assert "18 bioloid joints" in summary[0]
+
+
+def test_clip_with_a_long_loss_writes_empty_cells(msr_files: list[Path], tmp_path: Path) -> None:
+    src = next(p for p in msr_files if p.name.startswith("a07_s04_e01"))  # 36 lost frames
+    out = tmp_path / "lost.csv"
+    proc = run_core("angles", str(src), "--format", "msr", "-o", str(out))
+    assert proc.returncode == 0, proc.stderr
+    header, rows = read_rows(out)
+    c = header.index("r_shoulder_pitch")
+    assert sum(1 for r in rows if r[c] == "") >= 30
+    assert all(r[header.index("r_knee")] != "" for r in rows)  # undriven joints hold their rest pose
+    assert "36 lost" in proc.stdout
+
+
+def test_demo_input_and_human_columns(tmp_path: Path) -> None:
+    out = tmp_path / "demo.csv"
+    proc = run_core("angles", "demo://?seconds=4&seed=2", "--human", "-o", str(out))
+    assert proc.returncode == 0, proc.stderr
+    header, rows = read_rows(out)
+    assert header == ["time", *HUMAN_ANGLES]
+    assert len(rows) == 120
+    assert all(r[header.index("head_yaw")] == "" for r in rows)  # the Kinect layout has no head orientation
+
+
+def test_bvh_input_gives_head_yaw(tmp_path: Path) -> None:
+    from tests.test_capture_bvh import FRAMES, write_known_bvh
+
+    src = tmp_path / "known.bvh"
+    write_known_bvh(src)
+    out = tmp_path / "bvh.csv"
+    proc = run_core("angles", str(src), "--human", "--no-smooth", "--cutoff", "3", "-o", str(out))
+    assert proc.returncode == 0, proc.stderr
+    header, rows = read_rows(out)
+    assert len(rows) == len(FRAMES)
+    yaw = [float(r[header.index("head_yaw")]) for r in rows]
+    assert yaw == pytest.approx([f[2] for f in FRAMES], abs=1.0)
+    proc = run_core("angles", str(src), "--cutoff", "-1", "-o", str(out))
+    assert proc.returncode != 0 and "--cutoff" in proc.stderr
+
+
+def test_missing_file_fails_naming_it(tmp_path: Path) -> None:
+    missing = tmp_path / "nope_skeleton3D.txt"
+    proc = run_core("angles", str(missing), "-o", str(tmp_path / "x.csv"))
+    assert proc.returncode != 0
+    assert str(missing) in proc.stderr and "not found" in proc.stderr
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_malformed_file_fails_naming_file_and_line(tmp_path: Path) -> None:
+    bad = tmp_path / "bad_skeleton3D.txt"
+    bad.write_text("0.1 0.2 2.5 0\n" * 19 + "0.1 oops 2.5 0\n")
+    proc = run_core("angles", str(bad), "--format", "msr", "-o", str(tmp_path / "x.csv"))
+    assert proc.returncode != 0
+    assert str(bad) in proc.stderr and "line 20" in proc.stderr
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_bad_robot_profile_fails_with_a_message(tmp_path: Path) -> None:
+    proc = run_core("angles", "demo://?seconds=1", "--robot", "no_such_robot", "-o", str(tmp_path / "x.csv"))
+    assert proc.returncode != 0 and "no_such_robot" in proc.stderr
+
+
+def test_help_works() -> None:
+    proc = run_core("angles", "--help")
+    assert proc.returncode == 0 and "--robot" in proc.stdout and "INPUT" in proc.stdout
+
+
+def test_bench_capture_prints_throughput_and_latency(msr_files: list[Path], tmp_path: Path) -> None:
+    folder = tmp_path / "few"
+    folder.mkdir()
+    for p in msr_files[:3]:
+        (folder / p.name).symlink_to(p)
+    proc = run_core("bench", "capture", str(folder), "--min-seconds", "0.05", "--live-frames", "200")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    text = proc.stdout
+    assert "3 files" in text and "frames/s" in text and "parse" in text
+    assert "median" in text and "p99" in text and " us" in text
+
+
+def test_bench_capture_rejects_an_empty_folder(tmp_path: Path) -> None:
+    proc = run_core("bench", "capture", str(tmp_path))
+    assert proc.returncode != 0 and str(tmp_path) in proc.stderr
