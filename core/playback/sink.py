@@ -40,6 +40,11 @@ class Sink(Protocol):
     ``write`` gets targets already checked by the safety layer. It raises
     :class:`core.errors.ServoBusError` (or another :class:`core.errors.UPGError`)
     when the output fails; the engine then stops safely and reports why.
+
+    Optional (not part of the protocol, looked up by the safety layer on
+    re-arm after an emergency stop): ``torque_on()`` switches the actuators
+    back on at once, holding where they are; ``re_enable_torque()`` switches
+    them on with the next ``write``. A sink with neither gets no call.
     """
 
     name: str

@@ -1,0 +1,7 @@
+"""Dynamixel servo bus (dynamixel_sdk), its playback sink, and a servo emulator on a pty.
+
+See ``docs/servos.md``. Import the pieces from their modules:
+:mod:`.bus` (ServoBus), :mod:`.sink` (DynamixelSink), :mod:`.emulator`
+(ServoEmulator), :mod:`.status` (ServoStatus, alarms, DynamixelError),
+:mod:`.control_tables`, :mod:`.ports`, :mod:`.bench`.
+"""

@@ -1,0 +1,428 @@
+"""The Dynamixel bus over the official ``dynamixel_sdk``.
+
+One :class:`ServoBus` drives the servos of one robot profile on one serial
+port. Per tick the caller sends every goal position in ONE Sync Write
+(:meth:`ServoBus.write_goal_positions`), then spends the time left in the tick
+on status reads (:meth:`ServoBus.poll_status_step`): protocol 1.0 has no Sync
+Read, so one servo is read per step, round robin; protocol 2.0 reads as many
+servos as fit the budget with one Sync Read.
+
+Threading: exactly one thread owns the port (the SDK's ``is_using`` flag is
+not a lock). The owner is the first thread that does I/O after :meth:`open`
+or :meth:`release`; any other thread then gets ``RuntimeError`` while the
+owner is alive, and two overlapping calls raise too. Hand the bus to another
+thread with :meth:`release`.
+
+Every failure of the SDK (its COMM_* result, the servo's error byte, or a
+pyserial exception when the adapter disappears) becomes one
+:class:`~core.io.dynamixel.status.DynamixelError` (a
+:class:`core.errors.ServoBusError`) carrying the SDK's own text.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import termios
+import threading
+from typing import Callable, Iterable
+
+import dynamixel_sdk
+import numpy as np
+import serial
+
+from core.io.dynamixel.control_tables import ControlTable, control_table, table_for_protocol
+from core.io.dynamixel.bus_status import StatusReading
+from core.io.dynamixel.ports import SDK_BAUDRATES, BusPortHandler
+from core.io.dynamixel.status import DynamixelError, ServoStatus
+from core.robot import RobotProfile
+
+BROADCAST_ID = dynamixel_sdk.BROADCAST_ID
+COMM_SUCCESS = dynamixel_sdk.COMM_SUCCESS
+_CORRUPT = dynamixel_sdk.COMM_RX_CORRUPT
+_PORT_ERRORS = (serial.SerialException, OSError, termios.error)
+
+
+class ServoBus(StatusReading):
+    """The servos of ``profile`` on serial port ``port``.
+
+    Parameters
+    ----------
+    port : str
+        Device path (``/dev/ttyUSB0``, or the emulator's pty).
+    profile : RobotProfile
+        Servo IDs (in joint order), servo model and default protocol/baud rate.
+    protocol : float, optional
+        1.0 or 2.0; default the profile's.
+    baudrate : int, optional
+        Default the profile's; must be one the SDK accepts.
+    latency_ms : float
+        Slack on every status-packet timeout (see :class:`BusPortHandler`).
+    silent_after : int
+        Consecutive unanswered reads after which a servo is flagged ``silent``...
+    silent_after_s : float
+        ... provided its first miss is at least this old: a servo answering
+        late once or twice on a loaded machine is not a lost servo, and one
+        that is really gone is flagged within this time (a missed read is
+        retried at the next tick).
+    write_timeout_s : float
+        A write the port cannot take in this time raises (port wedged).
+    """
+
+    def __init__(self, port: str, profile: RobotProfile, protocol: float | None = None,
+                 baudrate: int | None = None, latency_ms: float = 3.0, silent_after: int = 3,
+                 silent_after_s: float = 0.1, write_timeout_s: float = 0.05):
+        self.port_name = str(port)
+        self.profile = profile
+        self.protocol = float(protocol if protocol is not None else profile.protocol)
+        if self.protocol not in (1.0, 2.0):
+            raise DynamixelError(f"protocol must be 1 or 2, got {protocol!r}", kind="misuse")
+        self.baudrate = int(baudrate if baudrate is not None else profile.baudrate)
+        self.table: ControlTable = self._pick_table(profile, self.protocol)
+        self.ids: tuple[int, ...] = profile.servo_ids
+        self.latency_ms = float(latency_ms)
+        self.silent_after = int(silent_after)
+        self.silent_after_s = float(silent_after_s)
+        self.write_timeout_s = float(write_timeout_s)
+        self.statuses: dict[int, ServoStatus] = {
+            j.servo_id: ServoStatus(j.servo_id, j.name) for j in profile.joints}
+        self.port_lost = False
+        self.torque_commanded = False
+        self.reads = 0              # status reads attempted (servo-reads, Sync Read counts each servo)
+        self.read_misses = 0        # ... of which got no valid answer in time
+        self._ph = dynamixel_sdk.PacketHandler(self.protocol)
+        self._port: BusPortHandler | None = None
+        self._goal_writer: dynamixel_sdk.GroupSyncWrite | None = None
+        self._poll_next = 0
+        self._retry_id: int | None = None
+        self._owner: threading.Thread | None = None
+        self._io_lock = threading.Lock()
+
+    @staticmethod
+    def _pick_table(profile: RobotProfile, protocol: float) -> ControlTable:
+        with contextlib.suppress(Exception):
+            table = control_table(profile.servo_model.name)
+            if table.protocol == protocol:
+                return table
+        return table_for_protocol(protocol)
+
+    # --- ownership -------------------------------------------------------------
+    @contextlib.contextmanager
+    def _owned(self):
+        me = threading.current_thread()
+        owner = self._owner
+        if owner is None or not owner.is_alive():
+            self._owner = me
+        elif owner is not me:
+            raise RuntimeError(f"servo bus {self.port_name} is owned by thread {owner.name!r}; "
+                               f"thread {me.name!r} must not use it (call release() first)")
+        if not self._io_lock.acquire(blocking=False):
+            raise RuntimeError(f"servo bus {self.port_name}: overlapping calls (re-entrant use)")
+        try:
+            yield
+        finally:
+            self._io_lock.release()
+
+    def set_latency_ms(self, latency_ms: float) -> None:
+        """Change the slack on status-packet timeouts (takes effect at the next read)."""
+        self.latency_ms = float(latency_ms)
+        if self._port is not None:
+            self._port.latency_ms = self.latency_ms
+
+    def release(self) -> None:
+        """Give up ownership: the next thread doing I/O becomes the owner."""
+        self._owner = None
+
+    @property
+    def is_open(self) -> bool:
+        return self._port is not None and self._port.is_open and not self.port_lost
+
+    # --- low-level helpers --------------------------------------------------
+    def _sdk(self, what: str, fn: Callable, *args, garbage=None):
+        """Call an SDK function; a vanished port becomes DynamixelError(kind='port_lost').
+
+        ``garbage`` is returned where the SDK trips over a stray packet: a
+        late status packet of the same ID (the answer to an earlier request
+        that timed out) is taken for the answer and indexed past its end.
+        """
+        if self._port is None or not self._port.is_open:
+            raise DynamixelError(f"{what}: port {self.port_name} is not open", kind="port_lost")
+        try:
+            return fn(*args)
+        except IndexError:
+            self._port.is_using = False
+            if garbage is None:
+                raise DynamixelError(f"{what}: garbled reply on {self.port_name}", kind="corrupt") from None
+            return garbage
+        except _PORT_ERRORS as exc:
+            self.port_lost = True
+            self._port.is_using = False
+            raise DynamixelError(f"{what}: port {self.port_name} lost ({exc})", kind="port_lost") from None
+
+    def _comm_error(self, what: str, result: int, servo_id: int | None) -> DynamixelError:
+        text = self._ph.getTxRxResult(result)
+        who = f"servo {servo_id}" if servo_id is not None else "broadcast"
+        kind = {dynamixel_sdk.COMM_RX_TIMEOUT: "silent",
+                dynamixel_sdk.COMM_RX_CORRUPT: "corrupt"}.get(result, "tx_fail")
+        return DynamixelError(f"{what} ({who} on {self.port_name}): {text}", kind=kind,
+                              servo_id=servo_id, comm_result=result)
+
+    def _servo_error(self, what: str, error: int, servo_id: int) -> DynamixelError:
+        return DynamixelError(f"{what} (servo {servo_id} on {self.port_name}): "
+                              f"{self._ph.getRxPacketError(error)}", kind="servo_error",
+                              servo_id=servo_id, servo_error=error)
+
+    def _wire_ms(self, n_bytes: int) -> float:
+        return n_bytes * 10_000.0 / self.baudrate     # 10 bits per byte
+
+    def _header_len(self) -> int:
+        return 6 if self.protocol == 1.0 else 11      # bytes of a status packet with no data
+
+    def _transact(self, servo_id: int, instruction: int, address: int, payload: list[int],
+                  reply_len: int) -> tuple[list[int], int, int]:
+        """One instruction to one servo and its status packet: (data, comm result, error byte).
+
+        Built and parsed by the SDK (``txPacket`` / ``rxPacket``), but the
+        reply must be from ``servo_id`` AND carry ``reply_len`` data bytes.
+        The SDK's own ``readTxRx`` checks only the ID, so a late answer to an
+        earlier request (say a write's empty status packet) is read as data
+        (its checksum byte becomes the value); here such strays are skipped
+        and the real answer awaited until the timeout.
+        """
+        ph, port = self._ph, self._port
+        if self.protocol == 1.0:
+            tx = [0, 0, servo_id, len(payload) + 3, instruction, address] + payload + [0]
+        else:
+            n = len(payload) + 5
+            tx = [0, 0, 0, 0, servo_id, n & 0xFF, n >> 8, instruction, address & 0xFF, address >> 8] + payload + [0, 0]
+        result = ph.txPacket(port, tx)
+        if result != COMM_SUCCESS:
+            port.is_using = False
+            return [], result, 0
+        port.setPacketTimeout(self._header_len() + reply_len)
+        while True:
+            if self.protocol == 1.0:
+                rx, result = ph.rxPacket(port)
+            else:
+                rx, result = ph.rxPacket(port, False)
+            if result != COMM_SUCCESS:
+                return [], result, 0
+            if self.protocol == 1.0:
+                if rx[2] == servo_id and rx[3] == reply_len + 2:
+                    return list(rx[5:5 + reply_len]), result, rx[4]
+            elif rx[4] == servo_id and (rx[5] | (rx[6] << 8)) == reply_len + 4:
+                return list(rx[9:9 + reply_len]), result, rx[8]
+
+    def _read(self, what: str, servo_id: int, address: int, length: int) -> tuple[list[int], int, int]:
+        payload = [length] if self.protocol == 1.0 else [length & 0xFF, length >> 8]
+        with self._owned():
+            return self._sdk(what, self._transact, int(servo_id), dynamixel_sdk.INST_READ, address,
+                             payload, length, garbage=([], _CORRUPT, 0))
+
+    # --- open / close -----------------------------------------------------------
+    def open(self) -> None:
+        """Open the port at the baud rate; the calling thread becomes the owner.
+
+        Raises
+        ------
+        DynamixelError
+            kind ``port_open``: the port does not exist, is not a tty, or the
+            baud rate is not one the SDK supports.
+        """
+        if self.baudrate not in SDK_BAUDRATES:
+            raise DynamixelError(f"baud rate {self.baudrate} is not supported by dynamixel_sdk "
+                                 f"(one of {', '.join(map(str, SDK_BAUDRATES))})", kind="port_open")
+        port = BusPortHandler(self.port_name, latency_ms=self.latency_ms, write_timeout_s=self.write_timeout_s)
+        try:
+            ok = port.setBaudRate(self.baudrate)     # opens the port
+        except _PORT_ERRORS as exc:
+            raise DynamixelError(f"cannot open servo port {self.port_name}: {exc}", kind="port_open") from None
+        if not ok:
+            raise DynamixelError(f"cannot set baud rate {self.baudrate} on {self.port_name}", kind="port_open")
+        self._port = port
+        self.port_lost = False
+        goal = self.table.reg("goal_position")
+        self._goal_writer = dynamixel_sdk.GroupSyncWrite(port, self._ph, goal.address, goal.size)
+        for sid in self.ids:
+            self._goal_writer.addParam(sid, [0] * goal.size)
+        self._owner = threading.current_thread()
+
+    def close(self) -> None:
+        """Torque off (broadcast, best effort) and close the port; safe to call twice."""
+        if self._port is None:
+            return
+        with contextlib.suppress(DynamixelError, RuntimeError):
+            if self._port.is_open and not self.port_lost:
+                self.torque_off_all(verify=False)
+        with contextlib.suppress(*_PORT_ERRORS):
+            self._port.closePort()
+        self._port = None
+        self._goal_writer = None
+
+    def reconnect(self) -> list[int]:
+        """Close and reopen the port, then ping the profile's servos.
+
+        Torque is left as the servos report it (a servo that lost power comes
+        back with torque off); the caller re-enables it deliberately.
+
+        Returns
+        -------
+        list of int
+            IDs that answered.
+        """
+        if self._port is not None:
+            with contextlib.suppress(*_PORT_ERRORS):
+                self._port.closePort()
+            self._port = None
+        self.open()
+        for st in self.statuses.values():
+            st.misses = 0
+            st.alarms = tuple(a for a in st.alarms if a not in ("port_lost", "silent"))
+        return [sid for sid in self.ids if self.ping(sid) is not None]
+
+    def __enter__(self) -> "ServoBus":
+        self.open()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # --- discovery -------------------------------------------------------------
+    def ping(self, servo_id: int) -> int | None:
+        """Model number of ``servo_id``, or None if it does not answer."""
+        with self._owned():
+            model, result, _err = self._sdk("ping", self._ph.ping, self._port, int(servo_id),
+                                           garbage=(0, _CORRUPT, 0))
+        return int(model) if result == COMM_SUCCESS else None
+
+    def scan(self, ids: Iterable[int] | None = None) -> dict[int, int]:
+        """Ping ``ids`` (default the profile's); returns ID -> model number of those answering."""
+        found: dict[int, int] = {}
+        for sid in (self.ids if ids is None else ids):
+            model = self.ping(sid)
+            if model is not None:
+                found[int(sid)] = model
+        return found
+
+    # --- writes ------------------------------------------------------------------
+    def _sync_write(self, what: str, reg_name: str, values: np.ndarray) -> None:
+        reg = self.table.reg(reg_name)
+        values = np.asarray(values)
+        if values.shape != (len(self.ids),):
+            raise ValueError(f"{what}: expected shape ({len(self.ids)},), got {values.shape}")
+        top = reg.maximum if reg.maximum is not None else (1 << (8 * reg.size)) - 1
+        if reg_name == "goal_position":
+            writer = self._goal_writer
+        else:
+            writer = dynamixel_sdk.GroupSyncWrite(self._port, self._ph, reg.address, reg.size)
+        for sid, v in zip(self.ids, values.tolist()):
+            v = int(v)
+            if not (reg.minimum <= v <= top):
+                raise ValueError(f"{what}: value {v} for servo {sid} is outside {reg.minimum}..{top}")
+            data = list(v.to_bytes(reg.size, "little"))
+            if not writer.changeParam(sid, data):
+                writer.addParam(sid, data)
+        with self._owned():
+            result = self._sdk(what, writer.txPacket)
+        if result != COMM_SUCCESS:
+            raise self._comm_error(what, result, None)
+
+    def write_goal_positions(self, positions: np.ndarray) -> None:
+        """Send every goal position in ONE Sync Write (no reply: it is a broadcast).
+
+        Parameters
+        ----------
+        positions : ndarray of int, shape (n_joints,)
+            Raw servo units in profile joint order (0..1023 on AX-12A).
+        """
+        self._sync_write("goal position sync write", "goal_position", positions)
+
+    def write_moving_speeds(self, speeds_dps: np.ndarray) -> None:
+        """Hardware velocity limits: moving speed (AX-12A) / profile velocity (XM430).
+
+        Parameters
+        ----------
+        speeds_dps : ndarray, shape (n_joints,)
+            Degrees per second, > 0 (0 would mean "no limit" to the servo).
+        """
+        raw = np.array([self.table.dps_to_speed(s) for s in np.asarray(speeds_dps, dtype=float)])
+        self._sync_write("moving speed sync write", "moving_speed", raw)
+
+    def set_torque(self, on: bool) -> None:
+        """Torque enable for every profile servo in one Sync Write (off: see :meth:`torque_off_all`)."""
+        if not on:
+            self.torque_off_all(verify=False)
+            return
+        self._sync_write("torque enable sync write", "torque_enable", np.ones(len(self.ids), dtype=int))
+        self.torque_commanded = True
+
+    def write_register(self, servo_id: int, name: str, value: int) -> None:
+        """Write one register of one servo and check its status packet."""
+        reg = self.table.reg(name)
+        with self._owned():
+            _data, result, error = self._sdk(f"write {name}", self._transact, int(servo_id),
+                                             dynamixel_sdk.INST_WRITE, reg.address,
+                                             list(int(value).to_bytes(reg.size, "little")), 0,
+                                             garbage=([], _CORRUPT, 0))
+        if result != COMM_SUCCESS:
+            raise self._comm_error(f"write {name}", result, servo_id)
+        # Protocol 2.0's alert bit reports a hardware alarm, not a failed write.
+        packet_error = error & 0x7F if self.protocol == 2.0 else error
+        if packet_error:
+            raise self._servo_error(f"write {name}", error, servo_id)
+
+    def read_register(self, servo_id: int, name: str) -> int | None:
+        """Read one register of one servo; None if it did not answer."""
+        reg = self.table.reg(name)
+        data, result, _err = self._read(f"read {name}", servo_id, reg.address, reg.size)
+        if result != COMM_SUCCESS or len(data) != reg.size:
+            return None
+        return int.from_bytes(bytes(data), "little")
+
+    # --- emergency stop ---------------------------------------------------------
+    def torque_off_all(self, verify: bool = True, retries: int = 1) -> dict[int, str]:
+        """Torque off every servo NOW: one broadcast write (8 bytes on protocol 1.0).
+
+        Then, if ``verify``, read each profile servo's torque enable and write
+        0 to it directly where it is still on.
+
+        Returns
+        -------
+        dict
+            Servo ID -> ``"off"`` (read back 0), ``"forced_off"`` (read back
+            1 after the broadcast; a direct write fixed it), ``"still_on"``,
+            ``"no_answer"``; empty when not verified.
+
+        Raises
+        ------
+        DynamixelError
+            The broadcast could not be sent (port lost).
+        """
+        reg = self.table.reg("torque_enable")
+        with self._owned():
+            result = self._sdk("torque off broadcast", self._ph.write1ByteTxOnly, self._port,
+                               BROADCAST_ID, reg.address, 0)
+        if result != COMM_SUCCESS:
+            raise self._comm_error("torque off broadcast", result, None)
+        self.torque_commanded = False
+        report: dict[int, str] = {}
+        if not verify:
+            return report
+        for sid in self.ids:
+            state = self.read_register(sid, "torque_enable")
+            was_on = state == 1
+            for _ in range(retries + 1):
+                if state == 0:
+                    break
+                # Still on (it missed the broadcast) or no answer: tell it directly.
+                with contextlib.suppress(DynamixelError):
+                    self.write_register(sid, "torque_enable", 0)
+                state = self.read_register(sid, "torque_enable")
+                was_on = was_on or state == 1
+            if state == 0:
+                outcome = "forced_off" if was_on else "off"
+            else:
+                outcome = "no_answer" if state is None else "still_on"
+            report[sid] = outcome
+            st = self.statuses[sid]
+            st.torque_on = None if state is None else bool(state)
+        return report

@@ -1,0 +1,328 @@
+"""The playback engine: a real-time loop stepping a target source into the sinks.
+
+One thread (the loop's) owns everything that moves: the target source, the
+blend, the :class:`~core.playback.safety.SafetyLayer` and, through it, every
+sink. Other threads (GUI, CLI, a skeleton source) talk to it only through
+commands, which are queued and executed by the engine thread (an emergency stop
+wakes it at once), and read it only through :attr:`PlaybackEngine.state`, an
+immutable snapshot replaced every tick.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import sys
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from core.errors import UPGError
+from core.playback.commands import EngineCommands, PlaybackError
+from core.playback.loop import RealTimeLoop, TickStats
+from core.playback.safety import Fault, SafetyConfig, SafetyLayer
+from core.playback.sink import Sink
+from core.playback.state import EngineState, Mode, frozen_copy
+from core.playback.targets import CriticallyDampedBlend, HoldTargets, MirrorTargets, PlayerTargets, TargetSource
+from core.robot import RobotProfile
+
+__all__ = ["PlaybackEngine", "PlaybackError", "default_player_factory"]
+
+#: GIL switch interval while an engine runs: with the default 5 ms, any other
+#: thread running pure Python (GUI, skeleton source, preview rendering) can
+#: delay the loop's wake-up by up to 5 ms; 0.5 ms brings that to about 0.7 ms.
+SWITCH_INTERVAL_S = 0.0005
+#: How close (degrees, every joint) the stop must come to rest to count as there.
+REST_REACHED_DEG = 0.5
+
+# Engines running now, and the switch interval from before the first one started:
+# the last engine to stop restores it (the setting is process-wide).
+_switch_lock = threading.Lock()
+_switch_users = 0
+_switch_saved = 0.005
+
+
+def _acquire_switch_interval() -> None:
+    global _switch_users, _switch_saved
+    with _switch_lock:
+        if _switch_users == 0:
+            _switch_saved = sys.getswitchinterval()
+            sys.setswitchinterval(min(_switch_saved, SWITCH_INTERVAL_S))
+        _switch_users += 1
+
+
+def _release_switch_interval() -> None:
+    global _switch_users
+    with _switch_lock:
+        _switch_users = max(0, _switch_users - 1)
+        if _switch_users == 0:
+            sys.setswitchinterval(_switch_saved)
+
+
+def default_player_factory(motion: Any, profile: RobotProfile, loop: bool) -> Any:
+    """Build a :class:`core.upg.player.MotionPlayer` for ``motion`` in profile joint order.
+
+    Joints the motion does not model hold the profile's rest pose.
+    """
+    try:
+        from core.upg.player import MotionPlayer
+    except ImportError as exc:
+        raise PlaybackError(f"cannot play a learned motion: core.upg.player is not available ({exc})") from None
+    return MotionPlayer(motion, joint_names=profile.joint_names, loop=loop,
+                        rest=dict(zip(profile.joint_names, profile.rest_deg.tolist())))
+
+
+class PlaybackEngine(EngineCommands):
+    """Real-time playback of motions, live mirroring and holds, through one safety layer.
+
+    Parameters
+    ----------
+    profile : RobotProfile
+    sinks : list of Sink
+        Opened in the engine thread by :meth:`start`, closed by :meth:`shutdown`.
+    rate_hz : float
+        Tick rate (default 100 Hz).
+    watchdog_s : float
+        Mirror mode: hold when live targets are older than this.
+    estop_category : int
+        0: torque off at once; 1: controlled stop, hold, torque off after ``torque_off_delay_s``.
+    safety : SafetyConfig, optional
+        Full safety settings; ``watchdog_s`` and ``estop_category`` override its fields.
+    blend_s : float
+        Settling time of the critically damped hand-over between sources.
+    player_factory : callable ``(motion, profile, loop) -> player``, optional
+        How :meth:`play` builds a player from a learned motion.
+    """
+
+    def __init__(self, profile: RobotProfile, sinks: list[Sink], rate_hz: float = 100.0,
+                 watchdog_s: float = 0.2, estop_category: int = 1, safety: SafetyConfig | None = None,
+                 blend_s: float = 1.0, player_factory: Callable[..., Any] = default_player_factory):
+        names = [s.name for s in sinks]
+        if len(set(names)) != len(names):
+            raise PlaybackError(f"sink names must be unique, got {names}")
+        base = safety or SafetyConfig()
+        cfg = SafetyConfig(estop_category=estop_category, stop_ramp_s=base.stop_ramp_s,
+                           torque_off_delay_s=base.torque_off_delay_s, watchdog_s=watchdog_s,
+                           watchdog_ease_after_s=base.watchdog_ease_after_s, safe_speed_dps=base.safe_speed_dps)
+        self.profile = profile
+        self.sinks = list(sinks)
+        self.rate_hz = float(rate_hz)
+        self.blend_s = float(blend_s)
+        self._player_factory = player_factory
+        self.safety = SafetyLayer(profile, self.sinks, 1.0 / self.rate_hz, cfg)
+        self._loop = RealTimeLoop(self.rate_hz, self._tick, on_wake=self._drain,
+                                  on_start=self._open_sinks, on_stop=self._close_sinks, name="playback-engine")
+        self._commands: queue.SimpleQueue = queue.SimpleQueue()
+        self._listeners: list[Callable[[EngineState], None]] = []
+        self._listeners_lock = threading.Lock()
+        self._started = threading.Event()
+        self._holds_switch = False
+        # engine-thread state
+        n = len(profile.joints)
+        self._mode = Mode.IDLE
+        self._source: TargetSource = HoldTargets(np.full(n, np.nan))
+        self._blend: CriticallyDampedBlend | None = None
+        self._loop_motion = True
+        self._mirror_since = 0.0
+        self._target_age: float | None = None
+        self._desired = np.full(n, np.nan)
+        self._t = 0.0
+        self._amplitude, self._tempo, self._offset = 1.0, 1.0, 0.0
+        self._source_errors = 0
+        self._listener_errors = 0
+        self._estop_latency_s: float | None = None
+        self._opened: list[Sink] = []
+        self._stats: TickStats = self._loop.stats()
+        self._event_key: tuple = ()
+        self._state = self._snapshot(running=False)
+
+    # --- lifecycle (caller's thread) ---------------------------------------------
+    def start(self, timeout: float = 30.0) -> "PlaybackEngine":
+        """Open the sinks (in the engine thread) and start ticking.
+
+        Raises
+        ------
+        UPGError
+            A sink failed to open (the sinks already opened are closed again).
+        """
+        _acquire_switch_interval()
+        self._holds_switch = True
+        self._loop.start()
+        if not self._started.wait(timeout):
+            raise PlaybackError(f"the engine did not start within {timeout} s (a sink's open() hangs?)")
+        if self._loop.start_error is not None:
+            self._restore_switch_interval()
+            exc = self._loop.start_error
+            if isinstance(exc, UPGError):
+                raise exc
+            raise PlaybackError(str(exc)) from exc
+        return self
+
+    def shutdown(self, timeout: float = 5.0) -> None:
+        """Stop the loop and close every sink (closing a servo sink torques it off)."""
+        self._loop.stop(timeout)
+        self._restore_switch_interval()
+
+    def _restore_switch_interval(self) -> None:
+        if self._holds_switch:
+            self._holds_switch = False
+            _release_switch_interval()
+
+    def __enter__(self) -> "PlaybackEngine":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.shutdown()
+
+    @property
+    def running(self) -> bool:
+        return self._loop.running
+
+    @property
+    def thread(self) -> threading.Thread | None:
+        return self._loop.thread
+
+    # --- reading (any thread, never blocks) --------------------------------------
+    @property
+    def state(self) -> EngineState:
+        """The latest immutable snapshot."""
+        return self._state
+
+    def add_listener(self, callback: Callable[[EngineState], None]) -> None:
+        """Call ``callback(state)`` from the engine thread on events (mode, e-stop, fault,
+        watchdog changes), never once per tick. Keep it cheap: set a flag, post to a queue."""
+        with self._listeners_lock:
+            self._listeners.append(callback)
+
+    def remove_listener(self, callback: Callable[[EngineState], None]) -> None:
+        with self._listeners_lock:
+            self._listeners.remove(callback)
+
+    def wait_until(self, predicate: Callable[[EngineState], bool], timeout: float) -> bool:
+        """Poll the state until ``predicate(state)`` holds; False on timeout."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate(self._state):
+                return True
+            time.sleep(0.002)
+        return predicate(self._state)
+
+    # --- sinks' lifetime (engine thread) ----------------------------------------------
+    def _open_sinks(self) -> None:
+        try:
+            for s in self.sinks:
+                try:
+                    s.open()
+                except Exception as exc:
+                    raise PlaybackError(f"sink {s.name!r} failed to open: {exc}") from exc
+                self._opened.append(s)
+            self.safety.begin(0.0)
+            self._source = HoldTargets(self.safety.commanded)
+            self._mode = Mode.HOLD
+            self._publish()
+        except BaseException:
+            self._close_sinks()
+            raise
+        finally:
+            self._started.set()
+
+    def _close_sinks(self) -> None:
+        for s in reversed(self._opened):
+            try:
+                s.close()
+            except Exception as exc:  # noqa: BLE001 - record and close the others
+                self.safety.record_fault(Fault(s.name, "close_error", f"{type(exc).__name__}: {exc}", False, self._t))
+        self._opened.clear()
+        self._mode = Mode.IDLE
+        self._publish(running=False)
+
+    # --- one tick (engine thread) ---------------------------------------------------------
+    def _tick(self, t: float, dt: float) -> None:
+        self._t = t
+        try:
+            self._drain()
+            self._step(t, dt)
+        except Exception as exc:  # noqa: BLE001 - the engine thread never dies
+            self.safety.record_fault(Fault("engine", "tick_error", f"{type(exc).__name__}: {exc}", True, t))
+            self.safety.emergency_stop(f"engine: tick_error: {exc}", t)
+            self._enter_estop()
+        if self.safety.ticks % 10 == 0:
+            self._stats = self._loop.stats()
+        self._publish()
+
+    def _step(self, t: float, dt: float) -> None:
+        try:
+            desired = np.asarray(self._source.next(dt), dtype=np.float64)
+        except Exception as exc:  # noqa: BLE001 - a broken source holds, it does not crash
+            self._source_errors += 1
+            self.safety.record_fault(Fault("source", "source_error", f"{type(exc).__name__}: {exc}", False, t))
+            self._switch(HoldTargets(self.safety.commanded), Mode.HOLD, blend=False)
+            desired = self._source.next(dt)
+        age = None
+        if isinstance(self._source, MirrorTargets):
+            ts = self._source.last_timestamp()
+            age = time.monotonic() - (self._mirror_since if ts is None else max(ts, self._mirror_since))
+            tripped = self.safety.watchdog in ("hold", "easing")
+            if tripped and age <= self.safety.config.watchdog_s:
+                # Fresh targets again after a watchdog hold: hand over smoothly.
+                self._blend = CriticallyDampedBlend(self.safety.commanded, self.blend_s)
+        self._target_age = age
+        if self._blend is not None:
+            desired = self._blend.apply(desired, dt)
+            if self._blend.done:
+                self._blend = None
+        self._desired = desired
+        commanded = self.safety.tick(desired, t, age)
+        if self.safety.latched:
+            if self._mode != Mode.ESTOP:
+                self._enter_estop()
+            return
+        if self._mode == Mode.PLAY and self._source.finished:
+            self._switch(HoldTargets(commanded), Mode.HOLD, blend=False)
+        elif self._mode == Mode.STOPPING and self._blend is None \
+                and np.max(np.abs(commanded - self.safety.rest)) < REST_REACHED_DEG:
+            self._mode = Mode.HOLD
+
+    # --- snapshots ---------------------------------------------------------------------
+    def _snapshot(self, running: bool) -> EngineState:
+        sf = self.safety
+        src = self._source
+        player = src.player if isinstance(src, PlayerTargets) else None
+        mt = getattr(player, "time", None) if player is not None else None
+        return EngineState(
+            mode=self._mode, t=self._t, running=running, estop_latched=sf.latched, estop_reason=sf.reason,
+            estop_category=sf.config.estop_category, stop_phase=sf.stop_phase,
+            faults=tuple(sf.active_faults), fault_log=tuple(sf.fault_log),
+            commanded_deg=frozen_copy(sf.commanded), desired_deg=frozen_copy(self._desired),
+            watchdog=sf.watchdog, target_age_s=self._target_age, blending=self._blend is not None,
+            motion=src.name if isinstance(src, PlayerTargets) else None, loop=self._loop_motion,
+            motion_time=float(mt) if isinstance(mt, (int, float)) and math.isfinite(mt) else None,
+            amplitude=self._amplitude, tempo=self._tempo,
+            offset_deg=self._offset if np.ndim(self._offset) == 0 else frozen_copy(self._offset),
+            tick_stats=self._stats, sinks=tuple((s.name, sf.statuses.get(s.name)) for s in self.sinks),
+            counters={"limit_clips": sf.limit_clips, "velocity_clamps": sf.velocity_clamps,
+                      "nan_holds": sf.nan_holds, "writes_failed": sf.writes_failed,
+                      "watchdog_trips": sf.watchdog_trips, "source_errors": self._source_errors,
+                      "listener_errors": self._listener_errors, "estop_latency_s": self._estop_latency_s},
+        )
+
+    def _publish(self, running: bool = True) -> None:
+        state = self._snapshot(running)
+        self._state = state      # one reference assignment: readers never see a half-made state
+        key = (state.mode, state.estop_latched, state.stop_phase, self.safety.faults_total, state.watchdog, running)
+        if key != self._event_key:
+            self._event_key = key
+            with self._listeners_lock:
+                listeners = list(self._listeners)
+            for cb in listeners:
+                try:
+                    cb(state)
+                except Exception:  # noqa: BLE001 - a GUI bug must not stop the robot's loop
+                    self._listener_errors += 1
+
+    def final_stats(self) -> TickStats:
+        """Timing statistics now (computed on the caller's thread)."""
+        return self._loop.stats()

@@ -1,0 +1,154 @@
+"""DynamixelSink: the playback engine's Sink on the emulated Bioloid."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from core.errors import ServoBusError
+from core.io.dynamixel.emulator import ServoEmulator
+from core.io.dynamixel.sink import DynamixelSink
+from core.playback.sink import Sink
+from core.robot import load_profile
+
+pytestmark = pytest.mark.timeout(60)
+
+
+@pytest.fixture
+def bioloid():
+    return load_profile("bioloid")
+
+
+@pytest.fixture
+def emu():
+    with ServoEmulator(protocol=1, ids=range(1, 19), return_delay_us=0) as e:
+        yield e
+
+
+@pytest.fixture
+def sink(emu, bioloid):
+    s = DynamixelSink(emu.device_path, bioloid, latency_ms=25.0, tick_budget_s=0.1)
+    s.open()
+    yield s
+    s.close()
+
+
+def test_is_a_sink_and_plays(emu, sink, bioloid):
+    assert isinstance(sink, Sink)
+    targets = bioloid.rest_deg.copy()
+    targets[4] = 60.0                                   # r_elbow
+    for k in range(40):
+        sink.write(targets, k * 0.01)
+    time.sleep(0.4)                 # servos arrive (360 dps hardware limit), then a fresh round of reads
+    for k in range(18):
+        sink.write(targets, 0.4 + k * 0.01)
+    assert all(emu.torque_states().values())
+    # torque went on only after the first goals were on the bus
+    writes = [p for p in emu.packets() if p.instruction == 0x83]
+    assert writes[0].params[0] == 32                    # moving speeds (hardware limit), at open
+    assert writes[1].params[0] == 30 and writes[2].params[0] == 24   # goals, then torque on
+    st = sink.status()
+    assert st.connected and st.torque_on and not st.alarms
+    assert st.measured_deg.shape == (18,)
+    assert np.nanmax(np.abs(st.measured_deg - targets)) < 1.0
+    assert st.detail["servos"]["5"]["answered"] is True
+    # hardware speed limit: 360 dps / (0.111 rpm * 6) -> 541 units on servo 1
+    assert emu.register(1, "moving_speed") == 541
+    # NaN holds the joint's last target
+    held = targets.copy()
+    held[4] = np.nan
+    sink.write(held, 1.0)
+    assert emu.register(5, "goal_position") == bioloid.degrees_to_positions(targets)[4]
+
+
+def test_overheat_alarm_is_reported_fatal(emu, sink, bioloid):
+    sink.write(bioloid.rest_deg, 0.0)
+    emu.set_alarm(9, "overheat")
+    for k in range(40):
+        sink.write(bioloid.rest_deg, k * 0.01)
+    alarms = [a for a in sink.status().alarms if a.kind == "overheat"]
+    assert alarms and alarms[0].source == "servo 9" and alarms[0].fatal
+    assert "overheating" in alarms[0].message
+
+
+def test_silent_servo_raises_and_never_hangs(emu, bioloid):
+    s = DynamixelSink(emu.device_path, bioloid, latency_ms=25.0, tick_budget_s=0.1)
+    s.open()
+    emu.make_silent(12)
+    with pytest.raises(ServoBusError, match="servo 12 .*stopped answering"):
+        for k in range(18 + 100):
+            s.write(bioloid.rest_deg, k * 0.01)
+    st = s.status()
+    assert any(a.kind == "silent" and a.fatal for a in st.alarms)
+    assert st.detail["servos"]["12"]["position"] is None
+    s.close()
+
+
+def test_port_closed_mid_stream_raises(emu, sink, bioloid):
+    errors: list[Exception] = []
+
+    def engine():
+        try:
+            for k in range(1000):
+                sink.write(bioloid.rest_deg, k * 0.01)
+                time.sleep(0.002)
+        except ServoBusError as exc:
+            errors.append(exc)
+
+    t = threading.Thread(target=engine)
+    t.start()
+    time.sleep(0.2)
+    emu.close_port()
+    t.join(timeout=10)
+    assert not t.is_alive()
+    assert errors and "lost" in str(errors[0])
+    st = sink.status()
+    assert not st.connected and st.alarms[0].kind == "port_lost" and st.alarms[0].fatal
+    sink.close()
+    sink.close()                                   # twice is fine
+
+
+def test_torque_off_and_re_enable(emu, sink, bioloid):
+    sink.write(bioloid.rest_deg, 0.0)
+    assert all(emu.torque_states().values())
+    since = time.monotonic()
+    sink.torque_off()
+    # a broadcast gets no reply: wait until the emulator has taken it off the wire
+    assert emu.wait_for_packet(lambda p: p.servo_id == 0xFE and p.instruction == 0x03, since=since)
+    assert not any(emu.torque_states().values())
+    sink.write(bioloid.rest_deg, 0.1)              # an e-stop latch is not undone by a write
+    assert not any(emu.torque_states().values())
+    sink.re_enable_torque()
+    sink.write(bioloid.rest_deg, 0.2)
+    assert all(emu.torque_states().values())
+
+
+def test_open_fails_when_a_servo_is_missing(bioloid):
+    with ServoEmulator(1, ids=range(1, 18), return_delay_us=0) as emu:
+        s = DynamixelSink(emu.device_path, bioloid, latency_ms=25.0)
+        with pytest.raises(ServoBusError, match=r"servo\(s\) 18 .* do not answer"):
+            s.open()
+
+
+def test_protocol2_sink_reads_status_by_sync_read():
+    arm = load_profile("xm430_arm")
+    with ServoEmulator(2, ids=arm.servo_ids, return_delay_us=0) as emu:
+        s = DynamixelSink(emu.device_path, arm, latency_ms=25.0, tick_budget_s=0.2)
+        s.open()
+        targets = arm.rest_deg + 10.0
+        for k in range(10):
+            s.write(targets, k * 0.01)
+        time.sleep(0.2)                                  # 10 degrees at 180 dps
+        s.write(targets, 0.3)
+        st = s.status()
+        assert np.allclose(st.measured_deg, targets, atol=0.2)
+        assert emu.packets(instruction=0x82)             # Sync Read, not servo-by-servo READs
+        assert not emu.packets(instruction=0x02)
+        emu.set_alarm(2, "overheat")
+        s.write(targets, 0.4)
+        kinds = {(a.source, a.kind) for a in s.status().alarms}
+        assert ("servo 2", "overheat") in kinds
+        s.close()
