@@ -5,8 +5,11 @@ A crash at any moment leaves either the old file or the new one, whole.
 
 from __future__ import annotations
 
+import glob
 import os
+import shutil
 import tempfile
+import time
 from pathlib import Path
 
 
@@ -25,6 +28,8 @@ def atomic_write_bytes(path: str | Path, data: bytes, keep_backup: bool = False)
     directory = path.parent if str(path.parent) else Path(".")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
     try:
+        # mkstemp makes the file 0600; give it the mode the target has (or would get).
+        os.chmod(tmp, _target_mode(path))
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -36,7 +41,7 @@ def atomic_write_bytes(path: str | Path, data: bytes, keep_backup: bool = False)
                 os.unlink(bak_tmp)
             except FileNotFoundError:
                 pass
-            os.link(path, bak_tmp)
+            _link_or_copy(path, bak_tmp)
             os.replace(bak_tmp, bak)
         os.replace(tmp, path)
     except BaseException:
@@ -65,3 +70,60 @@ def _fsync_dir(directory: Path) -> None:
         pass
     finally:
         os.close(dfd)
+
+
+def _target_mode(path: Path) -> int:
+    try:
+        return path.stat().st_mode & 0o7777
+    except OSError:
+        pass
+    try:  # the umask can only be read without changing it through /proc (Linux)
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return 0o666 & ~int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0o644
+
+
+def _link_or_copy(source: Path, target: Path) -> None:
+    # A hard link costs nothing; file systems without links (FAT, some network
+    # shares) get a copy, fsynced so the backup is as durable as the file.
+    try:
+        os.link(source, target)
+        return
+    except OSError:
+        pass
+    shutil.copyfile(source, target)
+    with open(target, "rb+") as fh:
+        os.fsync(fh.fileno())
+
+
+def remove_stale_temporaries(path: str | Path, older_than_s: float = 60.0) -> list[Path]:
+    """Delete temporary files a killed writer of ``path`` left behind.
+
+    Only files named like this module's temporaries for ``path``
+    (``.NAME.*.tmp``) and older than ``older_than_s`` are removed, so a writer
+    that is running right now is not disturbed.
+
+    Returns
+    -------
+    list of Path
+        The files removed.
+    """
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    removed = []
+    now = time.time()
+    try:
+        candidates = list(directory.glob(f".{glob.escape(path.name)}.*.tmp"))
+    except OSError:
+        return removed
+    for candidate in candidates:
+        try:
+            if now - candidate.stat().st_mtime >= older_than_s:
+                candidate.unlink()
+                removed.append(candidate)
+        except OSError:
+            continue
+    return removed

@@ -1,0 +1,266 @@
+"""The motion library: an ordered set of uniquely named motions, saved safely.
+
+``Library.load(path)`` returns a new object or raises :class:`LibraryError`, so
+a caller's current library is only replaced when a load fully succeeds.
+``save()`` checks that the bytes it is about to write load back, then writes
+them atomically (temporary file, fsync, rename), keeping the previous file as
+``LIB.bak``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Iterator
+
+from core.errors import LibraryError
+from core.io.atomic import atomic_write_bytes, remove_stale_temporaries
+from core.io.library import format as fmt
+from core.io.library.codec import encode_library
+from core.io.library.migrate import migrate
+from core.io.library.motion import Motion, name_problem, now_iso
+from core.io.library.validate import decode_library
+
+#: How name clashes are resolved by :meth:`Library.add` and :meth:`Library.merge`.
+CLASH_POLICIES = ("error", "rename", "replace", "skip")
+_TOP_KEYS = {"format", "schema_version", "motions", "arrays"}
+
+
+def decode_bytes(source: str | Path | bytes, label: str | None = None) -> list[Motion]:
+    """Read, migrate and validate a library file (or its bytes) into motions.
+
+    Raises
+    ------
+    LibraryError
+        Anything wrong with the file; the message names file, motion and field.
+    """
+    label = label or (str(source) if not isinstance(source, (bytes, bytearray)) else "<bytes>")
+    members = fmt.read_members(source, label)
+    doc = fmt.parse_document(members, label)
+    if doc.get("format") != fmt.FORMAT_ID:
+        raise LibraryError(f"{label}: not a motion library (field 'format' is {doc.get('format')!r}, "
+                           f"expected {fmt.FORMAT_ID!r})")
+    doc, members = migrate(doc, members, label)
+    unknown = sorted(set(doc) - _TOP_KEYS)
+    if unknown:
+        raise LibraryError(f"{label}: document: unknown field {unknown[0]!r}")
+    arrays = fmt.decode_arrays(doc.get("arrays"), members, label)
+    return decode_library(doc, arrays, label)
+
+
+def unique_name(base: str, taken) -> str:
+    """``base`` if free, else ``"base (2)"``, ``"base (3)"`` ... (the first free one)."""
+    if base not in taken:
+        return base
+    k = 2
+    while f"{base} ({k})" in taken:
+        k += 1
+    return f"{base} ({k})"
+
+
+class Library:
+    """Named motions in insertion order.
+
+    Parameters
+    ----------
+    motions : iterable of Motion
+        Initial content (names must be unique).
+    path : Path, optional
+        File the library was loaded from / is saved to.
+
+    Attributes
+    ----------
+    dirty : bool
+        True when there are changes not yet saved. Operations of this class set
+        it; code that changes a :class:`Motion` in place calls :meth:`mark_dirty`.
+    """
+
+    def __init__(self, motions=(), path: str | Path | None = None):
+        self._motions: list[Motion] = []
+        self.path = Path(path) if path is not None else None
+        for motion in motions:
+            self.add(motion)
+        self.dirty = False
+
+    # --- reading -------------------------------------------------------------
+    @classmethod
+    def load(cls, path: str | Path) -> "Library":
+        """Load a library file; ``LibraryError`` (and no object) if anything is wrong."""
+        lib = cls(decode_bytes(path), path=path)
+        return lib
+
+    @classmethod
+    def open_or_create(cls, path: str | Path) -> "Library":
+        """Load ``path`` if it exists, else a new empty library that will save there."""
+        path = Path(path)
+        if not path.exists():
+            return cls(path=path)
+        return cls.load(path)
+
+    def __len__(self) -> int:
+        return len(self._motions)
+
+    def __iter__(self) -> Iterator[Motion]:
+        return iter(list(self._motions))
+
+    def __contains__(self, name: object) -> bool:
+        return any(m.name == name for m in self._motions)
+
+    def __getitem__(self, name: str) -> Motion:
+        return self.get(name)
+
+    def names(self) -> list[str]:
+        """Motion names in library order."""
+        return [m.name for m in self._motions]
+
+    def get(self, name: str) -> Motion:
+        """The motion called ``name``; ``LibraryError`` listing the names if absent."""
+        for m in self._motions:
+            if m.name == name:
+                return m
+        have = ", ".join(repr(n) for n in self.names()) or "none"
+        raise LibraryError(f"library has no motion {name!r} (it has {have})")
+
+    def find(self, tag: str) -> list[Motion]:
+        """Motions carrying ``tag``."""
+        return [m for m in self._motions if tag in m.tags]
+
+    # --- changing ------------------------------------------------------------
+    def mark_dirty(self) -> None:
+        """Record that a motion was changed in place."""
+        self.dirty = True
+
+    def add(self, motion: Motion, on_clash: str = "error") -> str:
+        """Add ``motion`` (stored as given, not copied); return the name it got.
+
+        Parameters
+        ----------
+        on_clash : {"error", "rename", "replace", "skip"}
+            If the name is taken: raise, add as ``"name (2)"``, replace the old
+            motion in its place, or leave the library as it is.
+        """
+        if on_clash not in CLASH_POLICIES:
+            raise LibraryError(f"on_clash must be one of {CLASH_POLICIES}, got {on_clash!r}")
+        problem = name_problem(motion.name)
+        if problem:
+            raise LibraryError(f"motion name {problem}")
+        if motion.name in self:
+            if on_clash == "error":
+                raise LibraryError(f"library already has a motion {motion.name!r}")
+            if on_clash == "skip":
+                return motion.name
+            if on_clash == "replace":
+                i = self.names().index(motion.name)
+                self._motions[i] = motion
+                self.dirty = True
+                return motion.name
+            motion.name = unique_name(motion.name, set(self.names()))
+        self._motions.append(motion)
+        self.dirty = True
+        return motion.name
+
+    def remove(self, name: str) -> Motion:
+        """Remove and return the motion ``name``."""
+        motion = self.get(name)
+        self._motions.remove(motion)
+        self.dirty = True
+        return motion
+
+    def rename(self, old: str, new: str) -> None:
+        """Rename a motion; the new name must be valid and free."""
+        motion = self.get(old)
+        problem = name_problem(new)
+        if problem:
+            raise LibraryError(f"new name {problem}")
+        if new == old:
+            return
+        if new in self:
+            raise LibraryError(f"library already has a motion {new!r}")
+        motion.name = new
+        motion.touch()
+        self.dirty = True
+
+    def tag(self, name: str, *tags: str) -> None:
+        """Add tags (already present ones are kept once)."""
+        motion = self.get(name)
+        for tag in tags:
+            problem = name_problem(tag)
+            if problem:
+                raise LibraryError(f"tag {problem}")
+        added = [t for t in dict.fromkeys(tags) if t not in motion.tags]
+        if added:
+            motion.tags.extend(added)
+            motion.touch()
+            self.dirty = True
+
+    def untag(self, name: str, *tags: str) -> None:
+        """Remove tags (absent ones are ignored)."""
+        motion = self.get(name)
+        kept = [t for t in motion.tags if t not in tags]
+        if kept != motion.tags:
+            motion.tags = kept
+            motion.touch()
+            self.dirty = True
+
+    def set_notes(self, name: str, notes: str) -> None:
+        """Replace a motion's notes."""
+        if not isinstance(notes, str):
+            raise LibraryError("notes must be a string")
+        motion = self.get(name)
+        if notes != motion.notes:
+            motion.notes = notes
+            motion.touch()
+            self.dirty = True
+
+    def duplicate(self, name: str, new_name: str | None = None) -> str:
+        """Deep-copy a motion under ``new_name`` (default ``"name (2)"``...); return the new name."""
+        source = self.get(name)
+        twin = source.copy(new_name if new_name is not None else unique_name(name, set(self.names())))
+        twin.created = twin.modified = now_iso()
+        return self.add(twin)
+
+    def merge(self, other: "Library", on_clash: str = "rename") -> list[str]:
+        """Add deep copies of every motion of ``other``; return the names they got.
+
+        With ``on_clash="rename"`` a clashing motion gets ``"name (2)"``; with
+        ``"replace"`` it replaces ours; ``"skip"`` keeps ours; ``"error"`` raises
+        before anything is added.
+        """
+        if on_clash == "error":
+            clashes = [n for n in other.names() if n in self]
+            if clashes:
+                raise LibraryError(f"both libraries have a motion {clashes[0]!r}")
+        return [self.add(m.copy(), on_clash=on_clash) for m in other]
+
+    # --- writing -------------------------------------------------------------
+    def to_bytes(self, compress: bool = True) -> bytes:
+        """The library file's bytes (deterministic: same content, same bytes)."""
+        doc, arrays = encode_library(self._motions)
+        return fmt.pack(doc, arrays, compress=compress)
+
+    def save(self, path: str | Path | None = None, backup: bool = True, compress: bool = True) -> Path:
+        """Write the library atomically; return the path written.
+
+        The bytes are decoded and checked before anything touches the disk, so
+        a library that could not be loaded back is never written. The old file
+        (if any) is kept as ``<path>.bak``.
+
+        Raises
+        ------
+        LibraryError
+            No path given, a motion cannot be stored, or writing failed (the
+            file on disk is then unchanged).
+        """
+        target = Path(path) if path is not None else self.path
+        if target is None:
+            raise LibraryError("library has no file yet: give a path to save to")
+        data = self.to_bytes(compress=compress)
+        decode_bytes(data, label=f"{target} (before writing)")
+        remove_stale_temporaries(target)
+        try:
+            atomic_write_bytes(target, data, keep_backup=backup)
+        except OSError as exc:
+            raise LibraryError(f"{target}: could not save ({exc.strerror or exc}); the file is unchanged") from None
+        self.path = target
+        self.dirty = False
+        return target
+

@@ -1,0 +1,219 @@
+"""Moving motions in and out of libraries: recordings in; angles CSV and model JSON out.
+
+Also :func:`save_motion_to_library`, the ``LIB::NAME`` target of
+``python -m core train ... -o LIB::NAME``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import warnings
+from pathlib import Path
+from typing import Mapping
+
+from core.errors import InputFormatError, LibraryError, UPGError
+from core.io.atomic import atomic_write_text
+from core.io.library.library import Library
+from core.io.library.motion import Motion
+from core.skeleton import SkeletonClip
+from core.trajectory import JointTrajectory
+from core.upg.model import LearnedMotion
+
+#: Separator between library file and motion name in a target spec.
+SPEC_SEPARATOR = "::"
+
+
+def read_recording(path: str | Path) -> SkeletonClip:
+    """Read a skeleton recording (MSR text, BVH, skeleton CSV, ``demo://`` address).
+
+    Uses ``core.io.formats.load_skeleton`` (format detected from the content);
+    without that module, reads MSR ``.txt`` and skeleton ``.csv`` files directly.
+
+    Raises
+    ------
+    LibraryError
+        The file is missing, unreadable, malformed (the message keeps the
+        reader's file and line) or of an unsupported kind.
+    """
+    try:
+        formats = importlib.import_module("core.io.formats")
+    except ModuleNotFoundError as exc:
+        if exc.name != "core.io.formats":
+            raise
+        formats = None
+    try:
+        if formats is not None:
+            return formats.load_skeleton(path)
+        path = Path(path)
+        if not path.is_file():
+            raise LibraryError(f"{path}: no such recording")
+        suffix = path.suffix.lower()
+        if suffix == ".txt":
+            from core.io.msr import read_msr
+
+            return read_msr(path)
+        if suffix == ".csv":
+            from core.io.skeleton_csv import read_skeleton_csv
+
+            return read_skeleton_csv(path)
+    except InputFormatError as exc:
+        raise LibraryError(f"cannot import recording: {exc}") from None
+    raise LibraryError(f"{path}: cannot import recordings of type {path.suffix or '(none)'!r} "
+                       "(MSR .txt and skeleton .csv are supported)")
+
+
+def human_angles(clip: SkeletonClip) -> JointTrajectory:
+    """Human joint angles of a recording, by the capture pipeline (repaired, smoothed)."""
+    from core.capture.pipeline import clip_to_angles
+
+    return clip_to_angles(clip)
+
+
+def import_recording(library: Library, path: str | Path, name: str | None = None, angles: bool = True,
+                     on_clash: str = "rename") -> Motion:
+    """Add a recording file to ``library`` as a new motion.
+
+    Parameters
+    ----------
+    library : Library
+    path : str or Path
+        MSR, BVH or skeleton-CSV file.
+    name : str, optional
+        Motion name; defaults to the file name without extensions
+        (``a01_s01_e01`` for ``a01_s01_e01_skeleton3D.txt``).
+    angles : bool
+        Also store the human joint angles (label ``"human"``). If they cannot
+        be computed (a skeleton without arms), the recording is stored alone
+        and a warning is issued.
+    on_clash : str
+        See :meth:`Library.add`; by default a taken name gets a suffix.
+
+    Returns
+    -------
+    Motion
+        The motion added (its ``name`` is the one it got).
+    """
+    clip = read_recording(path)
+    base = name if name is not None else _default_name(Path(str(path)))
+    motion = Motion(name=base, recording=clip)
+    if angles:
+        try:
+            motion.trajectories["human"] = human_angles(clip)
+        except (UPGError, ValueError, KeyError) as exc:
+            warnings.warn(f"{path}: recording stored without angles ({exc})", stacklevel=2)
+    library.add(motion, on_clash=on_clash)
+    return motion
+
+
+def _default_name(path: Path) -> str:
+    if str(path).startswith("demo:"):
+        return "demo"
+    stem = path.name.split(".")[0]
+    if stem.endswith("_skeleton3D"):
+        stem = stem[: -len("_skeleton3D")]
+    return stem or "recording"
+
+
+def export_angles_csv(motion: Motion, out: str | Path, which: str | None = None) -> str:
+    """Write one of a motion's trajectories as CSV; return its label.
+
+    ``which`` picks the label; by default ``"robot"`` if present, else
+    ``"human"``, else the only one there is.
+    """
+    if not motion.trajectories:
+        raise LibraryError(f"motion {motion.name!r} has no joint-angle trajectories to export")
+    if which is None:
+        for preferred in ("robot", "human"):
+            if preferred in motion.trajectories:
+                which = preferred
+                break
+        else:
+            which = next(iter(motion.trajectories))
+    if which not in motion.trajectories:
+        raise LibraryError(f"motion {motion.name!r} has no trajectory {which!r} "
+                           f"(it has {', '.join(motion.trajectories)})")
+    from core.io.trajectory_csv import write_trajectory_csv
+
+    try:
+        write_trajectory_csv(motion.trajectories[which], out)
+    except ValueError as exc:
+        raise LibraryError(f"cannot export motion {motion.name!r} as CSV: {exc}") from None
+    return which
+
+
+def export_model_json(motion: Motion, out: str | Path) -> None:
+    """Write a motion's learned model as JSON (``LearnedMotion.to_json``), atomically."""
+    if motion.model is None:
+        raise LibraryError(f"motion {motion.name!r} has no learned model to export")
+    atomic_write_text(out, motion.model.to_json() + "\n")
+
+
+def import_model_json(library: Library, path: str | Path, name: str | None = None,
+                      on_clash: str = "rename") -> Motion:
+    """Add a learned model from a JSON file (no recording) as a new motion."""
+    path = Path(path)
+    try:
+        model = LearnedMotion.from_json(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise LibraryError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise LibraryError(f"{path}: not a learned-motion JSON file ({exc})") from None
+    motion = Motion.from_model(name or path.stem, model)
+    library.add(motion, on_clash=on_clash)
+    return motion
+
+
+def parse_spec(spec: str) -> tuple[Path, str]:
+    """Split ``"LIB::NAME"`` into the library path and the motion name."""
+    if SPEC_SEPARATOR not in spec:
+        raise LibraryError(f"library target {spec!r} must look like LIB{SPEC_SEPARATOR}NAME")
+    lib, _, name = spec.rpartition(SPEC_SEPARATOR)
+    if not lib or not name:
+        raise LibraryError(f"library target {spec!r} must look like LIB{SPEC_SEPARATOR}NAME (both parts non-empty)")
+    return Path(lib), name
+
+
+def is_library_spec(text: str) -> bool:
+    """Whether an ``-o`` argument names a library target (``LIB::NAME``)."""
+    return SPEC_SEPARATOR in text
+
+
+def save_motion_to_library(spec: str, motion: LearnedMotion,
+                           trajectories: Mapping[str, JointTrajectory] | None = None,
+                           clip: SkeletonClip | None = None, on_clash: str = "replace") -> str:
+    """Store a trained model (and its data) as motion NAME of library LIB, saving atomically.
+
+    Parameters
+    ----------
+    spec : str
+        ``"LIB::NAME"``; LIB is created if missing.
+    motion : LearnedMotion
+        The model; profile, optimiser, settings, seed and metrics are taken
+        from ``motion.meta`` (see :meth:`Motion.from_model`).
+    trajectories : mapping of str to JointTrajectory, optional
+        E.g. ``{"human": ..., "robot": ...}``.
+    clip : SkeletonClip, optional
+        The raw recording.
+    on_clash : str
+        ``"replace"`` (default: retraining updates the motion, keeping its
+        tags, notes and creation date; the old file stays in ``LIB.bak``),
+        ``"rename"`` or ``"error"``.
+
+    Returns
+    -------
+    str
+        The motion's name in the library.
+    """
+    path, name = parse_spec(spec)
+    library = Library.open_or_create(path)
+    entry = Motion.from_model(name, motion, trajectories=dict(trajectories or {}), recording=clip)
+    if on_clash == "replace" and name in library:
+        old = library.get(name)
+        entry.tags, entry.notes, entry.created = list(old.tags), old.notes, old.created
+        if entry.recording is None:
+            entry.recording = old.recording
+        for label, traj in old.trajectories.items():
+            entry.trajectories.setdefault(label, traj)
+    final = library.add(entry, on_clash=on_clash)
+    library.save()
+    return final

@@ -1,0 +1,128 @@
+"""``python -m core library ...`` run as a real subprocess."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from core.io.library import Library, RecordingAutosaver, recover, save_motion_to_library
+from core.io.msr import read_msr
+from core.io.trajectory_csv import read_trajectory_csv
+from core.upg.model import LearnedMotion
+from tests.test_library_support import synthetic_model
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def cli(*args: str | Path, full: bool = False) -> subprocess.CompletedProcess:
+    """Run the library command in a subprocess: through ``python -m core library`` (``full``), or
+    through ``python -m core.cli.library``, the same parser and actions without importing every
+    other command (which costs seconds per call on a loaded machine)."""
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    entry = ["-m", "core", "library"] if full else ["-m", "core.cli.library"]
+    return subprocess.run([sys.executable, *entry, *map(str, args)], cwd=REPO, env=env,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_full_command_line(msr_files, tmp_path):
+    out = cli("x.upglib", "--help", full=True)
+    assert out.returncode == 0
+    for action in ("list", "add", "remove", "rename", "export", "tag", "info", "merge", "recover"):
+        assert action in out.stdout
+    lib = tmp_path / "show.upglib"
+    assert cli(lib, "add", msr_files[0], "--name", "wave", "--no-angles", full=True).returncode == 0
+    out = cli(lib, "rename", "nope", "x", full=True)
+    assert out.returncode == 2 and "error: library has no motion 'nope'" in out.stderr
+
+
+def test_library_commands_end_to_end(msr_files, tmp_path):
+    lib = tmp_path / "show.upglib"
+    out = cli(lib, "add", msr_files[0], "--name", "wave", "--tag", "arm")
+    assert out.returncode == 0, out.stderr
+    assert "added 'wave'" in out.stdout and lib.exists()
+    assert cli(lib, "add", msr_files[1], "--no-angles").returncode == 0
+    out = cli(lib, "list")
+    assert out.returncode == 0
+    first = read_msr(msr_files[0])
+    wave_line = next(line for line in out.stdout.splitlines() if line.startswith("wave "))
+    assert f" {first.n_frames} " in wave_line and "[arm]" in wave_line and "human angles" in wave_line
+    assert "2 motion(s)" in out.stdout
+
+    assert cli(lib, "tag", "wave", "greeting").returncode == 0
+    assert cli(lib, "rename", "wave", "big wave").returncode == 0
+    assert (tmp_path / "show.upglib.bak").exists()
+    assert Library.load(lib).get("big wave").tags == ["arm", "greeting"]
+
+    out = cli(lib, "info", "big wave")
+    assert out.returncode == 0 and "kinect_v1 (20 joints)" in out.stdout
+
+    csv = tmp_path / "wave.csv"
+    assert cli(lib, "export", "big wave", "-o", csv).returncode == 0
+    assert read_trajectory_csv(csv).n_frames == first.n_frames
+    out = cli(lib, "export", "big wave", "-o", tmp_path / "wave.json")
+    assert out.returncode == 2 and "no learned model" in out.stderr
+
+    model = synthetic_model(np.random.default_rng(5))
+    save_motion_to_library(f"{lib}::trained", model)
+    out = cli(lib, "list")
+    assert "trained" in out.stdout and "rmse_deg=" in out.stdout and "model" in out.stdout
+    js = tmp_path / "trained.json"
+    assert cli(lib, "export", "trained", "-o", js).returncode == 0
+    assert LearnedMotion.from_json(js.read_text()).to_dict() == model.to_dict()
+
+    assert cli(lib, "remove", msr_files[1].name.replace("_skeleton3D.txt", "")).returncode == 0
+    assert Library.load(lib).names() == ["big wave", "trained"]
+
+    other = tmp_path / "other.upglib"
+    save_motion_to_library(f"{other}::trained", model)
+    out = cli(lib, "merge", other)
+    assert out.returncode == 0
+    assert Library.load(lib).names() == ["big wave", "trained", "trained (2)"]
+
+
+def test_damaged_or_missing_library_gives_clear_errors(msr_files, tmp_path):
+    lib = tmp_path / "show.upglib"
+    out = cli(lib, "list")
+    assert out.returncode == 2 and "no such library" in out.stderr
+    assert cli(lib, "add", msr_files[0], "--no-angles").returncode == 0
+    good = lib.read_bytes()
+    lib.write_bytes(good[: len(good) // 2])
+    out = cli(lib, "list")
+    assert out.returncode == 2 and str(lib) in out.stderr and "truncated" in out.stderr
+    out = cli(lib, "add", msr_files[1])  # a damaged library is never overwritten
+    assert out.returncode == 2 and lib.read_bytes() == good[: len(good) // 2]
+    lib.write_bytes(good)
+    out = cli(lib, "remove", "nope")
+    assert out.returncode == 2 and "no motion 'nope'" in out.stderr and lib.read_bytes() == good
+    bad_input = tmp_path / "bad_skeleton3D.txt"
+    bad_input.write_text("1 2 3\n")
+    out = cli(tmp_path / "new.upglib", "add", bad_input)
+    assert out.returncode == 2 and "line 1" in out.stderr and not (tmp_path / "new.upglib").exists()
+
+
+def test_recover_adds_autosaved_recordings(msr_files, tmp_path):
+    clip = read_msr(msr_files[3])
+    saver = RecordingAutosaver(tmp_path / "autosave", clip.joint_set, interval_s=3600, name="lost take")
+    for i in range(clip.n_frames):
+        saver.append(clip.frame(i))
+    saver.flush()
+    lib = tmp_path / "show.upglib"
+    out = cli(lib, "recover", tmp_path / "autosave")
+    assert out.returncode == 0, out.stderr
+    rec = Library.load(lib).get("lost take").recording
+    assert rec.positions.tobytes() == clip.positions.tobytes()
+    assert not saver.session_dir.exists() and recover(tmp_path / "autosave") == []
+
+
+@pytest.mark.parametrize("target", ["show.upglib", "::name", "lib::"])
+def test_bad_train_targets(tmp_path, target):
+    from core.errors import LibraryError
+
+    with pytest.raises(LibraryError, match="LIB::NAME"):
+        save_motion_to_library(str(tmp_path / target) if target == "show.upglib" else target,
+                               synthetic_model(np.random.default_rng(0)))
