@@ -1,0 +1,388 @@
+"""On-line stepper for playback: ``MotionPlayer.step(dt) -> joint targets``.
+
+The player integrates the same dynamics as :mod:`core.upg.rollout`, but step by
+step, with live modulation and perturbation, for every joint and oscillator at
+once in flat ``(J,)`` and ``(J, M)`` arrays. Everything runs in *motion time*
+``tau``: a wall-clock tick of ``dt`` advances it by ``integral of tempo dt``, so
+tempo scales the clock, the schedules and every rate alike (the output at
+tempo ``k`` is the tempo-1 output at ``k t``). Ticks are split at schedule knots
+so goal and amplitude switches land exactly where the model puts them.
+
+How each modulation is kept from making the output jump (rates in 1/s):
+
+* ``set_tempo``: the tempo itself follows a first-order filter of rate
+  :data:`TEMPO_RATE` (wall time), integrated exactly over each tick.
+* ``set_amplitude``: scales the amplitude *targets*; the oscillators' own
+  smoothing does the rest (``rho`` at rate ``c``, then ``r`` at rate ``a``).
+* ``set_offset``: shifts every goal of the discrete part, which is critically
+  damped (rate ``b/2``, no overshoot from rest).
+* ``set_motion``/``goto``: the discrete state carries on towards the new goals;
+  the old oscillators fade out (amplitude target 0) while the new ones fade in
+  from radius 0.
+
+Clock and looping: the clock phase is ``omega * tau``. At the end of a looping
+motion ``tau`` wraps to 0 and the schedules restart; each oscillator keeps its
+phase, so the clock's restart shows up as a phase error that the coupling
+(gain ``kappa``, default the joint's ``a``) removes smoothly. Without looping the
+motion *ends* at its duration: the last goal holds and the rhythm fades out.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from core.upg.discrete import mean_h4, saturated_transition, transition
+from core.upg.hopf import TWO_PI, cascade_gain, wrap_angle
+from core.upg.model import LearnedMotion
+from core.upg.network import build_layout, rest_vector
+
+TEMPO_RATE = 4.0  # 1/s: a tempo change settles to 2% in about one second
+# soft start counted as finished once 1 - h^4 < 1e-12 (4 (1 - h) < 1e-12)
+_U_SATURATED = 2.5e-13
+# an oscillator below this radius and amplitude (degrees) has faded out (servo resolution ~0.3 deg)
+_FADED = 1e-6
+_CACHE_SIZE = 64
+# A phase error of exactly pi is the lock's unstable equilibrium (any continuous phase
+# law on a circle has one): tan(delta/2) is capped so such a state still escapes,
+# in about ln(1e6)/kappa = 14/kappa seconds.
+_Q_LIMIT = 1e6
+
+
+def _tan_half(delta: np.ndarray) -> np.ndarray:
+    """``tan(delta/2)`` capped at :data:`_Q_LIMIT` (``delta`` in ``[-pi, pi)``)."""
+    return np.clip(np.tan(0.5 * delta), -_Q_LIMIT, _Q_LIMIT)
+
+
+class MotionPlayer:
+    """Plays a :class:`LearnedMotion` tick by tick.
+
+    Parameters
+    ----------
+    motion : LearnedMotion
+    joint_names : sequence of str, optional
+        Output order (default ``motion.joint_names``); joints the motion does
+        not model hold their rest pose.
+    loop : bool
+        Restart at the end (True) or end there (False).
+    rest : float, sequence or mapping name -> degrees, optional
+        Rest pose of the output joints (default 0).
+    coupling : float, optional
+        Phase-locking gain ``kappa`` (1/s); default each joint's radial gain ``a``.
+    """
+
+    def __init__(self, motion: LearnedMotion, joint_names: Sequence[str] | None = None, loop: bool = True,
+                 rest: float | Sequence[float] | Mapping[str, float] | None = None,
+                 coupling: float | None = None) -> None:
+        self._names = tuple(motion.joint_names if joint_names is None else joint_names)
+        if len(set(self._names)) != len(self._names):
+            raise ValueError("joint_names must be unique")
+        if coupling is not None and not coupling > 0:
+            raise ValueError(f"coupling must be positive, got {coupling!r}")
+        self._rest = rest_vector(self._names, rest)
+        self._loop = bool(loop)
+        self._coupling = coupling
+        self._start_motion = motion
+        self.reset()
+
+    # --- state ---------------------------------------------------------------
+    # Internally states are kept *relative to their targets* (fewest array operations
+    # per tick): e = y - goal, dr = r - A, drho = rho - A, and the phase error delta
+    # as q = tan(delta/2), whose exact step is a plain multiplication.
+    def reset(self) -> None:
+        """Start the motion given at construction again from its initial state, modulations cleared."""
+        lay = build_layout(self._start_motion, self._names, self._rest)
+        n_joints = len(self._names)
+        self._e = np.zeros(n_joints)
+        self._goal = lay.y0.copy()  # so that y = y0 until the first goal is installed
+        self._v = np.zeros(n_joints)
+        self._u = np.where(lay.modelled, 1.0, 0.0)  # 1 - h: soft start for modelled joints
+        self._offset = np.zeros(n_joints)
+        self._amp_scale = 1.0
+        self._tempo = self._tempo_target = 1.0
+        self._cache: dict[float, tuple] = {}
+        shape = lay.amp_table[0].shape
+        self._omega_col, self._phase0 = np.zeros(shape), np.zeros(shape)
+        self._q = np.zeros(shape)  # locked at the clock's phase ...
+        self._amp_sched = np.zeros(shape)
+        self._amp_target = np.zeros(shape)
+        self._dr, self._drho = np.zeros(shape), np.zeros(shape)
+        start = lay.amp_table[0]  # ... and on the limit cycle
+        self._n_fading = 0
+        self._install(lay, 0, start, start)
+        self._motion = self._start_motion
+
+    def _install(self, lay, n_osc_before: int, radius: np.ndarray, rho: np.ndarray) -> None:
+        """Take ``lay``'s parameters and schedule (its oscillators are the last columns)."""
+        self._lay = lay
+        self._events = lay.event_times.tolist()
+        self._b, self._d = lay.b, lay.d
+        self._a, self._c = lay.a, lay.c
+        self._kappa = lay.a if self._coupling is None else np.full_like(lay.a, self._coupling)
+        self._omega_col[:, n_osc_before:] = lay.angular_freq
+        self._phase0[:, n_osc_before:] = lay.phase
+        self._osc_count = np.count_nonzero(lay.angular_freq, axis=1)
+        self._saturated = bool(self._u.max() < _U_SATURATED)
+        self._cache.clear()
+        self._tau = 0.0
+        self._ended = False
+        self._apply_event(0)
+        self._dr = radius - self._amp_target
+        self._drho = rho - self._amp_target
+        self._next_event = 1
+        self._relock()
+
+    def _relock(self) -> None:
+        self._q_bound = float(np.abs(self._q).max()) if self._q.size else 0.0
+        self._unlocked = self._q_bound > 0.0
+
+    def _set_goal(self, goal: np.ndarray) -> None:
+        self._e += self._goal - goal
+        self._goal = goal
+
+    def _set_amp_target(self, target: np.ndarray) -> None:
+        change = self._amp_target - target
+        self._dr += change
+        self._drho += change
+        self._amp_target = target
+
+    # --- public controls -----------------------------------------------------
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self._names
+
+    @property
+    def motion(self) -> LearnedMotion:
+        """The motion being played."""
+        return self._motion
+
+    @property
+    def time(self) -> float:
+        """Motion time (s) since the start or the last loop; it runs on after a non-looping end."""
+        return self._tau
+
+    @property
+    def phase(self) -> float:
+        """Clock phase ``omega * time`` wrapped to ``[0, 2 pi)``."""
+        return float((self._lay.omega * self._tau) % TWO_PI)
+
+    @property
+    def finished(self) -> bool:
+        """True once a non-looping motion has reached its duration."""
+        return self._ended
+
+    @property
+    def tempo(self) -> float:
+        """Current (smoothed) tempo."""
+        return self._tempo
+
+    def set_tempo(self, k: float, smooth: bool = True) -> None:
+        """Target tempo ``k > 0``, reached through a first-order filter of rate :data:`TEMPO_RATE`.
+
+        ``smooth=False`` switches at once: the output stays continuous either way
+        (tempo is a rate), only its slope changes abruptly.
+        """
+        if not (np.isfinite(k) and k > 0):
+            raise ValueError(f"tempo must be positive, got {k!r}")
+        self._tempo_target = float(k)
+        if not smooth:
+            self._tempo = float(k)
+
+    def set_amplitude(self, k: float) -> None:
+        """Scale every amplitude target by ``k >= 0`` (smoothed by the oscillators' rates c and a)."""
+        if not (np.isfinite(k) and k >= 0):
+            raise ValueError(f"amplitude scale must be >= 0, got {k!r}")
+        self._amp_scale = float(k)
+        self._set_amp_target(self._amp_scale * self._amp_sched)
+
+    def set_offset(self, offset: float | Sequence[float]) -> None:
+        """Add ``offset`` degrees (scalar or one per joint) to every goal (smoothed by the discrete part)."""
+        arr = np.asarray(offset, dtype=np.float64)
+        if arr.ndim == 0:
+            arr = np.full(len(self._names), float(arr))
+        if arr.shape != (len(self._names),) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"offset must be a finite scalar or one value per joint ({len(self._names)})")
+        self._offset = arr.copy()
+        self._set_goal(self._goal_sched + self._offset)
+
+    def oscillator_state(self, joint: str | int, oscillator: int = 0) -> tuple[float, float, float]:
+        """``(r, rho, delta)`` of one oscillator: radius, smoothed amplitude (deg), phase error (rad)."""
+        j, col = self._column(joint, oscillator)
+        return (float(self._amp_target[j, col] + self._dr[j, col]), float(self._amp_target[j, col] + self._drho[j, col]),
+                float(2.0 * np.arctan(self._q[j, col])))
+
+    def _column(self, joint: str | int, oscillator: int) -> tuple[int, int]:
+        if isinstance(joint, str):
+            if joint not in self._names:
+                raise KeyError(f"player has no joint {joint!r}")
+            j = self._names.index(joint)
+        else:
+            j = int(joint)
+            if not 0 <= j < len(self._names):
+                raise IndexError(f"joint index {joint!r} out of range (0..{len(self._names) - 1})")
+        if not 0 <= oscillator < self._osc_count[j]:
+            raise IndexError(f"joint {self._names[j]!r} has {self._osc_count[j]} oscillators, no {oscillator}")
+        return j, self._n_fading + oscillator
+
+    def kick(self, joint: str | int, dx: float, dz: float, oscillator: int = 0) -> None:
+        """Perturb oscillator ``oscillator`` of ``joint``: add ``(dx, dz)`` to its ``(x - y, z)`` state.
+
+        The output moves by ``dx`` at once (that is the perturbation); the radius
+        then relaxes at rate ``a`` and the phase re-locks at rate ``kappa``.
+        """
+        j, col = self._column(joint, oscillator)
+        radius = self._amp_target[j, col] + self._dr[j, col]
+        psi = self._omega_col[j, col] * self._tau + self._phase0[j, col]
+        theta = psi + 2.0 * np.arctan(self._q[j, col])
+        x = radius * np.cos(theta) + dx
+        z = radius * np.sin(theta) + dz
+        self._dr[j, col] = np.hypot(x, z) - self._amp_target[j, col]
+        self._q[j, col] = _tan_half(wrap_angle(np.arctan2(z, x) - psi))
+        self._relock()
+
+    def set_motion(self, motion: LearnedMotion) -> None:
+        """Switch to ``motion`` smoothly, starting at its time 0.
+
+        The discrete state (output, velocity) carries on towards the new goals
+        (the new ``y0`` is not used); the current oscillators fade out at their
+        rate ``c`` while the new ones fade in from radius 0 at the new ``c``.
+        """
+        lay = build_layout(motion, self._names, self._rest)
+        radius, rho = self._amp_target + self._dr, self._amp_target + self._drho
+        # faders keep their phase: fold the clock into their offset
+        self._phase0 += self._omega_col * self._tau
+        keep = np.flatnonzero((radius.max(axis=0, initial=0.0) > _FADED) | (rho.max(axis=0, initial=0.0) > _FADED))
+        blank = np.zeros((len(self._names), lay.n_oscillators))
+        self._omega_col = np.hstack([self._omega_col[:, keep], blank])
+        self._phase0 = np.hstack([self._phase0[:, keep], blank])
+        self._q = np.hstack([self._q[:, keep], blank])
+        self._amp_sched = np.zeros_like(self._q)
+        self._amp_target = np.zeros_like(self._q)
+        self._dr, self._drho = np.zeros_like(self._q), np.zeros_like(self._q)  # set by _install
+        self._n_fading = keep.size
+        self._install(lay, keep.size, np.hstack([radius[:, keep], blank]), np.hstack([rho[:, keep], blank]))
+        self._motion = motion
+
+    goto = set_motion
+
+    # --- stepping ------------------------------------------------------------
+    def step(self, dt: float) -> np.ndarray:
+        """Advance ``dt`` seconds of wall time; returns the joint targets (degrees), shape (J,)."""
+        if not dt >= 0:
+            raise ValueError(f"dt must be >= 0, got {dt!r}")
+        k0, k1 = self._tempo, self._tempo_target
+        if k0 != k1:  # exact integral of the first-order tempo filter over the tick
+            decay = np.exp(-TEMPO_RATE * dt)
+            remaining = k1 * dt + (k0 - k1) * (1.0 - decay) / TEMPO_RATE
+            self._tempo = k1 + (k0 - k1) * decay
+            if abs(self._tempo - k1) < 1e-12 * k1:
+                self._tempo = k1
+        else:
+            remaining = k0 * dt
+        events = self._events
+        while remaining > 0.0:
+            if self._next_event < len(events):
+                boundary = events[self._next_event]
+            elif not self._ended:
+                boundary = self._lay.duration
+            else:
+                boundary = np.inf
+            h = min(remaining, boundary - self._tau)
+            if h > 0.0:
+                self._advance(h)
+                self._tau += h
+                remaining -= h
+            if self._tau >= boundary - 1e-12:
+                self._cross(boundary)
+        if self._n_fading:
+            self._drop_faded()
+        return self.output()
+
+    def output(self) -> np.ndarray:
+        """Current joint targets (degrees), shape (J,)."""
+        y = self._goal + self._e
+        if self._dr.shape[1] == 0:
+            return y
+        theta = self._omega_col * self._tau
+        theta += self._phase0
+        if self._unlocked:
+            theta += 2.0 * np.arctan(self._q)
+        np.cos(theta, out=theta)
+        theta *= self._amp_target + self._dr
+        return y + theta.sum(axis=1)
+
+    def _coefficients(self, h: float) -> tuple:
+        coef = self._cache.get(h)
+        if coef is None:
+            if len(self._cache) >= _CACHE_SIZE:
+                self._cache.clear()
+            coef = (saturated_transition(self._b, h), np.exp(-self._c * h), np.exp(-self._a * h),
+                    cascade_gain(self._a, self._c, h), np.exp(-self._kappa * h), float(np.exp(-self._kappa.min() * h)))
+            self._cache[h] = coef
+        return coef
+
+    def _advance(self, h: float) -> None:
+        """Integrate all joints and oscillators over ``h`` seconds of motion time (exact per step)."""
+        f_sat, decay_c, decay_a, gain, decay_k, slowest_k = self._coefficients(h)
+        if self._saturated:
+            f11, f12, f21, f22 = f_sat
+        else:
+            f11, f12, f21, f22 = transition(mean_h4(self._u, self._d, h), self._b, h)
+            self._u = self._u * np.exp(-self._d * h)
+            self._saturated = bool(self._u.max() < _U_SATURATED)
+        e, v = self._e, self._v
+        self._e = f11 * e + f12 * v
+        self._v = f21 * e + f22 * v
+        dr = self._dr
+        dr *= decay_a
+        dr += self._drho * gain
+        self._drho *= decay_c
+        if self._unlocked:
+            self._q *= decay_k  # exact: tan(delta/2) decays as exp(-kappa t)
+            self._q_bound *= slowest_k
+            if self._q_bound < 1e-12:
+                self._q[:] = 0.0
+                self._unlocked = False
+
+    def _apply_event(self, index: int) -> None:
+        self._goal_sched = self._lay.goal_table[index]
+        self._set_goal(self._goal_sched + self._offset)
+        self._amp_sched[:, self._n_fading:] = self._lay.amp_table[index]
+        self._set_amp_target(self._amp_scale * self._amp_sched)
+
+    def _cross(self, boundary: float) -> None:
+        """Reached a schedule knot or the end of the motion."""
+        if self._next_event < len(self._events) and boundary == self._events[self._next_event]:
+            self._tau = boundary
+            self._apply_event(self._next_event)
+            self._next_event += 1
+            return
+        duration = self._lay.duration
+        if self._loop:
+            # keep every oscillator's phase across the clock's restart: the motion's own
+            # oscillators see it as a phase error (re-locked by the coupling), faders re-base
+            jump = self._omega_col * duration
+            nf = self._n_fading
+            self._phase0[:, :nf] += jump[:, :nf]
+            delta = wrap_angle(2.0 * np.arctan(self._q[:, nf:]) + jump[:, nf:])
+            self._q[:, nf:] = _tan_half(delta)
+            self._relock()
+            self._tau = 0.0
+            self._apply_event(0)
+            self._next_event = 1
+        else:
+            self._tau = duration
+            self._ended = True
+            self._amp_sched[:] = 0.0
+            self._set_amp_target(np.zeros_like(self._amp_sched))
+
+    def _drop_faded(self) -> None:
+        """Forget fading oscillators once they are all below the fade threshold."""
+        nf = self._n_fading
+        target = self._amp_target[:, :nf]
+        if np.abs(target + self._dr[:, :nf]).max() >= _FADED or np.abs(target + self._drho[:, :nf]).max() >= _FADED:
+            return
+        for name in ("_dr", "_drho", "_q", "_omega_col", "_phase0", "_amp_sched", "_amp_target"):
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[:, nf:]))
+        self._n_fading = 0
