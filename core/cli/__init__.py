@@ -41,8 +41,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the process exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    args = parser.parse_args(argv)
+    if argv and argv[0] == "bench":
+        # argparse cannot pass "--help" through a sub-parser's REMAINDER; bench parses its own topics.
+        from core.cli import bench
+
+        args = argparse.Namespace(func=lambda _a: bench.main(argv[1:]))
+    else:
+        args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except UPGError as exc:

@@ -23,29 +23,30 @@ TOPICS: dict[str, tuple[str, str]] = {
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    bench = subparsers.add_parser("bench", help="run a benchmark", description=__doc__.splitlines()[0])
-    topics = bench.add_subparsers(dest="topic", metavar="TOPIC")
-    topics.required = True
-    for topic, (module_name, help_text) in TOPICS.items():
-        p = topics.add_parser(topic, help=help_text, description=help_text)
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:
-            if exc.name and module_name.startswith(exc.name):
-                p.set_defaults(func=_unavailable(topic, module_name, "module missing"))
-                continue
-            p.set_defaults(func=_unavailable(topic, module_name, f"import failed: {exc}"))
-            continue
-        except Exception as exc:  # a broken topic must not take the other commands down
-            p.set_defaults(func=_unavailable(topic, module_name, f"import failed: {exc!r}"))
-            continue
-        getattr(module, f"add_{topic}_bench_args")(p)
-        p.set_defaults(func=getattr(module, f"run_{topic}_bench"))
+    # Listed here for `python -m core --help`; `main` below does the parsing,
+    # so that a topic's stack (MuJoCo, numba, cma ...) is imported only when
+    # that topic runs, not on every `python -m core` start.
+    bench = subparsers.add_parser("bench", help="run a benchmark: " + ", ".join(TOPICS), add_help=False)
+    bench.add_argument("topic_args", nargs=argparse.REMAINDER)
+    bench.set_defaults(func=lambda args: main(args.topic_args))
 
 
-def _unavailable(topic: str, module_name: str, why: str):
-    def run(args: argparse.Namespace) -> int:
+def main(argv: list[str]) -> int:
+    """Parse ``TOPIC [options]`` and run that topic's benchmark."""
+    top = argparse.ArgumentParser(prog="python -m core bench", description=__doc__.splitlines()[0],
+                                  epilog="topics:\n" + "\n".join(f"  {t:9s} {h}" for t, (_, h) in TOPICS.items()),
+                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+    top.add_argument("topic", choices=sorted(TOPICS), metavar="TOPIC")
+    if not argv or argv[0] in ("-h", "--help") or argv[0] not in TOPICS:
+        top.parse_args(argv[:1] or ["--help"])
+    topic, rest = argv[0], argv[1:]
+    module_name, help_text = TOPICS[topic]
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        why = "module missing" if exc.name and module_name.startswith(exc.name) else f"import failed: {exc}"
         print(f"error: benchmark {topic!r} is not available ({module_name}: {why})")
         return 2
-
-    return run
+    parser = argparse.ArgumentParser(prog=f"python -m core bench {topic}", description=help_text)
+    getattr(module, f"add_{topic}_bench_args")(parser)
+    return int(getattr(module, f"run_{topic}_bench")(parser.parse_args(rest)) or 0)
