@@ -1,0 +1,101 @@
+"""``python -m core mirror --source URL --sink SPEC [--seconds S]``: the robot imitates a live performer.
+
+source -> live angles (causal One Euro filter) -> retargeting -> the playback
+engine's mirror mode -> safety layer (watchdog: tracking lost -> hold, then
+ease to rest) -> sinks. Mirroring starts through the clutch: the robot ramps
+from where it is to the live pose, no jump. Ctrl-C is an emergency stop;
+the end of ``--seconds`` eases to rest before the sinks close.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from core.sources.base import SourceError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("mirror", help="real-time imitation of a live skeleton source",
+                              description=__doc__.splitlines()[0].split(": ", 1)[1])
+    p.add_argument("--source", default="demo://", metavar="URL",
+                   help="demo:// (default), file://PATH[?loop=1&rate=1], udp://HOST:PORT, "
+                        "osc://HOST:PORT[?format=...], camera://INDEX?model=PATH")
+    p.add_argument("--sink", action="append", required=True, metavar="SPEC",
+                   help="mujoco | dynamixel:PORT[,protocol=1|2][,baudrate=N][,latency_ms=X]; repeat for several")
+    p.add_argument("--seconds", type=float, default=None, help="mirror this long (default: until Ctrl-C)")
+    p.add_argument("--robot", default="bioloid", help="robot profile name or TOML path (default bioloid)")
+    p.add_argument("--rate", type=float, default=100.0, help="engine tick rate, Hz (default 100)")
+    p.add_argument("--engage-speed", type=float, default=45.0, metavar="DPS",
+                   help="clutch ramp speed when mirroring starts, degrees/s (default 45)")
+    p.add_argument("--watchdog", type=float, default=0.2, metavar="S",
+                   help="hold when no fresh pose for S seconds (default 0.2); rest after 1 s more")
+    p.add_argument("--arrival-sync", action="store_true",
+                   help="tick the engine when a pose arrives (never faster than --rate) instead of on the fixed "
+                        "grid: lower latency (see docs/sources.md)")
+    p.add_argument("--estop-category", type=int, choices=(0, 1), default=1)
+    p.add_argument("--status-every", type=float, default=1.0, metavar="S", help="status line period (0: never)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from core.cli.play import _print_summary, build_sink
+    from core.playback.engine import PlaybackEngine
+    from core.robot import load_profile
+    from core.sources.mirror import Mirror
+    from core.sources.registry import open_source
+
+    if args.rate <= 0 or (args.seconds is not None and args.seconds < 0) or args.engage_speed <= 0:
+        raise SourceError("--rate and --engage-speed must be positive, --seconds >= 0")
+    profile = load_profile(args.robot)
+    sinks = [build_sink(spec, profile) for spec in args.sink]
+    source = open_source(args.source)
+    engine_class = PlaybackEngine
+    if args.arrival_sync:
+        from core.sources.synced import ArrivalSyncedEngine as engine_class
+    engine = engine_class(profile, sinks, rate_hz=args.rate, watchdog_s=args.watchdog,
+                          estop_category=args.estop_category)
+    mirror = Mirror(source, profile, engine, engage_speed_dps=args.engage_speed,
+                    on_put=engine.notify_arrival if args.arrival_sync else None, inline=args.arrival_sync)
+    interrupted = False
+    try:
+        engine.start()
+    except BaseException:
+        source.close()
+        raise
+    try:
+        mirror.start(engage=True)
+        print(f"mirroring {args.source} on {', '.join(s.name for s in sinks)} (Ctrl-C: emergency stop)", flush=True)
+        start = time.monotonic()
+        next_status = start + args.status_every if args.status_every > 0 else float("inf")
+        while args.seconds is None or time.monotonic() - start < args.seconds:
+            state = engine.state
+            if state.estop_latched:
+                break
+            now = time.monotonic()
+            if now >= next_status:
+                print(f"{state.summary()} | clutch {mirror.clutch} | {source.stats().summary()}", flush=True)
+                next_status = now + args.status_every
+            time.sleep(0.02)
+        mirror.stop()
+        if not engine.state.estop_latched:
+            engine.stop().result(5)
+            engine.wait_until(lambda s: s.mode == "hold" or s.estop_latched, 10.0)
+    except KeyboardInterrupt:
+        interrupted = True
+        engine.emergency_stop("Ctrl-C").result(5)
+    finally:
+        mirror.stop()
+        if engine.state.estop_latched and engine.running:
+            engine.wait_until(lambda s: s.stop_phase == "torque_off", engine.safety.config.torque_off_delay_s + 1.0)
+        state = engine.state
+        engine.shutdown()
+        source.close()
+    _print_summary(engine, state)
+    st = mirror.status()
+    print(f"  mirror: {st['frames']} frames tracked, {st['lost_frames']} lost, {st['puts']} poses sent; "
+          f"source: {st['source']}")
+    if interrupted:
+        return 130
+    source.raise_if_failed()
+    return 1 if state.estop_latched or any(f.fatal for f in state.fault_log) else 0

@@ -1,0 +1,54 @@
+"""``python -m core record --source URL --seconds S -o OUT``: record a live source into a motion.
+
+OUT is a skeleton CSV (``.csv``), MSR text (``.txt``, Kinect v1 sources) or
+``LIB::NAME`` (a motion in library LIB, created if missing, with its human
+angles). Lost tracking stays in the recording as invalid frames and is
+listed in the clip's ``meta["lost_spans"]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from core.sources.base import SourceError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("record", help="record a live skeleton source to a file or a library",
+                              description=__doc__.splitlines()[0].split(": ", 1)[1])
+    p.add_argument("--source", default="demo://", metavar="URL",
+                   help="demo:// (default), file://PATH[?loop=1&rate=1], udp://HOST:PORT, "
+                        "osc://HOST:PORT[?format=osceleton|nimate|dpkinect], camera://INDEX?model=PATH")
+    p.add_argument("--seconds", type=float, required=True, help="how long to record (a play-once file may end sooner)")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="OUT.csv, OUT.txt (MSR) or LIB::NAME")
+    p.add_argument("--autosave-dir", default=None, metavar="DIR",
+                   help="keep a crash-safe copy in DIR while recording (removed once saved)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from core.sources.recorder import Recorder, save_recording
+    from core.sources.registry import open_source
+
+    if not args.seconds > 0:
+        raise SourceError("--seconds must be positive")
+    source = open_source(args.source)
+    name = args.output.rpartition("::")[2] if "::" in args.output else "recording"
+    recorder = Recorder(source, autosave_dir=args.autosave_dir, name=name)
+    try:
+        recorder.start()
+        print(f"recording {args.source} for {args.seconds:g} s ...", flush=True)
+        end = time.monotonic() + args.seconds
+        while time.monotonic() < end and not recorder.wait_finished(min(0.1, max(0.0, end - time.monotonic()))):
+            pass
+        clip = recorder.stop()
+    finally:
+        source.close()
+    source.raise_if_failed()
+    where = save_recording(clip, args.output)
+    recorder.discard_autosave()
+    spans = clip.meta["lost_spans"]
+    print(f"{clip.n_frames} frames, {clip.duration:.2f} s, {len(clip.meta['lost_frames'])} lost in "
+          f"{len(spans)} span(s); {source.stats().summary()} -> {where}")
+    return 0

@@ -1,0 +1,122 @@
+"""Recorder and ``python -m core record``: lost spans marked, autosave, CSV and library output."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from core.demo import DemoPerformer
+from core.io.formats import load_skeleton
+from core.sources import open_source
+from core.sources.recorder import Recorder, RecordError, lost_spans, save_recording
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_lost_spans_helper():
+    t = np.arange(8) / 10.0
+    lost = np.array([0, 1, 1, 0, 0, 1, 0, 1], bool)
+    assert lost_spans(t, lost) == [[t[1], t[2]], [t[5], t[5]], [t[7], t[7]]]
+
+
+def test_udp_recording_marks_lost_tracking_and_silence(tmp_path):
+    clip = DemoPerformer(seed=1, seconds=2.0, lost_rate=0.0).clip()
+    src = open_source("udp://127.0.0.1:0")
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rec = Recorder(src, autosave_dir=tmp_path / "autosave", autosave_interval_s=0.2, name="take")
+    rec.start()
+    try:
+        def send(i, seq, lost=False):
+            doc = {"seq": seq, "valid": False} if lost else {
+                "seq": seq, "joints": {n: clip.positions[i, j].tolist() for j, n in enumerate(clip.joint_set.joints)}}
+            sock.sendto(json.dumps(doc).encode(), src.bound)
+            time.sleep(1 / 60)
+        for k in range(20):
+            send(k, k)
+        for k in range(20, 26):
+            send(k, k, lost=True)        # the tracker reports the person lost
+        for k in range(26, 40):
+            send(k, k)
+        time.sleep(0.8)                  # silence: no packets at all
+        for k in range(40, 50):
+            send(k, k)
+        time.sleep(0.2)
+        out = rec.stop()
+    finally:
+        sock.close()
+        src.close()
+    assert out.n_frames == 50 + 1        # + the lost frame marking the silence
+    assert out.meta["lost_frames"][:6] == list(range(20, 26))
+    spans = out.meta["lost_spans"]
+    assert len(spans) == 2 and out.meta["silent_gaps"] == 1
+    assert spans[0][0] == pytest.approx(out.times[20]) and spans[0][1] == pytest.approx(out.times[25])
+    assert spans[1][0] == pytest.approx(out.times[40])
+    assert np.all(np.diff(out.times) > 0) and out.times[0] == 0.0
+    np.testing.assert_array_equal(out.positions[0], clip.positions[0])
+    assert out.lost_frames.sum() == 7
+    # The autosave copy holds the same frames, and is removed once saved.
+    from core.io.library.autosave import recover
+
+    rec_back = recover(tmp_path / "autosave")
+    assert len(rec_back) == 1 and rec_back[0].clip.n_frames == out.n_frames
+    where = save_recording(out, str(tmp_path / "take.csv"))
+    rec.discard_autosave()
+    assert recover(tmp_path / "autosave") == []
+    back = load_skeleton(where)
+    np.testing.assert_array_equal(back.valid, out.valid)
+
+
+def test_save_errors(tmp_path):
+    clip = DemoPerformer(seed=1, seconds=0.5).clip()
+    with pytest.raises(RecordError, match="BVH output needs"):
+        save_recording(clip, str(tmp_path / "x.bvh"))
+    with pytest.raises(RecordError, match="unknown output type"):
+        save_recording(clip, str(tmp_path / "x.json"))
+    rec = Recorder(open_source("udp://127.0.0.1:0"))
+    rec.start()
+    try:
+        with pytest.raises(RecordError, match="nothing was recorded from udp://"):
+            rec.stop()
+    finally:
+        rec.source.close()
+
+
+def test_cli_record_into_library_and_csv(tmp_path):
+    lib = tmp_path / "motions.upglib"
+    r = subprocess.run([sys.executable, "-m", "core", "record", "--source", "demo://?seconds=1&rate=4&loop=0",
+                        "--seconds", "5", "-o", f"{lib}::drum"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "30 frames" in r.stdout and f"{lib}::drum" in r.stdout
+    from core.io.library.library import Library
+
+    motion = Library.load(lib).get("drum")
+    assert motion.recording.n_frames == 30 and "human" in motion.trajectories
+    assert motion.recording.meta["lost_spans"] == [] and motion.recording.meta["source_url"].startswith("demo://")
+    r = subprocess.run([sys.executable, "-m", "core", "record", "--source", "nope://", "--seconds", "1",
+                        "-o", str(tmp_path / "x.csv")], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "unknown source scheme" in r.stderr
+
+
+def test_silence_at_the_end_is_a_lost_span():
+    src = open_source("udp://127.0.0.1:0")
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rec = Recorder(src, gap_s=0.2).start()
+    try:
+        for k in range(5):
+            sock.sendto(json.dumps({"seq": k, "joints": {"head": [0, 1, 2]}}).encode(), src.bound)
+            time.sleep(0.01)
+        time.sleep(0.5)
+        out = rec.stop()
+    finally:
+        sock.close()
+        src.close()
+    assert out.n_frames == 6 and out.lost_frames[-1] and not out.lost_frames[:-1].any()
+    assert len(out.meta["lost_spans"]) == 1 and out.meta["silent_gaps"] == 1
