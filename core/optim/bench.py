@@ -1,0 +1,216 @@
+"""``python -m core bench learn DATA_DIR``: the paper's Table 1 on MSR Action3D clips.
+
+Every clip (``aAA_sSS_eEE_skeleton3D.txt``) goes through the capture pipeline
+to the robot's joint angles; each learner fits the clip with its default
+settings (fixed before the run) and the given seed; the motion is rolled out
+(integrated) and every joint whose valid samples span >= 10 degrees is scored
+(:mod:`core.optim.metrics`). Training time is the wall time of one clip's fit
+(all joints), in one worker process with single-threaded BLAS; the CPU time
+of the same fit is reported beside it (``cpu median``), since on a shared
+machine the wall time also counts other programs' turns on the cores.
+
+The learners' settings were chosen on subjects 1-3 (:data:`TUNED_SUBJECTS`);
+the table is printed for all clips and, separately, for the held-out subjects
+(the paper's "average test error").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import re
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+#: Subjects the default settings were tuned on; the others are held out.
+TUNED_SUBJECTS = (1, 2, 3)
+_NAME = re.compile(r"a(\d+)_s(\d+)_e(\d+)_skeleton3D\.txt$")
+PAPER = {"enac": ("NLUPGNN (paper)", 93.0, 4.4, 13.3 * 60), "ica": ("UPGNN + ICA (paper)", 89.0, 10.31, 5 * 60),
+         "abc": ("UPGNN + HBO/ABC (paper)", 78.0, 32.2, 45 * 60)}
+
+
+def add_learn_bench_args(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``bench learn``."""
+    parser.add_argument("data_dir", metavar="DATA_DIR", help="folder of MSR Action3D *_skeleton3D.txt files")
+    parser.add_argument("--optimizers", default=None, help="comma-separated learners (default: all)")
+    parser.add_argument("--subjects", default=None, help="comma-separated subject numbers (default: all)")
+    parser.add_argument("--actions", default=None, help="comma-separated action numbers (default: all)")
+    parser.add_argument("--jobs", type=int, default=1, help="worker processes (default: 1)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of every learner (default: 0)")
+    parser.add_argument("--robot", default="bioloid", help="robot profile (default: bioloid)")
+    parser.add_argument("--json", default=None, metavar="OUT.json", help="write rows and per-trajectory results")
+
+
+def _int_list(text: str | None, what: str) -> list[int] | None:
+    if text is None:
+        return None
+    try:
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        from core.optim.base import LearnError
+
+        raise LearnError(f"--{what} must be comma-separated integers, got {text!r}") from None
+
+
+def select_clips(data_dir: Path, subjects: list[int] | None, actions: list[int] | None) -> list[Path]:
+    """MSR clip files in ``data_dir`` filtered by subject and action, sorted."""
+    out = []
+    for path in sorted(Path(data_dir).glob("*_skeleton3D.txt")):
+        m = _NAME.search(path.name)
+        if not m:
+            continue
+        a, s = int(m.group(1)), int(m.group(2))
+        if (subjects is None or s in subjects) and (actions is None or a in actions):
+            out.append(path)
+    return out
+
+
+def _worker_init() -> None:
+    from core.optim.threads import limit_blas_threads
+
+    limit_blas_threads(1)
+    import scipy.optimize  # noqa: F401  (import cost must not count as training time)
+
+    import core.optim.learners  # noqa: F401
+
+
+def run_clip(path: str, optimizers: list[str], seed: int, robot: str) -> list[dict]:
+    """Fit one clip with each learner; one result dict per (learner, scored joint)."""
+    from core.optim.base import fit
+    from core.optim.data import clip_trajectory
+    from core.optim.metrics import score_motion
+
+    traj = clip_trajectory(path, robot)
+    m = _NAME.search(Path(path).name)
+    action, subject, execution = (int(m.group(i)) for i in (1, 2, 3))
+    rows = []
+    for name in optimizers:
+        t0, c0 = time.perf_counter(), time.process_time()
+        motion = fit(traj, name, seed=seed)
+        elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
+        for sc in score_motion(motion, traj):
+            rows.append({"method": name, "clip": Path(path).name, "action": action, "subject": subject,
+                         "execution": execution, "joint": sc.joint, "nrmse": sc.nrmse, "range_deg": sc.range_deg,
+                         "converged": sc.converged, "train_time_s": elapsed, "train_cpu_s": cpu})
+        if not any(r["method"] == name for r in rows):
+            rows.append({"method": name, "clip": Path(path).name, "action": action, "subject": subject,
+                         "execution": execution, "joint": None, "nrmse": None, "range_deg": None,
+                         "converged": None, "train_time_s": elapsed, "train_cpu_s": cpu})
+    return rows
+
+
+def table_rows(results: list[dict], optimizers: list[str]) -> list[dict]:
+    """Table 1 rows (one per learner) from per-trajectory results."""
+    from core.optim.metrics import summarize
+
+    out = []
+    for name in optimizers:
+        mine = [r for r in results if r["method"] == name]
+        errs = [r["nrmse"] for r in mine if r["joint"] is not None]
+        per_clip = {r["clip"]: r["train_time_s"] for r in mine}
+        cpu = [r["train_cpu_s"] for r in {r["clip"]: r for r in mine}.values()]
+        out.append({"method": name, **summarize(errs, list(per_clip.values())), "n_clips": len(per_clip),
+                    "train_cpu_median_s": float(np.median(cpu)) if cpu else float("nan")})
+    return out
+
+
+def format_table(rows: list[dict], title: str) -> str:
+    lines = [title, f"{'method':<26s} {'conv. rate %':>12s} {'mean err %':>10s} {'median err %':>12s} "
+             f"{'time median':>12s} {'time total':>11s} {'cpu median':>11s} {'trajs':>6s}"]
+    for r in rows:
+        lines.append(f"{r['method']:<26s} {r['convergence_rate']:12.1f} {r['mean_nrmse']:10.2f} "
+                     f"{r['median_nrmse']:12.2f} {_dur(r['train_time_median_s']):>12s} "
+                     f"{_dur(r['train_time_total_s']):>11s} {_dur(r['train_cpu_median_s']):>11s} "
+                     f"{r['n_trajectories']:6d}")
+    return "\n".join(lines)
+
+
+def _progress(done: int, total: int, t0: float) -> None:
+    if done % 10 == 0 or done == total:
+        print(f"  {done}/{total} clips, {_dur(time.perf_counter() - t0)}", file=sys.stderr, flush=True)
+
+
+def _dur(seconds: float) -> str:
+    if seconds < 1:
+        return f"{seconds * 1000:.0f} ms"
+    if seconds < 120:
+        return f"{seconds:.2f} s"
+    return f"{seconds / 60:.1f} min"
+
+
+def run_learn_bench(args: argparse.Namespace) -> int:
+    """Run the benchmark; prints the tables, writes ``--json``; returns 0 (2 when no clip matched)."""
+    from core.optim.base import get_learner, learners
+    from core.optim.threads import limit_blas_threads
+
+    names = list(learners()) if args.optimizers is None else [x.strip() for x in args.optimizers.split(",") if x.strip()]
+    for n in names:
+        get_learner(n)  # unknown names fail before any work
+    subjects = _int_list(args.subjects, "subjects")
+    actions = _int_list(args.actions, "actions")
+    clips = select_clips(Path(args.data_dir), subjects, actions)
+    if not clips:
+        print(f"error: no MSR clips (*_skeleton3D.txt) matched in {args.data_dir}")
+        return 2
+    settings = {n: asdict(get_learner(n).Settings()) for n in names}
+    subj = sorted({int(_NAME.search(c.name).group(2)) for c in clips})
+    acts = sorted({int(_NAME.search(c.name).group(1)) for c in clips})
+    print(f"dataset: {Path(args.data_dir).resolve()} ({len(clips)} clips)")
+    print(f"subjects: {','.join(map(str, subj))}   actions: {','.join(map(str, acts))}   robot: {args.robot}   "
+          f"seed: {args.seed}   jobs: {args.jobs}")
+    for n in names:
+        print(f"settings {n}: {json.dumps(settings[n])}")
+    t0 = time.perf_counter()
+    results: list[dict] = []
+    if args.jobs <= 1:
+        limit_blas_threads(1)
+        _worker_init()
+        for i, c in enumerate(clips):
+            results += run_clip(str(c), names, args.seed, args.robot)
+            _progress(i + 1, len(clips), t0)
+    else:
+        with ProcessPoolExecutor(max_workers=args.jobs, initializer=_worker_init) as pool:
+            futures = [pool.submit(run_clip, str(c), names, args.seed, args.robot) for c in clips]
+            for i, f in enumerate(futures):
+                results += f.result()
+                _progress(i + 1, len(clips), t0)
+    wall = time.perf_counter() - t0
+    joints = sorted({r["joint"] for r in results if r["joint"]})
+    print(f"scored joints (range >= 10 deg): {', '.join(joints)}")
+    rows = table_rows(results, names)
+    print(format_table(rows, "\nall selected clips:"))
+    held = [r for r in results if r["subject"] not in TUNED_SUBJECTS]
+    rows_held = table_rows(held, names) if held else []
+    if held:
+        print(format_table(rows_held, f"\nheld-out subjects (settings tuned on {TUNED_SUBJECTS}):"))
+    paper = [{"method": PAPER[n][0], "convergence_rate": PAPER[n][1], "mean_nrmse": PAPER[n][2],
+              "train_time_total_s": PAPER[n][3]} for n in names if n in PAPER]
+    if paper:
+        print("\npaper's Table 1 (its own definitions and data): " + "; ".join(
+            f"{p['method']}: {p['convergence_rate']:.0f} % / {p['mean_nrmse']} % / {p['train_time_total_s'] / 60:.1f} min"
+            for p in paper))
+    print(f"\nwall time {_dur(wall)} on {platform.machine()} ({args.jobs} jobs)")
+    if args.json:
+        from core.io.atomic import atomic_write_text
+
+        doc = {"dataset": str(Path(args.data_dir).resolve()), "subjects": subj, "actions": acts,
+               "joints": joints, "robot": args.robot, "seed": args.seed, "settings": settings,
+               "tuned_subjects": list(TUNED_SUBJECTS), "rows": rows, "rows_heldout": rows_held,
+               "paper": paper, "wall_time_s": wall, "trajectories": results}
+        atomic_write_text(args.json, json.dumps(doc, indent=1, default=_json_default))
+        print(f"wrote {args.json}")
+    return 0
+
+
+def _json_default(value):
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, np.bool_):
+        return bool(value)
+    raise TypeError(f"not JSON-serialisable: {type(value).__name__}")

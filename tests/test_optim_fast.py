@@ -1,0 +1,127 @@
+"""The fast least-squares learner, the learner interface and the registry."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from core.errors import CancelledError
+from core.optim.base import ProgressInfo, default_settings, fit, get_learner, learners, LearnError
+from core.optim.data import clip_trajectory, prepare
+from core.optim.fast import FastSettings, LinearSolver
+from core.optim.metrics import score_motion
+from core.optim.parametrisation import Layout, knots
+from core.optim.synthetic import synthetic_motion, synthetic_trajectory
+from core.trajectory import JointTrajectory
+from core.upg.model import LearnedMotion
+from core.upg.rollout import rollout_motion
+
+MATCHED = {"goal_spacing_s": 0.5, "amp_spacing_s": 1.0}  # the synthetic motion's knots
+
+
+def _matched_problem(freq_hz: float):
+    motion = synthetic_motion(freq_hz, 4.0, 15.0, knots(4.0, 0.5), knots(4.0, 1.0))
+    return motion, synthetic_trajectory(motion)
+
+
+def test_registry_has_every_learner_with_settings_dataclasses():
+    assert set(learners()) == {"fast", "enac", "pso", "ica", "abc", "cmaes"}
+    for name in learners():
+        s = default_settings(name)
+        assert dataclasses.is_dataclass(s) and s.dt > 0
+    with pytest.raises(LearnError, match="unknown optimizer"):
+        get_learner("sgd")
+
+
+@pytest.mark.parametrize("freq_hz", [0.8, 1.0, 1.25])
+def test_recovers_known_frequency_amplitude_and_shape(freq_hz):
+    truth, traj = _matched_problem(freq_hz)
+    motion = fit(traj, "fast", FastSettings(**MATCHED))
+    for joint, true_amp in zip(motion.joints, (15.0, 7.5)):
+        f = joint.rhythmic.freq_ratio[0] * motion.omega / (2 * np.pi)
+        assert f == pytest.approx(freq_hz, rel=0.03)
+        assert joint.rhythmic.amplitudes[0].max() == pytest.approx(true_amp, rel=0.15)
+    assert all(s.nrmse < 1.0 for s in score_motion(motion, traj))
+
+
+def test_linear_model_equals_the_rollout():
+    _, traj = _matched_problem(1.0)
+    s = FastSettings()
+    problem = prepare(traj, s)
+    layout = Layout.from_settings(problem.duration, s)
+    solver = LinearSolver(layout, problem.times, s.ridge)
+    theta = np.random.default_rng(1).normal(size=(4, layout.dim))
+    theta[:, layout.i_logw] = np.log(2 * np.pi * np.array([0.5, 0.9, 1.3, 2.0]))
+    direct = layout.rollout(theta, problem.times)
+    assert np.allclose(direct, np.stack([solver.predict(t) for t in theta]), atol=1e-9)
+
+
+def test_flat_trajectory_gives_a_constant_motion():
+    times = np.arange(30) / 15.0
+    traj = JointTrajectory(times=times, angles=np.column_stack([np.full(30, 42.0), np.full(30, -3.0)]),
+                           joints=("a", "b"))
+    motion = fit(traj, "fast")
+    out = rollout_motion(motion, times)
+    assert np.allclose(out, [42.0, -3.0], atol=1e-6)
+    assert score_motion(motion, traj) == []
+
+
+def test_lost_frames_are_ignored_for_training_and_scoring():
+    _, traj = _matched_problem(1.0)
+    angles = traj.angles.copy()
+    angles[10:14] = np.nan
+    angles[30, 0] = 500.0  # an invalid (flagged) glitch must not pull the fit
+    valid = np.isfinite(angles)
+    valid[30, 0] = False
+    lossy = JointTrajectory(times=traj.times, angles=angles, joints=traj.joints, valid=valid)
+    motion = fit(lossy, "fast", FastSettings(**MATCHED))
+    assert all(s.nrmse < 1.5 for s in score_motion(motion, lossy))
+
+
+def test_cancel_stops_at_the_first_report():
+    _, traj = _matched_problem(1.0)
+    calls: list[ProgressInfo] = []
+
+    def progress(info: ProgressInfo):
+        calls.append(info)
+        return False
+
+    with pytest.raises(CancelledError):
+        fit(traj, "fast", progress=progress)
+    assert len(calls) == 1
+    assert calls[0].learner == "fast" and calls[0].loss >= 0
+    assert set(calls[0].frequencies_hz) <= set(traj.joints)
+
+
+def test_reproducible_and_json_round_trip():
+    _, traj = _matched_problem(1.0)
+    a, b = fit(traj, "fast", seed=3), fit(traj, "fast", seed=3)
+    for m in (a, b):
+        m.meta.pop("train_time_s")
+    assert a.to_json() == b.to_json()
+    back = LearnedMotion.from_json(a.to_json())
+    assert np.array_equal(rollout_motion(back, traj.times), rollout_motion(a, traj.times))
+
+
+def test_fast_learner_on_real_clips(msr_dir):
+    names = ["a01_s01_e01", "a02_s02_e02", "a11_s03_e01", "a05_s01_e02", "a16_s02_e01", "a20_s03_e03"]
+    errors = []
+    for n in names:
+        traj = clip_trajectory(msr_dir / f"{n}_skeleton3D.txt")
+        motion = fit(traj, "fast")
+        errors += [s.nrmse for s in score_motion(motion, traj)]
+    assert len(errors) >= 20
+    assert np.median(errors) <= 1.5
+    assert np.mean(np.array(errors) <= 5.0) >= 0.95
+
+
+def test_unlearnable_inputs_raise_learn_error_naming_the_source():
+    one = JointTrajectory(times=np.zeros(1), angles=np.zeros((1, 1)), joints=("a",), source="clip.txt")
+    with pytest.raises(LearnError, match="clip.txt.*2 frames"):
+        fit(one, "fast")
+    lost = JointTrajectory(times=np.arange(5) / 15.0, angles=np.full((5, 2), np.nan), joints=("a", "b"),
+                           source="lost.txt")
+    with pytest.raises(LearnError, match="lost.txt"):
+        fit(lost, "fast")
