@@ -7,9 +7,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-with warnings.catch_warnings():
-    warnings.simplefilter("ignore")  # "could not import matplotlib": plotting is not used
-    import cma
 
 from core.optim.base import register_learner
 from core.optim.population import PopulationLearner, PopulationSettings
@@ -30,7 +27,11 @@ class CMAES:
         seed = int(rng.integers(1, 2**31 - 1))  # cma treats seed 0 as "random"
         opts = {"popsize": n, "seed": seed, "verbose": -9}
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+            # Imported here, not at module level: cma pulls in scipy.stats (~1 s),
+            # which every `python -m core` start would otherwise pay.
+            warnings.simplefilter("ignore")  # "could not import matplotlib": plotting is not used
+            import cma
+
             self.es = cma.CMAEvolutionStrategy(np.full(dim, 0.5), sigma0, opts)
         self.n = n
         self.best_x = np.full(dim, 0.5)
