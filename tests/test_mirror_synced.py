@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from core.demo import DemoPerformer
+from core.playback.engine import PlaybackEngine
 from core.playback.sink import SinkStatus
 from core.robot import load_profile
 from core.sources import open_source
 from core.sources.mirror import ENGAGED, Mirror
-from core.sources.synced import ArrivalSyncedEngine
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -43,7 +43,7 @@ class TimedSink:
 def test_arrivals_pull_ticks_forward_but_never_closer_than_a_period():
     profile = load_profile("bioloid")
     sink = TimedSink()
-    engine = ArrivalSyncedEngine(profile, [sink], rate_hz=100.0, watchdog_s=0.3)
+    engine = PlaybackEngine(profile, [sink], rate_hz=100.0, watchdog_s=0.3, arrival_sync=True)
     source = open_source("udp://127.0.0.1:0")
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     clip = DemoPerformer(seed=0, seconds=3, lost_rate=0.0, glitches=False).clip()

@@ -50,11 +50,8 @@ def run(args: argparse.Namespace) -> int:
     profile = load_profile(args.robot)
     sinks = [build_sink(spec, profile) for spec in args.sink]
     source = open_source(args.source)
-    engine_class = PlaybackEngine
-    if args.arrival_sync:
-        from core.sources.synced import ArrivalSyncedEngine as engine_class
-    engine = engine_class(profile, sinks, rate_hz=args.rate, watchdog_s=args.watchdog,
-                          estop_category=args.estop_category)
+    engine = PlaybackEngine(profile, sinks, rate_hz=args.rate, watchdog_s=args.watchdog,
+                            estop_category=args.estop_category, arrival_sync=args.arrival_sync)
     mirror = Mirror(source, profile, engine, engage_speed_dps=args.engage_speed,
                     on_put=engine.notify_arrival if args.arrival_sync else None, inline=args.arrival_sync)
     interrupted = False

@@ -99,7 +99,8 @@ class PlaybackEngine(EngineCommands):
 
     def __init__(self, profile: RobotProfile, sinks: list[Sink], rate_hz: float = 100.0,
                  watchdog_s: float = 0.2, estop_category: int = 1, safety: SafetyConfig | None = None,
-                 blend_s: float = 1.0, player_factory: Callable[..., Any] = default_player_factory):
+                 blend_s: float = 1.0, player_factory: Callable[..., Any] = default_player_factory,
+                 arrival_sync: bool = False):
         names = [s.name for s in sinks]
         if len(set(names)) != len(names):
             raise PlaybackError(f"sink names must be unique, got {names}")
@@ -113,8 +114,10 @@ class PlaybackEngine(EngineCommands):
         self.blend_s = float(blend_s)
         self._player_factory = player_factory
         self.safety = SafetyLayer(profile, self.sinks, 1.0 / self.rate_hz, cfg)
+        # arrival_sync: live poses pull ticks forward (mirroring latency), see core/playback/loop.py.
         self._loop = RealTimeLoop(self.rate_hz, self._tick, on_wake=self._drain,
-                                  on_start=self._open_sinks, on_stop=self._close_sinks, name="playback-engine")
+                                  on_start=self._open_sinks, on_stop=self._close_sinks, name="playback-engine",
+                                  arrival_sync=arrival_sync)
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
         self._listeners: list[Callable[[EngineState], None]] = []
         self._listeners_lock = threading.Lock()
@@ -322,6 +325,15 @@ class PlaybackEngine(EngineCommands):
                     cb(state)
                 except Exception:  # noqa: BLE001 - a GUI bug must not stop the robot's loop
                     self._listener_errors += 1
+
+    def notify_arrival(self, _received_at: float | None = None) -> None:
+        """A live pose was put: with ``arrival_sync``, tick as soon as allowed (any thread)."""
+        self._loop.arrive()
+
+    @property
+    def arrival_ticks(self) -> int:
+        """Ticks pulled forward by an arrival so far."""
+        return self._loop.arrival_ticks
 
     def final_stats(self) -> TickStats:
         """Timing statistics now (computed on the caller's thread)."""

@@ -11,6 +11,15 @@ Between deadlines the loop waits on a :class:`threading.Event` rather than
 sleeping, so :meth:`RealTimeLoop.wake` (an emergency stop, a command) gets the
 loop thread running within a fraction of a millisecond; the wake handler runs
 between ticks and does not shift the deadline grid.
+
+With ``arrival_sync=True`` (live mirroring) the grid re-phases to arrivals:
+:meth:`RealTimeLoop.arrive` (a new live pose) makes the loop tick *now* if at
+least one period has passed since the previous tick, otherwise at ``previous
+tick + period``. A tick that carried an arrival pushes the next fallback tick
+``hold_off_periods`` periods away, so it does not land between two arrivals
+and delay the next one; without arrivals the loop ticks every period. Ticks
+are never closer than one period, so a per-period velocity clamp still bounds
+speed in wall time; ``t`` is then the real elapsed time.
 """
 
 from __future__ import annotations
@@ -82,7 +91,7 @@ class RealTimeLoop:
                  on_wake: Callable[[], None] | None = None,
                  on_start: Callable[[], None] | None = None,
                  on_stop: Callable[[], None] | None = None,
-                 name: str = "realtime-loop"):
+                 name: str = "realtime-loop", arrival_sync: bool = False, hold_off_periods: float = 3.0):
         if not (rate_hz > 0 and np.isfinite(rate_hz)):
             raise ValueError(f"rate_hz must be positive, got {rate_hz!r}")
         self.rate_hz = float(rate_hz)
@@ -93,6 +102,10 @@ class RealTimeLoop:
         self._on_stop = on_stop
         self._name = name
         self._wake = threading.Event()
+        self._arrived = threading.Event()
+        self.arrival_sync = bool(arrival_sync)
+        self.hold_off_periods = float(hold_off_periods)
+        self.arrival_ticks = 0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         # Ring buffers written only by the loop thread.
@@ -118,6 +131,12 @@ class RealTimeLoop:
     def wake(self) -> None:
         """Make the loop thread call ``on_wake`` now instead of at the next deadline."""
         self._wake.set()
+
+    def arrive(self) -> None:
+        """A new live pose is there: with ``arrival_sync``, tick as soon as one period has passed."""
+        if self.arrival_sync:
+            self._arrived.set()
+            self._wake.set()
 
     def stop(self, timeout: float | None = 5.0) -> None:
         """Ask the loop to end after the current tick and wait for the thread."""
@@ -151,30 +170,43 @@ class RealTimeLoop:
         try:
             while not self._stop.is_set():
                 now = clock()
+                got_arrival = False
                 while now < t_next and not self._stop.is_set():
                     if self._wake.wait(t_next - now):
                         self._wake.clear()
                         self._wakes += 1
                         if self._on_wake is not None:
                             self._on_wake()
+                        if self._arrived.is_set():
+                            self._arrived.clear()
+                            got_arrival = True
+                            # Pull the tick forward, never closer than one period to the last one.
+                            t_next = min(t_next, t0 if prev_start is None else prev_start + period)
                     now = clock()
                 if self._stop.is_set():
                     break
+                if self._arrived.is_set():
+                    self._arrived.clear()
+                    got_arrival = True
                 start = clock()
-                self._tick(k * period, period)
+                self._tick(start - t0 if self.arrival_sync else k * period, period)
                 end = clock()
                 i = self._ticks % STATS_WINDOW
-                self._lateness[i] = start - t_next
+                self._lateness[i] = max(0.0, start - t_next)
                 self._jitter[i] = abs((start - prev_start) - period) if prev_start is not None else 0.0
                 self._cost[i] = end - start
                 self._ticks += 1
+                self.arrival_ticks += got_arrival
                 if self._t_first is None:
                     self._t_first = start
                 self._t_last = start
                 prev_start = start
-                t_next += period
-                k += 1
-                if end > t_next:
+                if self.arrival_sync:
+                    t_next = start + (self.hold_off_periods * period if got_arrival else period)
+                else:
+                    t_next += period
+                    k += 1
+                if end > t_next and not got_arrival:
                     # Overrun: the next deadline has passed already. Skip to the
                     # first deadline still ahead instead of bursting ticks.
                     missed = int((end - t_next) // period) + 1

@@ -15,7 +15,7 @@ its arrival to the first Sync Write sent after the engine read its pose (or
 a newer one: at 120 Hz input and 100 Hz ticks some poses are superseded
 before any tick reads them). The engine ticks on a fixed 100 Hz grid, so the
 latency includes the wait for the next tick (0 to 10 ms). The
-arrival-synced engine (:mod:`core.sources.synced`) removes that wait; it is
+arrival-synced engine (``PlaybackEngine(arrival_sync=True)``) removes that wait; it is
 run with a tick-rate cap above the input rate (``--synced-rate``, 150 Hz).
 The sustained-rate runs use the last mode measured.
 """
@@ -45,7 +45,7 @@ def add_mirror_bench_args(parser: argparse.ArgumentParser) -> None:
                              "so every pose gets its own tick; the velocity clamp is per period, so speeds hold)")
     parser.add_argument("--mode", choices=("grid", "synced", "both"), default="both",
                         help="grid: the engine's fixed tick grid; synced: arrival-synced engine "
-                             "(core.sources.synced); both (default)")
+                             "(PlaybackEngine(arrival_sync=True)); both (default)")
 
 
 def _logging_box(n_joints: int, engine_thread):
@@ -112,12 +112,7 @@ class _Chain:
         self.profile = load_profile("bioloid")
         self.emu = ServoEmulator(protocol=1, ids=self.profile.servo_ids, return_delay_us=0, realtime=True).start()
         sink = DynamixelSink(self.emu.device_path, self.profile, latency_ms=10.0, tick_budget_s=0.004)
-        if synced:
-            from core.sources.synced import ArrivalSyncedEngine
-
-            self.engine = ArrivalSyncedEngine(self.profile, [sink], rate_hz=engine_rate, watchdog_s=0.3)
-        else:
-            self.engine = PlaybackEngine(self.profile, [sink], rate_hz=engine_rate, watchdog_s=0.3)
+        self.engine = PlaybackEngine(self.profile, [sink], rate_hz=engine_rate, watchdog_s=0.3, arrival_sync=synced)
         self.source = open_source("udp://127.0.0.1:0", capacity=1024)
         self.engine.start()
         self.mirror = Mirror(self.source, self.profile, self.engine, engage_speed_dps=300.0,
