@@ -27,7 +27,8 @@ class TimedSink:
     name = "timed"
 
     def __init__(self):
-        self.times: list[float] = []
+        self.times: list[float] = []       # wall clock at write
+        self.ticks: list[float] = []       # the engine's tick time passed to write
         self.lock = threading.Lock()
 
     def open(self): pass
@@ -38,6 +39,7 @@ class TimedSink:
     def write(self, targets, t):
         with self.lock:
             self.times.append(time.perf_counter())
+            self.ticks.append(t)
 
 
 def test_arrivals_pull_ticks_forward_but_never_closer_than_a_period():
@@ -67,9 +69,10 @@ def test_arrivals_pull_ticks_forward_but_never_closer_than_a_period():
         source.close()
         sock.close()
     times = np.array(sink.times)
-    gaps = np.diff(times)
-    # Safety: ticks are never closer than one nominal period (the velocity clamp is per period).
-    assert gaps.min() >= 0.01 - 2e-4
+    # Safety: ticks start never closer than one nominal period (the velocity clamp is per period).
+    # Measured on the tick times the loop hands the sinks: the wall-clock time of the write itself
+    # also carries the scheduling noise of the work done before it within the tick.
+    assert np.diff(np.array(sink.ticks)).min() >= 0.01 - 1e-9
     assert arrival_ticks >= 60
     assert mirror.frames == 120 and source.hook_errors == 0 and source.stats().dropped_overflow == 0
     silent = np.diff(times[times > t_silent + 0.05])

@@ -83,13 +83,19 @@ class DynamixelSink:
         self.bus.open()
         try:
             if self.require_all:
-                # Not time-critical: three tries each with a generous timeout,
-                # so one late answer is not taken for a missing servo.
+                # Not time-critical: up to three tries with growing timeouts, so a
+                # late answer (a busy machine, a slow USB adapter) is not taken for
+                # a missing servo.
                 tick_latency = self.bus.latency_ms
-                self.bus.set_latency_ms(max(tick_latency, 20.0))
                 try:
-                    missing = [sid for sid in self.profile.servo_ids
-                               if all(self.bus.ping(sid) is None for _ in range(3))]
+                    missing = []
+                    for sid in self.profile.servo_ids:
+                        for wait_ms in (20.0, 60.0, 150.0):
+                            self.bus.set_latency_ms(max(tick_latency, wait_ms))
+                            if self.bus.ping(sid) is not None:
+                                break
+                        else:
+                            missing.append(sid)
                 finally:
                     self.bus.set_latency_ms(tick_latency)
                 if missing:
