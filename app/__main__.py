@@ -1,0 +1,104 @@
+"""``python -m app`` / ``upg-puppetry``: the control room.
+
+    python -m app                          the demo: demo performer, MuJoCo preview, servo emulator
+    python -m app --port /dev/ttyUSB0      real servos (the port is remembered)
+    python -m app --screenshot OUT.png [--after S]   render the window after S s of the demo, exit
+    python -m app --bench [--seconds S]    GUI stall and plot redraw rate with training running
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+ORGANIZATION = "UPG Puppetry"
+APPLICATION = "control room"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="upg-puppetry", description="UPG Puppetry control room (Qt).")
+    p.add_argument("--port", help="servo port: a serial device, 'emulator' (default) or 'none'")
+    p.add_argument("--library", help="motion library to open (default: the last one)")
+    p.add_argument("--robot", help="robot profile name or path (default: the last one, else bioloid)")
+    p.add_argument("--source", default="demo", help="live source kind at start (default: demo)")
+    p.add_argument("--no-demo-motion", action="store_true",
+                   help="do not train and loop the built-in demo motion when the library is empty")
+    p.add_argument("--settings", metavar="FILE.ini",
+                   help="keep settings in this INI file instead of the user's (tests, screenshots)")
+    p.add_argument("--screenshot", metavar="OUT.png", help="save a screenshot of the window and exit")
+    p.add_argument("--after", type=float, default=8.0, metavar="S",
+                   help="seconds of demo before the screenshot (default 8)")
+    p.add_argument("--size", default="1600x1000", help="window size for --screenshot / --bench (WxH)")
+    p.add_argument("--bench", action="store_true", help="measure GUI stalls and redraw rate, then exit")
+    p.add_argument("--seconds", type=float, default=15.0, help="--bench duration (default 15)")
+    return p
+
+
+def make_settings(path: str | None):
+    from PySide6.QtCore import QSettings
+
+    if path:
+        return QSettings(path, QSettings.IniFormat)
+    return QSettings(QSettings.IniFormat, QSettings.UserScope, ORGANIZATION, APPLICATION)
+
+
+def create_window(args: argparse.Namespace, settings=None):
+    """Build the model and window from the arguments and remembered settings; start the demo."""
+    from app.main_window import MainWindow
+    from app.model import AppModel
+
+    settings = settings if settings is not None else make_settings(args.settings)
+    robot = args.robot or str(settings.value("robot/profile", "bioloid") or "bioloid")
+    model = AppModel(robot)
+    window = MainWindow(model, settings)
+    library = args.library or settings.value("library/last")
+    if library and os.path.exists(str(library)):
+        model.open_library(str(library))
+    port = args.port if args.port is not None else (settings.value("servo/port") or "emulator")
+    port = None if str(port).lower() == "none" else str(port)
+    def demo_motion():
+        # After the sinks are open: training while the servo bus is being probed slows the probe.
+        if not args.no_demo_motion and len(model.library) == 0:
+            model.seed_demo_motion(play=True)
+
+    model.start_demo(port=port, source=args.source, then=demo_motion)
+    return model, window
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from PySide6.QtCore import QTimer
+    from PySide6.QtWidgets import QApplication
+
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    app.setOrganizationName(ORGANIZATION)
+    app.setApplicationName(APPLICATION)
+    model, window = create_window(args)
+    if args.screenshot or args.bench:
+        w, h = (int(x) for x in args.size.lower().split("x"))
+        window.resize(w, h)
+    window.show()
+    if args.bench:
+        from app.bench import GuiBench
+
+        bench = GuiBench(window, seconds=args.seconds)
+        bench.start()
+        rc = app.exec()
+        window.shutdown()
+        print(bench.report())
+        return rc
+    if args.screenshot:
+        def shoot():
+            window.grab().save(args.screenshot)
+            print(f"wrote {args.screenshot}")
+            window.shutdown()
+            app.quit()
+        QTimer.singleShot(int(args.after * 1000), shoot)
+    rc = app.exec()
+    window.shutdown()
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,138 @@
+"""The motion-library part of the app model: open, save, import, rename, delete, select.
+
+Every load builds a new :class:`core.io.library.Library` first and replaces the
+current one only when that succeeded, so a bad file changes nothing.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from core.io.library import Library, Motion, unique_name
+
+
+class LibraryMixin:
+    """Mixed into :class:`app.model.AppModel` (uses its signals and ``report_error``)."""
+
+    def __init__(self) -> None:
+        self.library = Library()
+        self.selected: str | None = None
+        self.playing_name: str | None = None
+        self._demo_cache: dict = {}
+
+    # --- reading ---------------------------------------------------------------
+    @property
+    def dirty(self) -> bool:
+        return bool(self.library.dirty)
+
+    def selected_motion(self) -> Motion | None:
+        if self.selected is None or self.selected not in self.library:
+            return None
+        return self.library.get(self.selected)
+
+    def select(self, name: str | None) -> None:
+        if name is not None and name not in self.library:
+            name = None
+        if name != self.selected:
+            self.selected = name
+            self.selectionChanged.emit(name or "")
+
+    def demonstration_at(self, name: str | None, t: float) -> np.ndarray | None:
+        """The motion's robot trajectory (n_joints,) degrees at motion time ``t`` (looped), or None."""
+        if name is None or name not in self.library:
+            return None
+        motion = self.library.get(name)
+        traj = motion.trajectories.get("robot")
+        if traj is None or traj.n_frames < 2:
+            return None
+        key = (name, id(traj))
+        cols = self._demo_cache.get(key)
+        if cols is None:
+            names = list(traj.joints)
+            idx = [names.index(j) if j in names else -1 for j in self.profile.joint_names]
+            angles = np.where(traj.valid, traj.angles, np.nan) if traj.valid is not None else traj.angles
+            cols = (traj.times - traj.times[0], angles, idx)
+            self._demo_cache = {key: cols}
+        times, angles, idx = cols
+        tt = float(t) % max(float(times[-1]), 1e-6)
+        k = int(np.clip(np.searchsorted(times, tt), 0, len(times) - 1))
+        row = angles[k]
+        return np.array([row[i] if i >= 0 else np.nan for i in idx])
+
+    # --- whole library --------------------------------------------------------------
+    def new_library(self) -> None:
+        self._replace(Library())
+
+    def open_library(self, path: str | Path) -> bool:
+        """Load ``path``; on any error report it and keep the current library. True on success."""
+        try:
+            lib = Library.load(path)
+        except Exception as exc:
+            self.report_error(f"open {path}: {exc}", repr(exc))
+            return False
+        self._replace(lib)
+        self.statusMessage.emit(f"opened {path} ({len(lib)} motions)")
+        return True
+
+    def save_library(self, path: str | Path | None = None) -> bool:
+        try:
+            written = self.library.save(path)
+        except Exception as exc:
+            self.report_error(f"save: {exc}", repr(exc))
+            return False
+        self.statusMessage.emit(f"saved {written}")
+        self.libraryChanged.emit()
+        return True
+
+    def _replace(self, lib: Library) -> None:
+        self.library = lib
+        self._demo_cache = {}
+        self.libraryChanged.emit()
+        self.select(lib.names()[0] if len(lib) else None)
+
+    # --- motions -------------------------------------------------------------------------
+    def add_motion(self, motion: Motion) -> str:
+        name = self.library.add(motion, on_clash="rename")
+        self.libraryChanged.emit()
+        self.select(name)
+        return name
+
+    def rename_motion(self, old: str, new: str) -> bool:
+        try:
+            self.library.rename(old, new)
+        except Exception as exc:
+            self.report_error(f"rename {old!r}: {exc}", repr(exc))
+            return False
+        if self.selected == old:
+            self.selected = new
+        self.libraryChanged.emit()
+        self.selectionChanged.emit(self.selected or "")
+        return True
+
+    def delete_motion(self, name: str) -> None:
+        try:
+            self.library.remove(name)
+        except Exception as exc:
+            self.report_error(f"delete {name!r}: {exc}", repr(exc))
+            return
+        self.libraryChanged.emit()
+        if self.selected == name:
+            self.select(self.library.names()[0] if len(self.library) else None)
+
+    def import_file(self, path: str | Path) -> None:
+        """Import a recording (MSR, BVH, skeleton CSV) in a worker (the angles take a second)."""
+        from core.io.library import import_recording
+
+        def job(progress):
+            scratch = Library()
+            motion = import_recording(scratch, path)
+            motion.trajectories["robot"] = self.profile.retarget(motion.trajectories["human"])
+            motion.robot_profile = self.profile.name
+            return motion
+
+        self.run_worker(job, f"import {Path(str(path)).name}", self.add_motion)
+
+    def take_name(self) -> str:
+        return unique_name("take 1", self.library.names()) if "take 1" in self.library else "take 1"

@@ -1,0 +1,94 @@
+"""Joint-angle plots: demonstration, learned rollout and commanded angles, live.
+
+Redrawn by the window's frame timer from ``model.telemetry`` (the latest
+window of samples), never per sample.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtWidgets import QComboBox, QHBoxLayout, QLabel, QVBoxLayout, QWidget
+
+_PENS = {
+    "demonstration": pg.mkPen("#757575", width=2, style=pg.QtCore.Qt.DashLine),
+    "learned": pg.mkPen("#1565c0", width=2),
+    "commanded": pg.mkPen("#c62828", width=2),
+}
+DEFAULT_JOINTS = ("r_shoulder_pitch", "r_elbow", "l_shoulder_pitch")
+#: Seconds of history shown.
+WINDOW_S = 20.0
+#: Frames between checks of the vertical range.
+RANGE_EVERY = 15
+
+
+class AnglePlotsPanel(QWidget):
+    """A few stacked plots, each with its own joint selector."""
+
+    def __init__(self, model, n_plots: int = 3, parent: QWidget | None = None):
+        super().__init__(parent)
+        self._model = model
+        names = list(model.profile.joint_names)
+        layout = QVBoxLayout(self)
+        legend = QLabel("<span style='color:#757575'>- - demonstration</span> &nbsp; "
+                        "<span style='color:#1565c0'>&#8212; learned rollout</span> &nbsp; "
+                        "<span style='color:#c62828'>&#8212; commanded</span> &nbsp; (last 20 s)")
+        layout.addWidget(legend)
+        self.selectors: list[QComboBox] = []
+        self.plots: list[pg.PlotWidget] = []
+        self.curves: list[dict] = []
+        for k in range(n_plots):
+            row = QHBoxLayout()
+            combo = QComboBox()
+            combo.addItems(names)
+            want = DEFAULT_JOINTS[k % len(DEFAULT_JOINTS)]
+            if want in names:
+                combo.setCurrentText(want)
+            plot = pg.PlotWidget()
+            plot.setLabel("left", "deg")
+            plot.setMouseEnabled(False, False)
+            plot.setMinimumHeight(70)
+            # Fixed ranges: pyqtgraph rebuilds its axes whenever a range changes, and autoranging
+            # a scrolling window changes it every frame (most of the painting cost).
+            plot.disableAutoRange()
+            plot.setXRange(-WINDOW_S, 0.0, padding=0.0)
+            plot.setYRange(-10.0, 10.0, padding=0.0)
+            curves = {s: plot.plot([], [], pen=_PENS[s]) for s in ("demonstration", "learned", "commanded")}
+            row.addWidget(combo)
+            row.addWidget(plot, 1)
+            layout.addLayout(row, 1)
+            self.selectors.append(combo)
+            self.plots.append(plot)
+            self.curves.append(curves)
+        self.redraws = 0
+        self._ranges: list[tuple[float, float]] = [(-10.0, 10.0)] * n_plots
+
+    def refresh(self) -> None:
+        t, data = self._model.telemetry.window()
+        joint_index = {n: i for i, n in enumerate(self._model.profile.joint_names)}
+        check_range = self.redraws % RANGE_EVERY == 0
+        for k, (combo, curves) in enumerate(zip(self.selectors, self.curves)):
+            j = joint_index[combo.currentText()]
+            column = data[:, :, j]
+            for s, series in enumerate(("demonstration", "learned", "commanded")):
+                y = column[s]
+                ok = np.isfinite(y)
+                curves[series].setData(t[ok], y[ok], skipFiniteCheck=True)
+            if check_range:
+                self._fit_range(k, column)
+        self.redraws += 1
+
+    def _fit_range(self, k: int, column: np.ndarray) -> None:
+        # Grow at once to show everything; shrink only when the data use under half the range.
+        finite = column[np.isfinite(column)]
+        if finite.size == 0:
+            return
+        lo, hi = float(finite.min()), float(finite.max())
+        cur_lo, cur_hi = self._ranges[k]
+        span = max(hi - lo, 10.0)
+        inside = cur_lo <= lo and hi <= cur_hi
+        if inside and (hi - lo) > 0.5 * (cur_hi - cur_lo):
+            return
+        new = (lo - 0.1 * span, hi + 0.1 * span)
+        self._ranges[k] = new
+        self.plots[k].setYRange(*new, padding=0.0)

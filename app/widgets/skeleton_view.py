@@ -1,0 +1,110 @@
+"""Live skeleton feed panel: front and side views, tracking state, frame rate, source selector."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtWidgets import (QComboBox, QFileDialog, QHBoxLayout, QLabel, QLineEdit, QPushButton,
+                               QVBoxLayout, QWidget)
+
+from app.live_feed import SOURCE_KINDS
+
+_STATE_COLOURS = {"tracking": "#2e7d32", "lost": "#ef6c00", "stalled": "#c62828", "off": "#757575"}
+
+
+class _View:
+    """One 2D projection of the skeleton: bones as line pairs, joints as dots."""
+
+    def __init__(self, title: str, horizontal: str):
+        self.widget = pg.PlotWidget(title=title)
+        self.widget.setAspectLocked(True)
+        self.widget.setLabel("bottom", horizontal, units="m")
+        self.widget.setLabel("left", "up", units="m")
+        self.widget.setMouseEnabled(False, False)
+        self.widget.setMinimumHeight(160)
+        self.bones = self.widget.plot([], [], pen=pg.mkPen("#1565c0", width=3), connect="pairs")
+        self.joints = self.widget.plot([], [], pen=None, symbol="o", symbolSize=7, symbolBrush="#0d47a1")
+        self.widget.disableAutoRange()
+        self.widget.setXRange(-1.0, 1.0)
+        self.widget.setYRange(-1.1, 1.0)
+
+    def set(self, x: np.ndarray, y: np.ndarray, pairs: np.ndarray) -> None:
+        ok = np.isfinite(x) & np.isfinite(y)
+        self.joints.setData(x[ok], y[ok])
+        if pairs.size:
+            good = ok[pairs[:, 0]] & ok[pairs[:, 1]]
+            p = pairs[good].reshape(-1)
+            self.bones.setData(x[p], y[p])
+        else:
+            self.bones.setData([], [])
+
+
+class SkeletonPanel(QWidget):
+    """Draws ``model.feed.latest()`` on each :meth:`refresh` (called by the window's frame timer)."""
+
+    def __init__(self, model, parent: QWidget | None = None):
+        super().__init__(parent)
+        self._model = model
+        self.source_combo = QComboBox()
+        self.source_combo.addItems(SOURCE_KINDS)
+        self.argument_edit = QLineEdit()
+        self.argument_edit.setPlaceholderText("file path, host:port or camera index (demo: optional demo:// URL)")
+        self.browse_button = QPushButton("Browse...")
+        self.use_button = QPushButton("Use source")
+        self.state_label = QLabel()
+        self.front = _View("front", "left-right")
+        self.side = _View("side", "depth")
+        top = QHBoxLayout()
+        top.addWidget(QLabel("Source:"))
+        top.addWidget(self.source_combo)
+        top.addWidget(self.argument_edit, 1)
+        top.addWidget(self.browse_button)
+        top.addWidget(self.use_button)
+        views = QHBoxLayout()
+        views.addWidget(self.front.widget)
+        views.addWidget(self.side.widget)
+        layout = QVBoxLayout(self)
+        layout.addLayout(top)
+        layout.addWidget(self.state_label)
+        layout.addLayout(views, 1)
+        self.use_button.clicked.connect(self._use)
+        self.browse_button.clicked.connect(self._browse)
+        self._pairs_for: object = None
+        self._pairs = np.empty((0, 2), dtype=int)
+        self._last_time = None
+
+    def _use(self) -> None:
+        try:
+            self._model.set_source(self.source_combo.currentText(), self.argument_edit.text().strip())
+        except Exception as exc:
+            self._model.report_error(f"source: {exc}", repr(exc))
+
+    def _browse(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Skeleton file", "",
+                                              "Skeletons (*.txt *.bvh *.csv);;All files (*)")
+        if path:
+            self.source_combo.setCurrentText("file")
+            self.argument_edit.setText(path)
+
+    def refresh(self) -> None:
+        feed = self._model.feed
+        state = feed.tracking_state()
+        rec = f" &nbsp; <b style='color:#c62828'>REC {feed.recorded_frames()} frames</b>" if feed.recording else ""
+        self.state_label.setText(
+            f"<b style='color:{_STATE_COLOURS[state]}'>{state}</b> &nbsp; {feed.frame_rate():.0f} fps"
+            f" &nbsp; {feed.label}{rec}")
+        sample = feed.latest()
+        if sample is None or sample.frame.time == self._last_time:
+            return
+        self._last_time = sample.frame.time
+        frame = sample.frame
+        js = frame.joint_set
+        if js is not self._pairs_for:
+            self._pairs_for = js
+            self._pairs = np.array([(j, p) for j, p in enumerate(js.parents) if p >= 0], dtype=int).reshape(-1, 2)
+        pos = frame.positions
+        centre = np.nanmean(pos, axis=0) if np.isfinite(pos).any() else np.zeros(3)
+        rel = pos - centre
+        # Camera frame: +x right of the sensor, +y up, +z away; the person faces the sensor.
+        self.front.set(-rel[:, 0], rel[:, 1], self._pairs)
+        self.side.set(-rel[:, 2], rel[:, 1], self._pairs)

@@ -1,0 +1,139 @@
+"""The app's Qt-free parts: live feed thread, telemetry ring, training jobs."""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("PySide6")
+
+from app.live_feed import LiveFeed, SourceUnavailable, open_source  # noqa: E402
+from app.telemetry import Telemetry  # noqa: E402
+from app.training import ComparisonRow, compare, robot_trajectory, train  # noqa: E402
+from core.errors import CancelledError  # noqa: E402
+from core.io.library import Motion  # noqa: E402
+from core.robot import load_profile  # noqa: E402
+
+
+def _wait(predicate, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.02)
+    return predicate()
+
+
+def test_demo_feed_tracks_records_and_retargets():
+    profile = load_profile("bioloid")
+    feed = LiveFeed(profile)
+    feed.start("demo")
+    try:
+        assert _wait(lambda: feed.latest() is not None, 5.0)
+        assert _wait(lambda: feed.frame_rate() > 15.0, 5.0), feed.frame_rate()
+        assert feed.tracking_state() in ("tracking", "lost")
+        sample = feed.latest()
+        assert sample.robot_deg.shape == (len(profile.joints),)
+        assert sample.frame.positions.shape == (20, 3)
+        feed.start_recording()
+        time.sleep(1.0)
+        clip = feed.stop_recording()
+    finally:
+        feed.stop()
+        feed.join(2.0)
+    assert clip is not None
+    assert 15 <= clip.n_frames <= 45          # about one second at 30 fps
+    assert clip.times[0] == 0.0 and np.all(np.diff(clip.times) > 0)
+    assert feed.tracking_state() == "off"
+
+
+def test_recording_without_frames_gives_none():
+    feed = LiveFeed(load_profile("bioloid"))
+    feed.start_recording()
+    assert feed.stop_recording() is None
+
+
+def test_unknown_and_unopenable_sources_are_refused_clearly():
+    with pytest.raises(SourceUnavailable, match="unknown source kind"):
+        open_source("kinect9")
+    with pytest.raises(SourceUnavailable, match="choose a skeleton file"):
+        open_source("file", "")
+
+
+def test_udp_source_feeds_the_tracker_and_releases_its_port():
+    # A real socket on 127.0.0.1: the feed opens core.sources' UDP source, then frees the port on stop.
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    feed = LiveFeed(load_profile("bioloid"))
+    try:
+        feed.start("udp", f"127.0.0.1:{port}")
+    except SourceUnavailable as exc:
+        pytest.skip(f"udp source not available: {exc}")
+    assert _wait(lambda: feed.running, 2.0)
+    feed.stop()
+    feed.join(3.0)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as again:
+        again.bind(("127.0.0.1", port))   # would raise if the feed still held it
+
+
+def test_file_source_replays_a_real_recording(msr_files):
+    feed = LiveFeed(load_profile("bioloid"))
+    feed.start("file", str(msr_files[0]))
+    try:
+        assert _wait(lambda: feed.latest() is not None, 5.0)
+    finally:
+        feed.stop()
+        feed.join(2.0)
+    assert feed.label == str(msr_files[0])
+
+
+def test_telemetry_window_is_oldest_first_and_bounded():
+    tel = Telemetry(2, capacity=4)
+    for k in range(6):
+        tel.append(np.array([k, -k]), np.array([10 + k, 0]), np.array([20 + k, 0]), t=float(k))
+    t, data = tel.window()
+    assert t.tolist() == [-3.0, -2.0, -1.0, 0.0]
+    assert data[0, :, 0].tolist() == [2, 3, 4, 5]
+    assert data[2, :, 0].tolist() == [22, 23, 24, 25]
+
+
+def _demo_motion(seconds: float = 4.0) -> tuple[Motion, object]:
+    from core.capture.pipeline import clip_to_angles
+    from core.demo import DemoPerformer
+
+    clip = DemoPerformer(seconds=seconds).clip()
+    m = Motion(name="d", recording=clip, trajectories={"human": clip_to_angles(clip)})
+    return m, load_profile("bioloid")
+
+
+def test_train_and_compare_score_each_method():
+    from core.optim.base import default_settings
+
+    motion, profile = _demo_motion()
+    traj = robot_trajectory(motion, profile)
+    assert traj.joints == profile.joint_names
+    fast = default_settings("fast")
+    fast.n_freq, fast.refine_iterations = 8, 1
+    infos = []
+    result = train(traj, "fast", fast, 0, lambda info: infos.append(info) or True, "bioloid")
+    assert infos and result.scores
+    assert result.metrics["nrmse_mean"] < 10.0
+    assert result.motion.meta["robot_profile"] == "bioloid"
+    enac = default_settings("enac")
+    enac.iterations, enac.episodes = 2, 4
+    rows: list[ComparisonRow] = []
+    out = compare(traj, {"fast": fast, "enac": enac}, 0, lambda info: True, rows.append)
+    assert [r.optimizer for r in out] == ["fast", "enac"] == [r.optimizer for r in rows]
+    for r in out:
+        assert 0.0 <= r.convergence_pct <= 100.0 and r.seconds > 0 and r.n_trajectories == len(result.scores)
+
+
+def test_cancelled_training_raises():
+    motion, profile = _demo_motion(3.0)
+    traj = robot_trajectory(motion, profile)
+    with pytest.raises(CancelledError):
+        train(traj, "fast", None, 0, lambda info: False)

@@ -1,0 +1,217 @@
+"""The main window without hardware: e-stop bar and shortcuts, settings, unsaved-changes
+protection, the comparison table, the error panel, and ``python -m app --screenshot``."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("pytestqt")
+
+from PySide6.QtCore import QSettings, Qt  # noqa: E402
+from PySide6.QtWidgets import QFileDialog, QInputDialog, QMessageBox  # noqa: E402
+
+from app.main_window import MainWindow  # noqa: E402
+from app.model import AppModel  # noqa: E402
+from core.io.library import Library, Motion  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _window(qtbot, settings_path: Path) -> MainWindow:
+    model = AppModel("bioloid", preview=False)   # no engine started: nothing here needs one
+    win = MainWindow(model, QSettings(str(settings_path), QSettings.IniFormat))
+    # Not qtbot.addWidget: its teardown closes the window before our fixture runs, and a
+    # dirty library would then open the (modal) unsaved-changes question.
+    win.show()
+    return win
+
+
+@pytest.fixture
+def window(qtbot, tmp_path):
+    win = _window(qtbot, tmp_path / "settings.ini")
+    yield win
+    win.shutdown()
+    win.close()
+
+
+def _demo_motion(name: str = "wave") -> Motion:
+    from core.capture.pipeline import clip_to_angles
+    from core.demo import DemoPerformer
+
+    clip = DemoPerformer(seconds=3.0).clip()
+    return Motion(name=name, recording=clip, trajectories={"human": clip_to_angles(clip)})
+
+
+def test_estop_bar_cannot_be_hidden_moved_or_closed(window):
+    tb = window.estop_toolbar
+    assert tb.isVisible() and not tb.isMovable() and not tb.isFloatable()
+    assert not tb.toggleViewAction().isVisible()
+    assert window.contextMenuPolicy() == Qt.PreventContextMenu
+    assert window.estop_bar.stop_button.minimumHeight() >= 60
+    for dock in window.docks.values():   # closing every panel leaves the e-stop bar
+        dock.close()
+    assert tb.isVisible() and window.estop_bar.stop_button.isVisible()
+
+
+def test_space_stops_unless_typing_and_stays_latched_until_rearm(qtbot, window):
+    model = window.model
+    edit = window.skeleton.argument_edit
+    edit.setFocus()
+    qtbot.keyClicks(edit, "a b")
+    assert edit.text() == "a b" and not model.estop_latched   # Space typed into the field
+    window.docks["optimiser"].raise_()
+    spin = window.optimiser.forms["fast"].editors["n_freq"]
+    spin.setFocus()
+    qtbot.waitUntil(spin.hasFocus, timeout=2000)
+    qtbot.keyClick(spin, Qt.Key_Space)
+    assert not model.estop_latched                             # nor into a number field
+    button = window.library.buttons["new"]
+    button.setFocus()
+    qtbot.keyClick(button, Qt.Key_Space)
+    assert model.estop_latched and "Space" in model.estop_reason
+    assert "Space" in window.estop_bar.state_label.text()
+    qtbot.keyClick(window.plots, Qt.Key_Escape)       # a second stop keeps the first reason
+    assert "Space" in model.estop_reason
+    qtbot.wait(300)
+    assert model.estop_latched                         # latched: nothing releases it by itself
+    with qtbot.waitSignal(model.safetyChanged, timeout=3000):
+        qtbot.mouseClick(window.estop_bar.rearm_button, Qt.LeftButton)
+    assert not model.estop_latched and not window.estop_bar.rearm_button.isEnabled()
+
+
+def test_stop_button_click_latches(qtbot, window):
+    qtbot.mouseClick(window.estop_bar.stop_button, Qt.LeftButton)
+    assert window.model.estop_latched and "STOP button" in window.model.estop_reason
+
+
+def test_layout_port_and_library_are_remembered(qtbot, tmp_path):
+    settings_path = tmp_path / "settings.ini"
+    lib_path = tmp_path / "remember.upglib"
+    Library([_demo_motion()]).save(lib_path)
+    win = _window(qtbot, settings_path)
+    win.docks["errors"].setFloating(True)
+    win.docks["servos"].hide()
+    win.model.open_library(lib_path)
+    win.model.port_wanted = "/dev/ttyUSB7"
+    win.shutdown()
+    win.close()
+    s = QSettings(str(settings_path), QSettings.IniFormat)
+    assert s.value("servo/port") == "/dev/ttyUSB7"
+    assert s.value("library/last") == str(lib_path)
+    assert s.value("robot/profile") == "bioloid"
+    assert len(bytes(s.value("window/geometry"))) > 0 and len(bytes(s.value("window/state"))) > 0
+    again = _window(qtbot, settings_path)
+    try:
+        # (The exact size cannot be checked offscreen: Qt clamps restored geometry to the
+        # 800x800 virtual screen.) The dock layout comes back as it was left.
+        assert again.docks["errors"].isFloating()
+        assert not again.docks["servos"].isVisible() and again.docks["preview"].isVisible()
+        assert again.servos.port_combo.currentText() == "/dev/ttyUSB7"
+        assert again.estop_toolbar.isVisible()
+    finally:
+        again.shutdown()
+        again.close()
+
+
+def test_unsaved_changes_are_protected(qtbot, window, tmp_path, monkeypatch):
+    model = window.model
+    model.add_motion(_demo_motion())
+    assert model.dirty and window.windowTitle().endswith("*")
+    monkeypatch.setattr(QInputDialog, "getText", lambda *a, **k: ("renamed", True))
+    qtbot.mouseClick(window.library.buttons["rename"], Qt.LeftButton)
+    assert model.library.names() == ["renamed"] and model.selected == "renamed"
+    opened = []
+    monkeypatch.setattr(QFileDialog, "getOpenFileName", lambda *a, **k: opened.append(1) or ("", ""))
+    # Cancel: nothing happens, no file dialog.
+    monkeypatch.setattr(QMessageBox, "question", lambda *a, **k: QMessageBox.Cancel)
+    qtbot.mouseClick(window.library.buttons["open"], Qt.LeftButton)
+    qtbot.mouseClick(window.library.buttons["new"], Qt.LeftButton)
+    assert not opened and model.library.names() == ["renamed"]
+    # Closing the window asks too; Cancel keeps it open.
+    window.close()
+    assert window.isVisible()
+    # Save: goes through Save as for a new library, then the new library replaces it.
+    target = tmp_path / "kept.upglib"
+    monkeypatch.setattr(QMessageBox, "question", lambda *a, **k: QMessageBox.Save)
+    monkeypatch.setattr(QFileDialog, "getSaveFileName", lambda *a, **k: (str(target), ""))
+    qtbot.mouseClick(window.library.buttons["new"], Qt.LeftButton)
+    assert Library.load(target).names() == ["renamed"]
+    assert len(model.library) == 0 and not model.dirty
+    # Delete asks, then removes.
+    model.add_motion(_demo_motion("gone"))
+    monkeypatch.setattr(QMessageBox, "question", lambda *a, **k: QMessageBox.Yes)
+    qtbot.mouseClick(window.library.buttons["delete"], Qt.LeftButton)
+    assert len(model.library) == 0 and model.selected is None
+
+
+def test_comparison_fills_the_table_and_errors_reach_the_panel(qtbot, window):
+    model = window.model
+    opt = window.optimiser
+    # Training with nothing selected is an error shown in the status bar and the error panel.
+    with qtbot.waitSignal(model.errorRaised, timeout=3000):
+        qtbot.mouseClick(opt.train_button, Qt.LeftButton)
+    assert window.errors.list.count() == 1 and "select or record" in window.statusBar().currentMessage()
+    model.add_motion(_demo_motion())
+    opt.forms["fast"].set_field("n_freq", 6)
+    opt.forms["fast"].set_field("refine_iterations", 1)
+    opt.forms["pso"].set_field("budget", 60)
+    opt.forms["pso"].set_field("population", 10)
+    opt.set_checked(["fast", "pso"])
+    with qtbot.waitSignal(model.trainingEnded, timeout=90000):
+        qtbot.mouseClick(opt.compare_button, Qt.LeftButton)
+        assert not opt.compare_button.isEnabled()
+    assert opt.table.rowCount() == 2
+    assert [opt.table.item(r, 0).text() for r in range(2)] == ["fast (least squares)", "PSO"]
+    for r in range(2):
+        assert 0.0 <= float(opt.table.item(r, 1).text()) <= 100.0
+        assert float(opt.table.item(r, 4).text()) > 0.0
+    assert float(opt.table.item(0, 2).text()) < float(opt.table.item(1, 2).text())  # fast beats 60 rollouts
+    assert opt.compare_button.isEnabled()
+
+
+def test_training_can_be_cancelled(qtbot, window):
+    model = window.model
+    model.add_motion(_demo_motion())
+    window.optimiser.set_method("pso")
+    window.optimiser.forms["pso"].set_field("budget", 10_000_000)
+    with qtbot.waitSignal(model.trainingProgress, timeout=30000):
+        qtbot.mouseClick(window.optimiser.train_button, Qt.LeftButton)
+    assert window.training.cancel_button.isEnabled()
+    with qtbot.waitSignal(model.trainingEnded, timeout=30000):
+        qtbot.mouseClick(window.training.cancel_button, Qt.LeftButton)
+    assert model.library.get("wave").model is None          # a cancelled run changes nothing
+    assert not window.training.cancel_button.isEnabled() and window.optimiser.train_button.isEnabled()
+    qtbot.waitUntil(lambda: "cancelled" in window.statusBar().currentMessage(), timeout=5000)
+
+
+def test_import_a_real_recording_from_the_gui(qtbot, window, msr_files, monkeypatch):
+    model = window.model
+    monkeypatch.setattr(QFileDialog, "getOpenFileName", lambda *a, **k: (str(msr_files[0]), ""))
+    with qtbot.waitSignal(model.libraryChanged, timeout=30000):
+        qtbot.mouseClick(window.library.buttons["import"], Qt.LeftButton)
+    name = msr_files[0].name.replace("_skeleton3D.txt", "")
+    assert model.library.names() == [name] and model.selected == name
+    motion = model.library.get(name)
+    assert motion.recording.n_frames > 10
+    assert motion.trajectories["robot"].joints == model.profile.joint_names
+    assert window.library.table.item(0, 0).text() == name
+
+
+def test_screenshot_command_writes_a_png(tmp_path):
+    out = tmp_path / "shot.png"
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen", PYTHONPATH=str(REPO))
+    proc = subprocess.run([sys.executable, "-m", "app", "--settings", str(tmp_path / "s.ini"), "--port", "none",
+                           "--no-demo-motion", "--screenshot", str(out), "--after", "2", "--size", "1200x800"],
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    data = out.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    from PySide6.QtGui import QImage
+
+    img = QImage(str(out))
+    assert img.width() >= 1200 and img.height() >= 800
