@@ -66,8 +66,21 @@ def create_window(args: argparse.Namespace, settings=None):
     return model, window
 
 
+def _has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if not os.environ.get("QT_QPA_PLATFORM") and not _has_display():
+        if args.screenshot or args.bench:
+            # Nothing is shown in these modes: render offscreen on a machine without a screen.
+            os.environ["QT_QPA_PLATFORM"] = "offscreen"
+        else:
+            print("error: no display found (DISPLAY / WAYLAND_DISPLAY unset), so the control room cannot open "
+                  "a window.\n  Run it in a desktop session, under `xvfb-run -a python3 -m app`, or render "
+                  "the demo offscreen: python3 -m app --screenshot demo.png", file=sys.stderr)
+            return 2
     from PySide6.QtCore import QTimer
     from PySide6.QtWidgets import QApplication
 
