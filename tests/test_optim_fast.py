@@ -11,14 +11,16 @@ from core.errors import CancelledError
 from core.optim.base import ProgressInfo, default_settings, fit, get_learner, learners, LearnError
 from core.optim.data import clip_trajectory, prepare
 from core.optim.fast import FastSettings, LinearSolver
-from core.optim.metrics import score_motion
+from core.optim.metrics import oscillator_part, rhythm_share, score_motion
 from core.optim.parametrisation import Layout, knots
 from core.optim.synthetic import synthetic_motion, synthetic_trajectory
 from core.trajectory import JointTrajectory
 from core.upg.model import LearnedMotion
 from core.upg.rollout import rollout_motion
 
-MATCHED = {"goal_spacing_s": 0.5, "amp_spacing_s": 1.0}  # the synthetic motion's knots
+# the synthetic motion's knots; the joint search (not rhythm-first: the raise is a step, whose
+# band-passed edge would leak into the wave) can then represent it exactly
+MATCHED = {"goal_spacing_s": 0.5, "amp_spacing_s": 1.0, "rhythm_first": False, "f_min_hz": 0.3, "f_max_hz": 3.0}
 
 
 def _matched_problem(freq_hz: float):
@@ -125,3 +127,48 @@ def test_unlearnable_inputs_raise_learn_error_naming_the_source():
                            source="lost.txt")
     with pytest.raises(LearnError, match="lost.txt"):
         fit(lost, "fast")
+
+
+def _smooth_offset_plus_wave(freq_hz: float, amplitude: float = 15.0, duration: float = 4.0):
+    """A slow raise 20 -> 70 deg (half a cosine over the clip) plus a constant wave; the elbow follows."""
+    times = np.arange(int(round(duration * 15)) + 1) / 15.0
+    offset = 20.0 + 25.0 * (1.0 - np.cos(np.pi * times / duration))
+    wave = amplitude * np.cos(2 * np.pi * freq_hz * times + 0.7)
+    elbow_wave = 0.5 * amplitude * np.cos(2 * np.pi * freq_hz * times - 0.5)
+    angles = np.column_stack([offset + wave, 10.0 + 0.3 * offset + elbow_wave])
+    return JointTrajectory(times=times, angles=angles, joints=("r_shoulder_pitch", "r_elbow")), offset, wave
+
+
+@pytest.mark.parametrize("freq_hz", [0.8, 1.0, 1.25])
+def test_oscillators_carry_the_wave_over_a_smooth_offset(freq_hz):
+    traj, offset, wave = _smooth_offset_plus_wave(freq_hz)
+    motion = fit(traj, "fast")  # default settings: rhythm first
+    shoulder = motion.joints[motion.joint_names.index("r_shoulder_pitch")]
+    fundamental = shoulder.rhythmic.freq_ratio[0] * motion.omega / (2 * np.pi)
+    assert fundamental == pytest.approx(freq_hz, rel=0.03)
+    osc = oscillator_part(motion, traj.times)[:, motion.joint_names.index("r_shoulder_pitch")]
+    # the oscillators' wave has the demonstration's amplitude (sqrt 2 * RMS of a sinusoid) ...
+    assert np.sqrt(2 * np.mean(osc ** 2)) == pytest.approx(15.0, rel=0.10)
+    # ... and carries most of its band-passed variance, while the whole stays accurate
+    assert rhythm_share(traj.angles[:, 0], osc, traj.times) > 0.85
+    assert all(s.nrmse < 1.5 for s in score_motion(motion, traj))
+
+
+def test_oscillators_carry_the_waving_of_real_wave_clips(msr_dir):
+    # high arm wave, hammer, hand clap: the median share over each clip's scored joints
+    # (measured 0.74, 0.83, 0.80 on 2026-12-13) stays above 0.6 and the fit stays accurate
+    for name in ("a01_s01_e01", "a03_s01_e01", "a10_s01_e01"):
+        traj = clip_trajectory(msr_dir / f"{name}_skeleton3D.txt")
+        scores = score_motion(fit(traj, "fast"), traj, with_rhythm=True)
+        assert np.median([s.rhythm_share for s in scores]) > 0.6, name
+        assert np.median([s.nrmse for s in scores]) < 1.5, name
+
+
+def test_goal_smoothness_penalises_the_goals_second_differences():
+    traj, _, _ = _smooth_offset_plus_wave(1.0)
+    curvature = []
+    for weight in (0.0, 1e-2):
+        motion = fit(traj, "fast", FastSettings(goal_smoothness=weight))
+        goals = motion.joints[motion.joint_names.index("r_shoulder_pitch")].discrete.goals
+        curvature.append(float(np.sum(np.diff(goals, 2) ** 2)))
+    assert curvature[1] < 0.2 * curvature[0]

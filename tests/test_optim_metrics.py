@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from core.optim.metrics import CONVERGED_NRMSE, nrmse_percent, score_motion, summarize
+from core.optim.metrics import (CONVERGED_NRMSE, bandpass, nrmse_percent, oscillator_part, rhythm_share,
+                                score_motion, summarize)
 from core.trajectory import JointTrajectory
 from core.upg.model import DiscretePart, JointModel, LearnedMotion, RhythmicPart
 
@@ -60,3 +61,42 @@ def test_scored_joint_missing_from_motion_counts_as_failed():
     traj = JointTrajectory(times=times, angles=np.linspace(0, 30, 10)[:, None], joints=("other",))
     (score,) = score_motion(_constant_motion(0.0), traj)
     assert score.nrmse == math.inf and not score.converged
+
+
+def test_rhythm_share_of_a_wave_over_a_slow_offset():
+    times = np.arange(91) / 15.0  # 6 s at 15 fps
+    offset = 30.0 * (1 - np.cos(np.pi * times / 6.0))  # 1/12 Hz: outside the band
+    wave = 10.0 * np.sin(2 * np.pi * 1.2 * times)
+    demo = offset + wave
+    # the band-pass keeps the wave (away from the clip's ends) and drops the offset
+    bp = bandpass(demo, times)
+    assert np.max(np.abs(bp[15:-15] - wave[15:-15])) < 1.5
+    assert bandpass(offset, times).std() < 0.1 * wave.std()
+    # the oscillators carry the wave; the filter's attenuation near the ends keeps it below 1 (0.93 here)
+    assert 0.9 < rhythm_share(demo, wave, times) < 1.0
+    assert abs(rhythm_share(demo, np.zeros_like(wave), times)) < 1e-12  # none of it
+    half = rhythm_share(demo, 0.5 * wave, times)
+    assert 0.5 < half < rhythm_share(demo, wave, times)  # half the wave carried: less
+    assert rhythm_share(demo, -wave, times) < -2.5  # wrong phase: worse than nothing
+    valid = np.ones(91, bool)
+    valid[40:44] = False
+    lossy = demo.copy()
+    lossy[40:44] = 500.0  # lost frames are interpolated over, not filtered
+    assert rhythm_share(lossy, wave, times, valid) > 0.9
+    assert math.isnan(rhythm_share(np.full(91, 3.0), wave, times))
+
+
+def test_score_motion_reports_the_rhythm_share_of_the_oscillators():
+    times = np.arange(46) / 15.0
+    amp_times = np.array([0.0])
+    joint = JointModel("j", DiscretePart(40.0, np.zeros(1), np.array([40.0])),
+                       RhythmicPart(np.array([1.0]), np.array([0.3]), amp_times, np.array([[12.0]]), 10.0, 5.0))
+    motion = LearnedMotion((joint,), omega=2 * np.pi * 1.1, duration=3.0, dt=0.01)
+    osc = oscillator_part(motion, times)[:, 0]
+    assert np.allclose(osc, 12.0 * np.cos(2 * np.pi * 1.1 * times + 0.3), atol=1e-9)
+    demo = 40.0 + osc
+    traj = JointTrajectory(times=times, angles=demo[:, None], joints=("j",))
+    (score,) = score_motion(motion, traj, with_rhythm=True)
+    assert score.nrmse == pytest.approx(0.0, abs=1e-6)
+    assert score.rhythm_share > 0.8  # a 3 s clip: the band-pass's ends cap it (0.84 here)
+    assert math.isnan(score_motion(motion, traj)[0].rhythm_share)  # only when asked for

@@ -12,6 +12,11 @@ machine the wall time also counts other programs' turns on the cores.
 The learners' settings were chosen on subjects 1-3 (:data:`TUNED_SUBJECTS`);
 the table is printed for all clips and, separately, for the held-out subjects
 (the paper's "average test error").
+
+Each trajectory also gets its rhythm share (:func:`core.optim.metrics.rhythm_share`:
+how much of the band-passed waving the oscillators carry); each row gives its
+median over the scored joints of the rhythmic actions
+(:data:`core.optim.metrics.RHYTHMIC_ACTIONS`).
 """
 
 from __future__ import annotations
@@ -84,7 +89,7 @@ def run_clip(path: str, optimizers: list[str], seed: int, robot: str) -> list[di
     """Fit one clip with each learner; one result dict per (learner, scored joint)."""
     from core.optim.base import fit
     from core.optim.data import clip_trajectory
-    from core.optim.metrics import score_motion
+    from core.optim.metrics import RHYTHMIC_ACTIONS, score_motion
 
     traj = clip_trajectory(path, robot)
     m = _NAME.search(Path(path).name)
@@ -94,15 +99,22 @@ def run_clip(path: str, optimizers: list[str], seed: int, robot: str) -> list[di
         t0, c0 = time.perf_counter(), time.process_time()
         motion = fit(traj, name, seed=seed)
         elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
-        for sc in score_motion(motion, traj):
+        for sc in score_motion(motion, traj, with_rhythm=True):
             rows.append({"method": name, "clip": Path(path).name, "action": action, "subject": subject,
                          "execution": execution, "joint": sc.joint, "nrmse": sc.nrmse, "range_deg": sc.range_deg,
-                         "converged": sc.converged, "train_time_s": elapsed, "train_cpu_s": cpu})
+                         "converged": sc.converged, "rhythm_share": _finite_or_none(sc.rhythm_share),
+                         "rhythmic_action": action in RHYTHMIC_ACTIONS, "train_time_s": elapsed,
+                         "train_cpu_s": cpu})
         if not any(r["method"] == name for r in rows):
             rows.append({"method": name, "clip": Path(path).name, "action": action, "subject": subject,
                          "execution": execution, "joint": None, "nrmse": None, "range_deg": None,
-                         "converged": None, "train_time_s": elapsed, "train_cpu_s": cpu})
+                         "converged": None, "rhythm_share": None, "rhythmic_action": action in RHYTHMIC_ACTIONS,
+                         "train_time_s": elapsed, "train_cpu_s": cpu})
     return rows
+
+
+def _finite_or_none(value: float) -> float | None:
+    return float(value) if np.isfinite(value) else None
 
 
 def table_rows(results: list[dict], optimizers: list[str]) -> list[dict]:
@@ -115,19 +127,23 @@ def table_rows(results: list[dict], optimizers: list[str]) -> list[dict]:
         errs = [r["nrmse"] for r in mine if r["joint"] is not None]
         per_clip = {r["clip"]: r["train_time_s"] for r in mine}
         cpu = [r["train_cpu_s"] for r in {r["clip"]: r for r in mine}.values()]
+        shares = [r["rhythm_share"] for r in mine
+                  if r["joint"] is not None and r.get("rhythmic_action") and r.get("rhythm_share") is not None]
         out.append({"method": name, **summarize(errs, list(per_clip.values())), "n_clips": len(per_clip),
-                    "train_cpu_median_s": float(np.median(cpu)) if cpu else float("nan")})
+                    "train_cpu_median_s": float(np.median(cpu)) if cpu else float("nan"),
+                    "median_rhythm_share": float(np.median(shares)) if shares else float("nan"),
+                    "n_rhythm_trajectories": len(shares)})
     return out
 
 
 def format_table(rows: list[dict], title: str) -> str:
     lines = [title, f"{'method':<26s} {'conv. rate %':>12s} {'mean err %':>10s} {'median err %':>12s} "
-             f"{'time median':>12s} {'time total':>11s} {'cpu median':>11s} {'trajs':>6s}"]
+             f"{'time median':>12s} {'time total':>11s} {'cpu median':>11s} {'trajs':>6s} {'rhythm share':>12s}"]
     for r in rows:
         lines.append(f"{r['method']:<26s} {r['convergence_rate']:12.1f} {r['mean_nrmse']:10.2f} "
                      f"{r['median_nrmse']:12.2f} {_dur(r['train_time_median_s']):>12s} "
                      f"{_dur(r['train_time_total_s']):>11s} {_dur(r['train_cpu_median_s']):>11s} "
-                     f"{r['n_trajectories']:6d}")
+                     f"{r['n_trajectories']:6d} {r['median_rhythm_share']:12.2f}")
     return "\n".join(lines)
 
 
@@ -147,6 +163,7 @@ def _dur(seconds: float) -> str:
 def run_learn_bench(args: argparse.Namespace) -> int:
     """Run the benchmark; prints the tables, writes ``--json``; returns 0 (2 when no clip matched)."""
     from core.optim.base import get_learner, learners
+    from core.optim.metrics import RHYTHM_BAND_HZ, RHYTHMIC_ACTIONS
     from core.optim.threads import limit_blas_threads
 
     names = list(learners()) if args.optimizers is None else [x.strip() for x in args.optimizers.split(",") if x.strip()]
@@ -195,6 +212,9 @@ def run_learn_bench(args: argparse.Namespace) -> int:
         print("\npaper's Table 1 (its own definitions and data): " + "; ".join(
             f"{p['method']}: {p['convergence_rate']:.0f} % / {p['mean_nrmse']} % / {p['train_time_total_s'] / 60:.1f} min"
             for p in paper))
+    print("rhythm share: median over the scored joints of the rhythmic actions "
+          f"{','.join(f'a{a:02d}' for a in RHYTHMIC_ACTIONS)} of 1 - var(bp(demo) - oscillators) / var(bp(demo)), "
+          f"bp = zero-phase band-pass {RHYTHM_BAND_HZ[0]}-{RHYTHM_BAND_HZ[1]} Hz")
     print(f"\nwall time {_dur(wall)} on {platform.machine()} ({args.jobs} jobs)")
     if args.json:
         from core.io.atomic import atomic_write_text

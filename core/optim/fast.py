@@ -1,25 +1,31 @@
 """The fast learner: linear least squares through the UPG's exact linear responses.
 
 For fixed frequency and phases the rollout is linear in everything else
-(``core.optim.linear``), so per joint:
+(:class:`core.optim.linear.LinearSolver`). By default (``rhythm_first``) the
+oscillators are fitted to the rhythm and the goals to the rest, per joint:
 
-1. **frequency, free phase**: for each frequency on a log grid
-   (``f_min_hz`` .. ``f_max_hz``, ``n_freq`` points) solve one ridge
-   least-squares problem for ``[y0, goals, a_hk, b_hk]``: the discrete basis
-   plus amplitude-schedule-weighted ``cos/sin(h w t)`` columns. Joints with
-   the same valid samples share the design. The best frequency is refined by
-   a parabola through its neighbours (log scale);
-2. **phases**: each harmonic's phase is the principal direction of its knot
-   coefficients (:func:`~core.optim.linear.phase_from_free`);
-3. **refine**: ``refine_iterations`` damped Gauss-Newton steps over
-   (log omega, phases), the linear part projected out (variable projection),
-   each kept only if it lowers the error;
-4. **final solve** with frequency and phases fixed: goals free, amplitudes
-   >= 0 (negative ones dropped and re-solved; ``scipy.optimize.lsq_linear``
-   if that does not settle in 4 passes).
+1. **wave**: the zero-phase band-pass of the joint (``rhythm_band_*_hz``,
+   :func:`core.optim.metrics.bandpass`), over its range;
+2. **frequency**: on a log grid (``f_min_hz`` .. ``f_max_hz``, ``n_freq``
+   points, the band a person waves in) a ridge fit of the wave by the
+   fundamental alone at constant amplitude plus a cubic trend; the frequency
+   explaining the most band-passed variance wins, refined by a parabola
+   through its neighbours (log scale). Joints with one valid mask share the solves;
+3. **phases** from a free cos/sin solve of every harmonic at that frequency
+   (:func:`~core.optim.linear.phase_from_free`), then ``refine_iterations``
+   damped Gauss-Newton steps over (log omega, phases) against the wave, the
+   knot amplitudes projected out (variable projection), each kept only if it
+   lowers the error (scored joints only: range >= ``min_range_deg``);
+   amplitudes >= 0 fitted to the wave;
+4. **final solve** on the data: goals free, amplitudes >= 0 held near the
+   wave's by ``amplitude_prior`` (negative ones dropped and re-solved;
+   ``scipy.optimize.lsq_linear`` if that does not settle in 4 passes).
 
-Steps 1-3 may use a coarser goal schedule (``search_goal_spacing_s``) than
-the returned motion; by default they use the same one.
+With ``rhythm_first=False`` steps 1-3 are instead the joint search: goals
+and free-phase (per amplitude knot) oscillators fitted together to the raw
+data for every grid frequency, optionally with coarser goals
+(``search_goal_spacing_s``), then refined on the data and solved with
+amplitudes >= 0 (held near the coarse search's when goals were coarse).
 
 The linear model is the rollout, not an approximation of it: the discrete
 columns are rollouts of unit goals and the rhythmic columns use the same
@@ -35,10 +41,10 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import lsq_linear
 
 from core.optim.base import Learner, LearnerSettings, register_learner
-from core.optim.linear import amplitude_basis, discrete_basis, fixed_phase_columns, phase_from_free, ridge_solve_batch
+from core.optim.linear import LinearSolver, phase_from_free
+from core.optim.metrics import bandpass
 from core.optim.parametrisation import Layout, build_motion, constant_joint, describe, knots
 
 
@@ -57,113 +63,35 @@ class FastSettings(LearnerSettings):
     refine_iterations : int
         Gauss-Newton steps over (omega, phases).
     search_goal_spacing_s : float
-        Goal knot spacing during the frequency and phase search, if larger
-        than ``goal_spacing_s`` (coarse goals leave the waving to the
-        oscillators; on the MSR clips this costs accuracy, so the default 0
-        searches with the dense goals).
+        Joint search only: goal knot spacing during the frequency and phase
+        search, if larger than ``goal_spacing_s`` (0: the dense goals).
     goal_spacing_s : float
-        Denser goal knots than the default: the offset carries most of these clips' motion.
+        Denser goal knots than the default: the goals follow the clips'
+        non-periodic detail, so the oscillators are left the wave.
+    goal_smoothness : float
+        Ridge on the goals' second differences, relative to the number of
+        samples (range-scaled); 0 by default (it cost accuracy on the MSR clips).
+    rhythm_first : bool
+        Fit the oscillators to the band-passed wave first (default), or use the joint search.
+    rhythm_band_low_hz, rhythm_band_high_hz : float
+        The band of the wave.
+    amplitude_prior : float
+        Weight (relative to the number of samples, range-scaled) holding the
+        final solve's amplitudes near the wave's (or the coarse search's).
     """
 
-    goal_spacing_s: float = 0.15
-    f_min_hz: float = 0.3
-    f_max_hz: float = 3.0
+    goal_spacing_s: float = 0.1
+    f_min_hz: float = 0.5
+    f_max_hz: float = 2.5
     n_freq: int = 30
     ridge: float = 1e-4
     refine_iterations: int = 2
     search_goal_spacing_s: float = 0.0
-
-
-class LinearSolver:
-    """Per-clip linear bases, solving the linear part of one joint for given (omega, phases)."""
-
-    def __init__(self, layout: Layout, times: np.ndarray, ridge: float) -> None:
-        self.layout = layout
-        self.times = times
-        self.disc = discrete_basis(layout, times)  # (n, K+1)
-        self.amp = amplitude_basis(layout, times)  # (n, Ka)
-        self.ridge = ridge
-
-    def free_phase(self, values: np.ndarray, valid: np.ndarray, omegas: np.ndarray):
-        """Ridge solve for every omega and every target column.
-
-        Parameters
-        ----------
-        values : ndarray, shape (n_valid, G)
-            Scaled targets of G joints that share the valid mask ``valid``.
-        valid : ndarray of bool, shape (n,)
-        omegas : ndarray, shape (F,)
-
-        Returns
-        -------
-        coef : ndarray, shape (F, p, G)
-        sse : ndarray, shape (F, G)
-        """
-        from core.optim.linear import rhythmic_columns
-
-        n_osc = self.layout.n_osc
-        t = self.times[valid]
-        rhy = rhythmic_columns(self.amp[valid], t, omegas, n_osc)
-        d = np.broadcast_to(self.disc[valid], (len(omegas),) + self.disc[valid].shape)
-        a = np.concatenate([d, rhy], axis=2)
-        pen = np.full(a.shape[2], self.ridge * valid.sum())
-        return ridge_solve_batch(a, values, pen)
-
-    def design(self, valid: np.ndarray, omega: float, phase: np.ndarray) -> np.ndarray:
-        """Fixed-phase design matrix ``[discrete basis, amplitude columns]`` on valid rows."""
-        cols = [self.disc[valid]]
-        if self.layout.n_osc:
-            cols.append(fixed_phase_columns(self.amp[valid], self.times[valid], omega, phase))
-        return np.concatenate(cols, axis=1)
-
-    def ridge_residual(self, values: np.ndarray, valid: np.ndarray, scale: float, omega: float,
-                       phase: np.ndarray) -> np.ndarray:
-        """Scaled residual of the unbounded ridge solve for fixed (omega, phases), shape (n_valid,)."""
-        a = self.design(valid, omega, phase)
-        y = values[valid] / scale
-        coef = np.linalg.solve(a.T @ a + self.ridge * valid.sum() * np.eye(a.shape[1]), a.T @ y)
-        return y - a @ coef
-
-    def predict(self, theta: np.ndarray) -> np.ndarray:
-        """Response of one joint's theta at every sample time, shape (n,): equals the rollout."""
-        lay = self.layout
-        y0, goals, omega, phase, amps = (v[0] for v in lay.unpack(theta[None]))
-        out = self.disc @ np.concatenate([[y0], goals])
-        if lay.n_osc:
-            out = out + fixed_phase_columns(self.amp, self.times, float(omega), phase) @ amps.reshape(-1)
-        return out
-
-    def bounded(self, values: np.ndarray, valid: np.ndarray, scale: float, omega: float,
-                phase: np.ndarray) -> tuple[np.ndarray, float]:
-        """Goals free, amplitudes >= 0, for fixed omega and phases; returns (theta, sse on scaled data)."""
-        lay = self.layout
-        a = self.design(valid, omega, phase)
-        y = values[valid] / scale
-        n_lin = a.shape[1]
-        lam = np.sqrt(self.ridge * valid.sum())
-        k1 = self.disc.shape[1]
-        ata, aty = a.T @ a + lam * lam * np.eye(n_lin), a.T @ y
-        free = np.ones(n_lin, dtype=bool)
-        coef = np.zeros(n_lin)
-        # amplitudes >= 0: drop the negative ones and re-solve (a few passes settle it);
-        # the exact bounded solver is the fallback if they do not
-        for _ in range(4):
-            coef[:] = 0.0
-            coef[free] = np.linalg.solve(ata[np.ix_(free, free)], aty[free])
-            negative = coef[k1:] < 0
-            if not negative.any():
-                break
-            free[k1:] &= ~negative
-        else:
-            lower = np.full(n_lin, -np.inf)
-            lower[k1:] = 0.0
-            a_aug = np.vstack([a, lam * np.eye(n_lin)])
-            y_aug = np.concatenate([y, np.zeros(n_lin)])
-            coef = lsq_linear(a_aug, y_aug, bounds=(lower, np.inf), method="bvls").x
-        x = coef * scale
-        res = a @ coef - y
-        theta = lay.pack(x[0], x[1:k1], omega, phase, x[k1:].reshape(lay.n_osc, lay.n_amp))
-        return theta, float(res @ res)
+    goal_smoothness: float = 0.0
+    rhythm_first: bool = True
+    rhythm_band_low_hz: float = 0.5
+    rhythm_band_high_hz: float = 3.0
+    amplitude_prior: float = 0.01
 
 
 @register_learner
@@ -182,7 +110,7 @@ class FastLearner(Learner):
                  for j in problem.joints if j.range_deg <= 1e-9]
         if not moving:
             return build_motion(layout, [], np.zeros((0, layout.dim)), problem.duration, const)
-        solver = LinearSolver(layout, times, s.ridge)
+        solver = LinearSolver(layout, times, s.ridge, s.goal_smoothness)
         omegas = 2 * np.pi * np.geomspace(s.f_min_hz, s.f_max_hz, s.n_freq)
         thetas = np.empty((len(moving), layout.dim))
         loss = np.empty(len(moving))
@@ -190,10 +118,20 @@ class FastLearner(Learner):
         coarse = solver
         if s.search_goal_spacing_s > s.goal_spacing_s:
             coarse = LinearSolver(replace(layout, goal_times=knots(problem.duration, s.search_goal_spacing_s)),
-                                  times, s.ridge)
-        starts = self._grid_starts(coarse, moving, omegas) if layout.n_osc else [None] * len(moving)
+                                  times, s.ridge, s.goal_smoothness)
+        waves = None
+        if s.rhythm_first and layout.n_osc:
+            waves = self._waves(problem, moving)
+            starts = self._grid_starts(solver, moving, omegas, waves)
+        else:
+            starts = self._grid_starts(coarse, moving, omegas) if layout.n_osc else [None] * len(moving)
         for k, j in enumerate(moving):
-            thetas[k] = self._fit_joint(coarse, solver, j, starts[k])
+            if waves is not None:
+                omega, phase, amps = self._wave_fit(solver, j, waves[k], starts[k])
+                thetas[k] = solver.refit_with_prior(j.values, j.valid, j.range_deg, omega, phase, amps,
+                                                    s.amplitude_prior)
+            else:
+                thetas[k] = self._fit_joint(coarse, solver, j, starts[k])
             loss[k] = _nrmse(solver, thetas[k], j)
             # one report per joint: a cancel stops before the next joint
             done = [m.name for m in moving[:k + 1]]
@@ -202,21 +140,35 @@ class FastLearner(Learner):
         return build_motion(layout, names, thetas, problem.duration, const)
 
     @staticmethod
-    def _grid_starts(solver: "LinearSolver", joints, omegas: np.ndarray) -> list[np.ndarray]:
-        """Step 1-2 for every joint: ``p = [log omega, phases]``; joints with one valid mask share the solves."""
+    def _grid_starts(solver: "LinearSolver", joints, omegas: np.ndarray,
+                     waves: list[np.ndarray] | None = None) -> list[np.ndarray]:
+        """Step 1-2 for every joint: ``p = [log omega, phases]``; joints with one valid mask share the solves.
+
+        With ``waves`` (each joint's scaled band-passed samples) only the
+        oscillators are fitted, to the wave; otherwise goals and oscillators to the data.
+        """
         layout = solver.layout
         groups: dict[bytes, list[int]] = {}
         for k, j in enumerate(joints):
             groups.setdefault(j.valid.tobytes(), []).append(k)
         starts: list[np.ndarray] = [np.zeros(0)] * len(joints)
-        k1, ka = solver.disc.shape[1], layout.n_amp
+        k1, ka = (0, 1) if waves is not None else (solver.disc.shape[1], layout.n_amp)
+        solve = solver.free_phase if waves is None else solver.rhythm_free_phase
         for members in groups.values():
             valid = joints[members[0]].valid
-            y = np.column_stack([joints[k].values[valid] / joints[k].range_deg for k in members])
-            _, sse = solver.free_phase(y, valid, omegas)
+            if waves is None:
+                y = np.column_stack([joints[k].values[valid] / joints[k].range_deg for k in members])
+            else:
+                y = np.column_stack([waves[k] for k in members])
+            if waves is None:
+                _, sse = solve(y, valid, omegas)
+            else:
+                # the fundamental alone picks the frequency: with every harmonic a subharmonic
+                # (its 2nd harmonic on the wave) would fit as well and win as often
+                _, sse = solve(y, valid, omegas, 1)
             for g, k in enumerate(members):
                 omega = _parabola_min(np.log(omegas), sse[:, g], int(np.argmin(sse[:, g])))
-                coef, _ = solver.free_phase(y[:, g:g + 1], valid, np.array([omega]))
+                coef, _ = solve(y[:, g:g + 1], valid, np.array([omega]))
                 phase = np.empty(layout.n_osc)
                 for h in range(layout.n_osc):
                     base = k1 + 2 * h * ka
@@ -233,15 +185,54 @@ class FastLearner(Learner):
         s: FastSettings = self.settings
         if start is None:
             return solver.bounded(j.values, j.valid, j.range_deg, 2 * np.pi, np.zeros(0))[0]
+        p = self._refine(coarse, j, start)
+        omega, phase = float(np.exp(p[0])), p[1:]
+        if coarse is not solver and s.amplitude_prior > 0:
+            theta_coarse = coarse.bounded(j.values, j.valid, j.range_deg, omega, phase)[0]
+            amps = theta_coarse[coarse.layout.s_amp] / j.range_deg
+            return solver.refit_with_prior(j.values, j.valid, j.range_deg, omega, phase, amps, s.amplitude_prior)
+        return solver.bounded(j.values, j.valid, j.range_deg, omega, phase)[0]
+
+    def _waves(self, problem, moving) -> list[np.ndarray]:
+        """Each joint's wave: its band-passed valid samples over its range, shape (n_valid,) each."""
+        s: FastSettings = self.settings
+        band = (s.rhythm_band_low_hz, s.rhythm_band_high_hz)
+        valid = np.column_stack([j.valid for j in moving])
+        waves = bandpass(np.column_stack([j.values for j in moving]), problem.times, valid, band)  # one call
+        return [waves[j.valid, k] / j.range_deg for k, j in enumerate(moving)]
+
+    def _refine(self, solver: "LinearSolver", j, start: np.ndarray) -> np.ndarray:
+        """Step 3: Gauss-Newton steps over p = (log omega, phases) on the joint's data, each kept if it helps."""
         p = start
-        sse = _sse(coarse, p, j)
-        for _ in range(s.refine_iterations):
-            cand = _gauss_newton_step(coarse, p, j)
-            cand_sse = _sse(coarse, cand, j)
+        sse = _sse(solver, p, j)
+        for _ in range(self.settings.refine_iterations):
+            cand = _gauss_newton_step(
+                lambda q: solver.ridge_residual(j.values, j.valid, j.range_deg, float(np.exp(q[0])), q[1:]), p)
+            cand_sse = _sse(solver, cand, j)
             if cand_sse >= sse:
                 break
             p, sse = cand, cand_sse
-        return solver.bounded(j.values, j.valid, j.range_deg, float(np.exp(p[0])), p[1:])[0]
+        return p
+
+    def _wave_fit(self, solver: "LinearSolver", j, wave: np.ndarray, start: np.ndarray):
+        """Gauss-Newton refinement of (log omega, phases) on the scaled wave; returns (omega, phases, amplitudes)."""
+
+        def residual(p: np.ndarray) -> np.ndarray:
+            return solver.rhythm_residual(wave, j.valid, float(np.exp(p[0])), p[1:])
+
+        p = start
+        r = residual(p)
+        sse = float(r @ r)
+        # joints that are not scored (they move less) keep the grid's estimate: it saves half the time
+        iterations = self.settings.refine_iterations if j.range_deg >= self.settings.min_range_deg else 0
+        for _ in range(iterations):
+            cand = _gauss_newton_step(residual, p)
+            r = residual(cand)
+            if float(r @ r) >= sse:
+                break
+            p, sse = cand, float(r @ r)
+        omega, phase = float(np.exp(p[0])), p[1:]
+        return omega, phase, solver.wave_amplitudes(wave, j.valid, omega, phase)
 
 
 def _sse(solver: LinearSolver, p: np.ndarray, joint) -> float:
@@ -256,16 +247,13 @@ def _nrmse(solver: LinearSolver, theta: np.ndarray, joint) -> float:
     return float(100 * np.sqrt(np.mean((pred[v] - joint.values[v]) ** 2)) / joint.range_deg)
 
 
-def _gauss_newton_step(solver: LinearSolver, p0: np.ndarray, joint) -> np.ndarray:
+def _gauss_newton_step(residual, p0: np.ndarray) -> np.ndarray:
     """One damped Gauss-Newton step over p = (log omega, phases), linear part projected out.
 
-    The residual ``r(p)`` is that of the ridge solve with p fixed (variable
+    ``residual(p)`` is that of the ridge solve with p fixed (variable
     projection); its Jacobian is taken by forward differences.
     """
     eps = 1e-5
-
-    def residual(p: np.ndarray) -> np.ndarray:
-        return solver.ridge_residual(joint.values, joint.valid, joint.range_deg, float(np.exp(p[0])), p[1:])
 
     r0 = residual(p0)
     jac = np.empty((r0.size, p0.size))

@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -18,6 +19,11 @@ from core.trajectory import JointTrajectory
 from core.upg.model import LearnedMotion
 
 CONVERGED_NRMSE = 5.0
+#: Band (Hz) of the waving that the rhythm share measures: what a human waves, claps or drums at.
+RHYTHM_BAND_HZ = (0.5, 3.0)
+#: MSR Action3D actions that are rhythmic (high arm wave, horizontal arm wave, hammer, draw circle,
+#: hand clap, two hand wave, side boxing): their scored joints give the rhythm-share median.
+RHYTHMIC_ACTIONS = (1, 2, 3, 9, 10, 11, 12)
 
 
 def nrmse_percent(prediction: np.ndarray, target: np.ndarray, valid: np.ndarray | None = None) -> float:
@@ -48,13 +54,112 @@ def nrmse_percent(prediction: np.ndarray, target: np.ndarray, valid: np.ndarray 
     return 100.0 * rmse / rng
 
 
+def bandpass(values: np.ndarray, times: np.ndarray, valid: np.ndarray | None = None,
+             band_hz: tuple[float, float] = RHYTHM_BAND_HZ) -> np.ndarray:
+    """Zero-phase band-pass (2nd-order Butterworth, forward and backward) of sampled signals.
+
+    Invalid samples are first filled by linear interpolation from the valid
+    ones (so a lost frame does not ring through the filter).
+
+    Parameters
+    ----------
+    values : ndarray, shape (n,) or (n, G)
+        Samples (G signals sharing the times).
+    times : ndarray, shape (n,)
+        Sample times (s, about uniform).
+    valid : ndarray of bool, shape of ``values``, optional
+    band_hz : (float, float)
+        Pass band; the upper edge is clipped below the Nyquist frequency.
+
+    Returns
+    -------
+    ndarray, shape of ``values``
+        A signal with fewer than 2 valid samples (or a clip under 8 samples) gives zeros.
+    """
+    from scipy.signal import sosfiltfilt
+
+    values = np.asarray(values, dtype=np.float64)
+    times = np.asarray(times, dtype=np.float64)
+    valid = np.isfinite(values) if valid is None else np.asarray(valid, bool) & np.isfinite(values)
+    cols, ok = values.reshape(len(times), -1), valid.reshape(len(times), -1)
+    filled = np.zeros_like(cols)
+    for g in range(cols.shape[1]):
+        if ok[:, g].sum() >= 2:
+            filled[:, g] = np.interp(times, times[ok[:, g]], cols[ok[:, g], g])
+    if len(times) < 8:
+        return np.zeros_like(values)
+    fs = 1.0 / float(np.median(np.diff(times)))
+    sos = _band_sos(round(fs, 6), float(band_hz[0]), float(min(band_hz[1], 0.45 * fs)))
+    out = sosfiltfilt(sos, filled - filled.mean(axis=0), axis=0, padlen=min(len(times) - 1, 3 * (2 * len(sos) + 1)))
+    out[:, ok.sum(axis=0) < 2] = 0.0
+    return out.reshape(values.shape)
+
+
+@lru_cache(maxsize=32)
+def _band_sos(fs: float, low: float, high: float) -> np.ndarray:
+    """2nd-order Butterworth band-pass sections (designed once per rate and band)."""
+    from scipy.signal import butter
+
+    return butter(2, [low, high], btype="band", fs=fs, output="sos")
+
+
+def rhythm_share(demo: np.ndarray, oscillator_part: np.ndarray, times: np.ndarray,
+                 valid: np.ndarray | None = None, band_hz: tuple[float, float] = RHYTHM_BAND_HZ) -> float:
+    """Share of the demonstration's band-passed variance that the oscillator part explains.
+
+    ``1 - var(bp(demo) - osc) / var(bp(demo))`` over valid samples, with
+    ``bp`` the zero-phase band-pass of :func:`bandpass` and ``osc`` the
+    oscillators' contribution to the rollout (rollout minus the rollout with
+    every amplitude 0). 1: the oscillators carry all the waving; 0: none of
+    it (or as much wrong as right); negative: they add motion that is not there.
+
+    Parameters
+    ----------
+    demo, oscillator_part, times : ndarray, shape (n,)
+    valid : ndarray of bool, shape (n,), optional
+    band_hz : (float, float)
+
+    Returns
+    -------
+    float
+        NaN when the band-passed demonstration has no variance.
+    """
+    demo = np.asarray(demo, dtype=np.float64)
+    valid = np.isfinite(demo) if valid is None else np.asarray(valid, bool) & np.isfinite(demo)
+    wave = bandpass(demo, times, valid, band_hz)[valid]
+    total = float(np.var(wave))
+    if valid.sum() < 2 or total <= 1e-12:
+        return float("nan")
+    return 1.0 - float(np.var(wave - np.asarray(oscillator_part, np.float64)[valid])) / total
+
+
+def oscillator_part(motion: LearnedMotion, times: np.ndarray) -> np.ndarray:
+    """The oscillators' contribution to the rollout, shape (n_times, n_joints).
+
+    Rollout minus the rollout of the same motion with every amplitude 0 (the
+    discrete part does not depend on the oscillators, so this is exact).
+    """
+    import copy
+
+    from core.upg.rollout import rollout_motion
+
+    silent = copy.deepcopy(motion)
+    for joint in silent.joints:
+        joint.rhythmic.amplitudes[...] = 0.0
+    return rollout_motion(motion, times, motion.dt) - rollout_motion(silent, times, motion.dt)
+
+
 @dataclass
 class JointScore:
-    """One scored trajectory (joint of a clip)."""
+    """One scored trajectory (joint of a clip).
+
+    ``rhythm_share`` is :func:`rhythm_share` of the joint (NaN unless asked for).
+    """
 
     joint: str
     nrmse: float
     range_deg: float
+    rhythm_share: float = float("nan")
 
     @property
     def converged(self) -> bool:
@@ -62,7 +167,7 @@ class JointScore:
 
 
 def score_motion(motion: LearnedMotion, trajectories: JointTrajectory, min_range_deg: float = 10.0,
-                 ) -> list[JointScore]:
+                 with_rhythm: bool = False) -> list[JointScore]:
     """Roll the motion out and score each moving joint of the demonstration.
 
     Parameters
@@ -72,6 +177,8 @@ def score_motion(motion: LearnedMotion, trajectories: JointTrajectory, min_range
         The demonstration, shape (n_frames, n_joints), degrees.
     min_range_deg : float
         Joints whose valid samples span less are not scored.
+    with_rhythm : bool
+        Also compute each joint's :func:`rhythm_share` (one more rollout).
 
     Returns
     -------
@@ -82,6 +189,7 @@ def score_motion(motion: LearnedMotion, trajectories: JointTrajectory, min_range
 
     times = trajectories.times - trajectories.times[0]
     out = rollout_motion(motion, times, motion.dt)
+    osc = oscillator_part(motion, times) if with_rhythm else None
     names = motion.joint_names
     scores = []
     for k, name in enumerate(trajectories.joints):
@@ -95,7 +203,9 @@ def score_motion(motion: LearnedMotion, trajectories: JointTrajectory, min_range
         if name not in names:
             scores.append(JointScore(name, float("inf"), rng))
             continue
-        scores.append(JointScore(name, nrmse_percent(out[:, names.index(name)], target, valid), rng))
+        col = names.index(name)
+        share = rhythm_share(target, osc[:, col], times, valid) if osc is not None else float("nan")
+        scores.append(JointScore(name, nrmse_percent(out[:, col], target, valid), rng, share))
     return scores
 
 
