@@ -30,9 +30,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="clutch ramp speed when mirroring starts, degrees/s (default 45)")
     p.add_argument("--watchdog", type=float, default=0.2, metavar="S",
                    help="hold when no fresh pose for S seconds (default 0.2); rest after 1 s more")
-    p.add_argument("--arrival-sync", action="store_true",
-                   help="tick the engine when a pose arrives (never faster than --rate) instead of on the fixed "
-                        "grid: lower latency (see docs/sources.md)")
+    # Arrival-synced ticking is the default: it cuts the pose-to-servo latency from
+    # up to one tick (10 ms) to about 1 ms (bench mirror), with the same speed limits.
+    p.add_argument("--arrival-sync", action=argparse.BooleanOptionalAction, default=True,
+                   help="tick the engine when a pose arrives (never faster than --rate) rather than on the fixed "
+                        "grid: lower latency (default on; see docs/sources.md)")
     p.add_argument("--estop-category", type=int, choices=(0, 1), default=1)
     p.add_argument("--status-every", type=float, default=1.0, metavar="S", help="status line period (0: never)")
     p.set_defaults(func=run)
