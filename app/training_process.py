@@ -31,17 +31,26 @@ class TrainingProcessError(UPGError):
     """The training process failed or died."""
 
 
+def _lower_priority(pid: int = 0) -> None:
+    """Raise the niceness of process ``pid`` (0: this one) to at least :data:`CHILD_NICE`.
+
+    Below the control room: on a small machine the GUI, the engine and the preview
+    get the CPU first and training takes what is left (it only gets slower, never wrong).
+    """
+    try:
+        current = os.getpriority(os.PRIO_PROCESS, pid)
+        if current < CHILD_NICE:
+            os.setpriority(os.PRIO_PROCESS, pid, CHILD_NICE)
+    except (AttributeError, OSError):  # no setpriority (Windows), or the process is gone already
+        pass
+
+
 def _child(conn, cancel, job: str, payload: dict) -> None:
+    _lower_priority()  # normally done by the parent already, right after the start
     from app import training
     from core.optim.threads import limit_blas_threads
 
     limit_blas_threads(1)  # one core for the learner, the other stays for the GUI and the engine
-    try:
-        # Below the control room: on a small machine the GUI, the engine and the preview get the
-        # CPU first and training takes what is left (it only gets slower, never wrong).
-        os.nice(CHILD_NICE)
-    except OSError:
-        pass
     last = [0.0]
     pending: list = [None]
 
@@ -101,6 +110,10 @@ def run_job(job: str, payload: dict, progress: Callable[[Any], bool],
     cancel = ctx.Event()
     proc = ctx.Process(target=_child, args=(sender, cancel, job, payload), name=f"train-{job}", daemon=True)
     proc.start()
+    # At once, from the parent: the child's own os.nice would come only after the interpreter
+    # started and unpickled the payload, and that second of imports ran at the GUI's priority
+    # (measured: ~1 s of CPU at every start, right when the Training panel starts drawing).
+    _lower_priority(proc.pid)
     sender.close()
     cancel_at: float | None = None
     try:

@@ -43,6 +43,7 @@ class ServoPanel(QWidget):
             self.table.item(r, 0).setText(str(spec.servo_id))
             self.table.item(r, 1).setText(spec.name)
         self.table.resizeColumnsToContents()
+        self._shown: dict[tuple[int, int], tuple[str, int]] = {}  # (row, column) -> (text, colour) on screen
         row = QHBoxLayout()
         row.addWidget(QLabel("Port:"))
         row.addWidget(self.port_combo, 1)
@@ -119,26 +120,29 @@ class ServoPanel(QWidget):
             s = rows.get(spec.servo_id)
             self._fill(r, s)
 
+    def _set(self, r: int, c: int, text: str, colour: QColor) -> None:
+        # Only touch a cell that changed. Qt ignores an equal value itself, but 216 calls through
+        # the bindings 5 times a second are still GUI-thread time (refresh: ~1.1 -> ~0.8 ms).
+        key = (text, colour.rgb())
+        if self._shown.get((r, c)) == key:
+            return
+        self._shown[(r, c)] = key
+        item = self.table.item(r, c)
+        item.setText(text)
+        item.setBackground(colour)
+
     def _fill(self, r: int, s: dict | None) -> None:
-        items = [self.table.item(r, c) for c in range(len(COLUMNS))]
         if s is None or not s.get("answered"):
             texts = ["-"] * 6 if s is None else ["-"] * 5 + [", ".join(s.get("alarms", [])) or "no answer"]
-            for item, text in zip(items[2:], texts):
-                item.setText(text)
-                item.setBackground(UNKNOWN if s is None else BAD)
+            for c, text in enumerate(texts, start=2):
+                self._set(r, c, text, UNKNOWN if s is None else BAD)
             return
         load, temp, volt, torque = s.get("load"), s.get("temperature_c"), s.get("voltage_v"), s.get("torque_on")
         alarms = s.get("alarms") or []
-        items[2].setText(_fmt(s.get("position_deg")))
-        items[3].setText(_fmt(load, 100.0, 0))
-        items[4].setText(_fmt(temp, digits=0))
-        items[5].setText(_fmt(volt))
-        items[6].setText("on" if torque else "off")
-        items[7].setText(", ".join(alarms) or "ok")
-        items[2].setBackground(OK)
-        items[3].setBackground(UNKNOWN if load is None else WARN if abs(load) >= LOAD_WARN else OK)
-        items[4].setBackground(UNKNOWN if temp is None else BAD if temp >= TEMP_BAD_C else
-                               WARN if temp >= TEMP_WARN_C else OK)
-        items[5].setBackground(UNKNOWN if volt is None else OK if VOLT_LOW_V <= volt <= VOLT_HIGH_V else BAD)
-        items[6].setBackground(OK if torque else WARN)
-        items[7].setBackground(BAD if alarms else OK)
+        self._set(r, 2, _fmt(s.get("position_deg")), OK)
+        self._set(r, 3, _fmt(load, 100.0, 0), UNKNOWN if load is None else WARN if abs(load) >= LOAD_WARN else OK)
+        self._set(r, 4, _fmt(temp, digits=0), UNKNOWN if temp is None else BAD if temp >= TEMP_BAD_C else
+                  WARN if temp >= TEMP_WARN_C else OK)
+        self._set(r, 5, _fmt(volt), UNKNOWN if volt is None else OK if VOLT_LOW_V <= volt <= VOLT_HIGH_V else BAD)
+        self._set(r, 6, "on" if torque else "off", OK if torque else WARN)
+        self._set(r, 7, ", ".join(alarms) or "ok", BAD if alarms else OK)

@@ -3,6 +3,16 @@ per-joint error, progress bar and cancel.
 
 Progress arrives as ``model.trainingProgress`` (already rate-limited by the
 worker); it is stored and drawn by :meth:`refresh` on the window's timer.
+
+Drawing cost is what matters here: a population learner reports every joint's
+oscillators (the demo: 6 joints x 2 harmonics x 2 kinds = 24 series; up to 72).
+With one auto-ranged pyqtgraph item per series a redraw (data + repaint) took
+43 ms for 24 series and 95 ms for 72, all in one pass of the event loop, and
+these were the GUI's 120-240 ms stalls during a PSO run (``python -m app
+--bench``). Now the series of one plot are a few items (one per colour,
+NaN-separated, ``connect="finite"``), the ranges are set by hand with
+hysteresis (a range change rebuilds the axes), and one plot is redrawn per
+frame tick: 17-21 ms per redraw, about 7 ms per tick.
 """
 
 from __future__ import annotations
@@ -16,7 +26,7 @@ from PySide6.QtWidgets import QGridLayout, QHBoxLayout, QLabel, QProgressBar, QP
 #: Points kept per curve: older halves are thinned 2:1 beyond this (long population runs).
 MAX_POINTS = 400
 #: Seconds between redraws of the training plots (they change slowly; dozens of curves).
-REDRAW_S = 0.2
+REDRAW_S = 0.25
 _COLOURS = ["#1565c0", "#c62828", "#2e7d32", "#ef6c00", "#6a1b9a", "#00838f", "#5d4037", "#ad1457"]
 
 
@@ -32,7 +42,42 @@ def _plot(title: str, left: str) -> pg.PlotWidget:
     w.setLabel("bottom", "iteration")
     w.setMouseEnabled(False, False)
     w.setMinimumHeight(70)
+    w.disableAutoRange()  # ranges are set in refresh(), once, with hysteresis
     return w
+
+
+class _Range:
+    """A plot's view range that moves rarely: pyqtgraph rebuilds its axes on every change.
+
+    x grows in steps of doubling; y grows at once (10 % margin) and shrinks only
+    when it is more than twice as tall as the data need.
+    """
+
+    def __init__(self, plot: pg.PlotWidget):
+        self.plot = plot
+        self.x_hi = 0.0
+        self.y: tuple[float, float] | None = None
+
+    def reset(self) -> None:
+        self.x_hi, self.y = 0.0, None
+
+    def fit(self, x_max: float, y: np.ndarray) -> None:
+        if x_max > self.x_hi:
+            self.x_hi = float(max(16.0, 2.0 ** np.ceil(np.log2(max(x_max, 1.0)))))
+            self.plot.setXRange(0.0, self.x_hi, padding=0.0)
+        finite = y[np.isfinite(y)]
+        if finite.size == 0:
+            return
+        lo, hi = float(finite.min()), float(finite.max())
+        # A flat series (a fixed frequency, a two-iteration run) still gets a readable range.
+        span = max(hi - lo, 0.2 * max(abs(lo), abs(hi)), 1e-3)
+        want = (lo - 0.1 * span, hi + 0.1 * span)
+        if self.y is not None:
+            cur_lo, cur_hi = self.y
+            if cur_lo <= lo and hi <= cur_hi and (cur_hi - cur_lo) <= 2.0 * (want[1] - want[0]):
+                return
+        self.y = want
+        self.plot.setYRange(*want, padding=0.0)
 
 
 class TrainingPanel(QWidget):
@@ -52,8 +97,12 @@ class TrainingPanel(QWidget):
         self.error_plot.setMouseEnabled(False, False)
         self.error_plot.setMinimumHeight(70)
         self.loss_curve = self.loss_plot.plot([], [], pen=pg.mkPen("#c62828", width=2))
+        # One item per colour and plot; each draws many series separated by NaN.
+        self._colour_curves = {
+            kind: [plot.plot([], [], pen=pg.mkPen(c, width=1), connect="finite") for c in _COLOURS]
+            for kind, plot in (("f", self.freq_plot), ("a", self.amp_plot))}
+        self._ranges = {"loss": _Range(self.loss_plot), "f": _Range(self.freq_plot), "a": _Range(self.amp_plot)}
         self._bars: pg.BarGraphItem | None = None
-        self._series_curves: dict[tuple[str, str, int], pg.PlotDataItem] = {}
         top = QHBoxLayout()
         top.addWidget(self.title_label, 1)
         top.addWidget(self.progress_bar)
@@ -76,14 +125,16 @@ class TrainingPanel(QWidget):
     def _reset(self) -> None:
         self.iterations: list[int] = []
         self.losses: list[float] = []
-        self.series: dict[tuple[str, str, int], list[tuple[int, float]]] = {}
+        #: (kind "f"/"a", joint, oscillator index) -> (iterations, values), thinned like the loss.
+        self.series: dict[tuple[str, str, int], tuple[list[int], list[float]]] = {}
         self._k = 0
         self._dirty = True
         self._last_redraw = 0.0
-        for c in self._series_curves.values():
-            self.freq_plot.removeItem(c)
-            self.amp_plot.removeItem(c)
-        self._series_curves.clear()
+        self._status = ""
+        self._rollouts = 0
+        self._to_draw: list[str] = []   # plots still to redraw, one per refresh()
+        for r in self._ranges.values():
+            r.reset()
 
     def _started(self, what: str) -> None:
         self._reset()
@@ -92,6 +143,7 @@ class TrainingPanel(QWidget):
         self.cancel_button.setEnabled(True)
 
     def _progress(self, info) -> None:
+        # Only bookkeeping here (up to 30 per second); widgets change in refresh().
         # A running index across stages and methods, so curves never run backwards.
         self._k += 1
         self.iterations.append(self._k)
@@ -101,23 +153,27 @@ class TrainingPanel(QWidget):
         for kind, table in (("f", info.frequencies_hz), ("a", info.amplitudes)):
             for joint, values in table.items():
                 for i, v in enumerate(values):
-                    points = self.series.setdefault((kind, joint, i), [])
-                    points.append((self._k, float(v)))
-                    if len(points) > MAX_POINTS:
-                        self.series[(kind, joint, i)] = _thin(points)
-        budget = getattr(getattr(self._model, "training_settings", None), "budget", None)
-        if budget and info.rollouts:
-            self.progress_bar.setRange(0, int(budget))
-            self.progress_bar.setValue(min(int(info.rollouts), int(budget)))
-        self.title_label.setText(f"Training {info.learner}: {info.stage} iteration {info.iteration},"
-                                 f" loss {info.loss:.2f} %")
+                    key = (kind, joint, i)
+                    xs, ys = self.series.get(key) or ([], [])
+                    xs.append(self._k)
+                    ys.append(float(v))
+                    if len(xs) > MAX_POINTS:
+                        xs, ys = _thin(xs), _thin(ys)
+                    self.series[key] = (xs, ys)
+        self._rollouts = int(info.rollouts or 0)
+        self._status = (f"Training {info.learner}: {info.stage} iteration {info.iteration},"
+                        f" loss {info.loss:.2f} %")
         self._dirty = True
 
     def _finished(self, result) -> None:
         scores = result.scores
+        self._dirty = False  # the final title below must not be overwritten by a pending refresh
         self.title_label.setText(
             f"{result.optimizer}: trained in {result.seconds:.1f} s, mean error "
             f"{np.mean([s.nrmse for s in scores]) if scores else float('nan'):.2f} %")
+        self._to_draw = []
+        for part in ("loss", "f", "a"):
+            self._draw(part)
         self.error_plot.clear()
         if scores:
             x = np.arange(len(scores))
@@ -134,17 +190,59 @@ class TrainingPanel(QWidget):
         self.cancel_button.setEnabled(False)
 
     def refresh(self) -> None:
+        """Called by the window's frame timer: starts a redraw at most every :data:`REDRAW_S`.
+
+        A redraw updates one plot per call (loss, frequencies, amplitudes on three
+        consecutive frames), so each plot's repaint lands in a different pass of the
+        event loop instead of one long stall.
+        """
+        if self._to_draw:
+            self._draw(self._to_draw.pop(0))
+            return
         now = time.monotonic()
         if not self._dirty or now - self._last_redraw < REDRAW_S:
             return
         self._last_redraw = now
         self._dirty = False
-        self.loss_curve.setData(self.iterations, self.losses)
-        for n, (key, points) in enumerate(sorted(self.series.items())):
-            curve = self._series_curves.get(key)
-            if curve is None:
-                plot = self.freq_plot if key[0] == "f" else self.amp_plot
-                curve = plot.plot([], [], pen=pg.mkPen(_COLOURS[n % len(_COLOURS)], width=1))
-                self._series_curves[key] = curve
-            xs, ys = zip(*points)
-            curve.setData(xs, ys)
+        budget = getattr(getattr(self._model, "training_settings", None), "budget", None)
+        if budget and self._rollouts:
+            if self.progress_bar.maximum() != int(budget):
+                self.progress_bar.setRange(0, int(budget))
+            self.progress_bar.setValue(min(self._rollouts, int(budget)))
+        self.title_label.setText(self._status)
+        self._to_draw = ["f", "a"]
+        self._draw("loss")
+
+    def _draw(self, part: str) -> None:
+        """Redraw one plot: ``"loss"``, ``"f"`` (frequencies) or ``"a"`` (amplitudes)."""
+        if part == "loss":
+            x = np.asarray(self.iterations, dtype=float)
+            y = np.asarray(self.losses, dtype=float)
+            self.loss_curve.setData(x, y)
+            if x.size:
+                self._ranges["loss"].fit(x[-1], y)
+            return
+        keys = sorted(k for k in self.series if k[0] == part)
+        xs_by_colour: list[list[np.ndarray]] = [[] for _ in _COLOURS]
+        ys_by_colour: list[list[np.ndarray]] = [[] for _ in _COLOURS]
+        gap = np.array([np.nan])
+        for n, key in enumerate(keys):
+            sx, sy = self.series[key]
+            c = n % len(_COLOURS)
+            xs_by_colour[c] += [np.asarray(sx, dtype=float), gap]
+            ys_by_colour[c] += [np.asarray(sy, dtype=float), gap]
+        all_y = []
+        for curve, cx, cy in zip(self._colour_curves[part], xs_by_colour, ys_by_colour):
+            if cx:
+                cy_arr = np.concatenate(cy)
+                curve.setData(np.concatenate(cx), cy_arr, connect="finite")
+                all_y.append(cy_arr)
+            elif curve.xData is not None and len(curve.xData):
+                curve.setData([], [])
+        if all_y and self._k:
+            self._ranges[part].fit(self._k, np.concatenate(all_y))
+
+    @property
+    def n_series(self) -> int:
+        """Oscillator series drawn (frequencies and amplitudes)."""
+        return len(self.series)
