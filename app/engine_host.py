@@ -192,14 +192,8 @@ def emulator_sink(device: str, profile: RobotProfile):
     """
     from core.io.dynamixel.sink import DynamixelSink
 
-    class _EmulatorSink(DynamixelSink):
-        def open(self) -> None:
-            super().open()
-            port = getattr(self.bus, "_port", None)  # no public setter yet (see docs/app.md)
-            if port is not None and getattr(port, "ser", None) is not None:
-                port.ser.write_timeout = EMULATOR_WRITE_TIMEOUT_S
-
-    return _EmulatorSink(device, profile, silent_after=10, silent_after_s=1.0)
+    return DynamixelSink(device, profile, silent_after=10, silent_after_s=1.0,
+                         write_timeout_s=EMULATOR_WRITE_TIMEOUT_S)
 
 
 #: Port write timeout (s) towards the emulator (hardware default: 0.05 s).
