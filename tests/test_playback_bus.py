@@ -80,6 +80,26 @@ def test_estop_during_playback_puts_torque_off_on_the_bus(bus):
     assert eng.state.mode == Mode.ESTOP and eng.state.estop_latched
 
 
+def test_after_a_stop_the_servos_are_still_read_so_alarms_stay_visible(bus):
+    emu, engine = bus
+    eng, sink = engine(category=0)
+    eng.play(SinePlayer(PROFILE.rest_deg, amp=10.0)).result(5)
+    assert eng.wait_until(lambda s: s.t > 0.3, 20)
+    eng.emergency_stop("test").result(5)
+    since = time.monotonic()
+    emu.set_alarm(5, "overheat")      # the operator must still see this after the stop
+    t = eng.state.t
+    assert eng.wait_until(lambda s: s.t > t + 0.5, 20)
+    reads = [p for p in emu.packets(since=since) if p.instruction == 0x02]   # READ_DATA
+    assert len(reads) >= 10                                                 # status keeps being polled
+    assert not any(emu.torque_states().values())                            # and nothing moved
+    assert [p for p in emu.packets(since=since) if p.instruction == 0x83] == []
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and not any(a.kind == "overheat" for a in sink.status().alarms):
+        time.sleep(0.05)
+    assert any(a.kind == "overheat" and "5" in a.source for a in sink.status().alarms)
+
+
 def test_a_silent_servo_mid_playback_stops_safely_and_says_which(bus):
     emu, engine = bus
     preview = RecordingSink("preview", N)

@@ -231,6 +231,9 @@ class SafetyLayer:
 
     def _latched_tick(self, t: float) -> None:
         c = self.config
+        if self.stop_phase == "torque_off":
+            self._idle_all(t)
+            return
         if self.stop_phase in ("ramp", "hold"):
             since = t - self._t_stop
             if since >= c.torque_off_delay_s:
@@ -343,6 +346,18 @@ class SafetyLayer:
     def _torque_off_all(self) -> None:
         for s in self.sinks:
             self._torque_off(s)
+
+    def _idle_all(self, t: float) -> None:
+        """Torque is off: sinks that can keep reading their status (``idle``) do,
+        so the operator still sees temperatures and alarms after a stop."""
+        for s in self.sinks:
+            idle = getattr(s, "idle", None)
+            if idle is None:
+                continue
+            try:
+                idle(t)
+            except Exception as exc:  # noqa: BLE001  (nothing moves; report, never crash)
+                self._record(Fault(s.name, "status_error", f"{type(exc).__name__}: {exc}", False, t))
 
     def _poll_statuses(self, t: float, check_alarms: bool) -> None:
         for s in self.sinks:

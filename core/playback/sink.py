@@ -61,6 +61,9 @@ class Sink(Protocol):
 
     def status(self) -> SinkStatus: ...
 
+    # Optional: ``idle(t)`` is called each tick while torque is off after a stop
+    # (no targets are sent); a servo sink uses it to keep reading status.
+
     def close(self) -> None:
         """Torque off (hardware) and release resources; safe to call twice."""
         ...

@@ -157,6 +157,24 @@ class DynamixelSink:
                     f"servo {st.servo_id} ({st.joint}) on {self.bus.port_name} stopped answering "
                     f"({st.misses} reads in a row: {st.last_comm})", kind="silent", servo_id=st.servo_id)
 
+    def idle(self, t: float) -> None:
+        """No goals this tick (torque off after a stop): spend the tick's budget on status reads.
+
+        Raises
+        ------
+        ServoBusError
+            The port is lost.
+        """
+        try:
+            read = self.bus.poll_status_step(self.tick_budget_s)
+        except DynamixelError as exc:
+            if exc.kind == "port_lost":
+                self._mark_port_lost(str(exc))
+            raise
+        with self._lock:
+            for st in read:
+                self._published[st.servo_id] = dataclasses.replace(st)
+
     def torque_off(self) -> None:
         """Broadcast torque off (one packet); no verification, so it is fast."""
         with self._lock:
