@@ -109,7 +109,7 @@ class ServoPanel(QWidget):
             device = m.host.emulator.device_path if port == EMULATOR_PORT and m.host.emulator else port
             torque = self.bus_torque_on()
             torque_text = ("" if torque is None else " &nbsp; torque <b>on</b>" if torque
-                           else " &nbsp; <b style='color:#c62828'>torque OFF</b> (rows: last reading before)")
+                           else " &nbsp; <b style='color:#c62828'>torque OFF</b> (still reading status)")
             self.state_label.setText(f"<b style='color:#2e7d32'>connected</b>: {port} ({device}){torque_text}")
         else:
             self.state_label.setText("<b>not connected</b> (preview only)")
