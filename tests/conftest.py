@@ -26,3 +26,20 @@ def msr_dir() -> Path:
 def msr_files(msr_dir: Path) -> list[Path]:
     """All MSR skeleton files, sorted."""
     return sorted(msr_dir.glob("*_skeleton3D.txt"))
+
+
+@pytest.fixture
+def bioloid():
+    """The built-in Bioloid robot profile."""
+    from core.robot import load_profile
+
+    return load_profile("bioloid")
+
+
+@pytest.fixture
+def emu():
+    """An 18-servo AX-12A emulator (protocol 1.0) on a pseudo-terminal."""
+    from core.io.dynamixel.emulator import ServoEmulator
+
+    with ServoEmulator(protocol=1, ids=range(1, 19), return_delay_us=0) as e:
+        yield e

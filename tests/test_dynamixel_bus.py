@@ -11,7 +11,6 @@ import pytest
 
 from core.errors import ServoBusError
 from core.io.dynamixel.bus import ServoBus
-from core.io.dynamixel.emulator import ServoEmulator
 from core.robot import load_profile
 
 pytestmark = pytest.mark.timeout(60)
@@ -19,17 +18,6 @@ pytestmark = pytest.mark.timeout(60)
 # Generous timeouts: the dev machine is shared and an emulator thread can be
 # scheduled late; these tests are about bytes and behaviour, not timing.
 LATENCY_MS = 25.0
-
-
-@pytest.fixture
-def bioloid():
-    return load_profile("bioloid")
-
-
-@pytest.fixture
-def emu():
-    with ServoEmulator(protocol=1, ids=range(1, 19), return_delay_us=0) as e:
-        yield e
 
 
 @pytest.fixture

@@ -18,17 +18,6 @@ pytestmark = pytest.mark.timeout(60)
 
 
 @pytest.fixture
-def bioloid():
-    return load_profile("bioloid")
-
-
-@pytest.fixture
-def emu():
-    with ServoEmulator(protocol=1, ids=range(1, 19), return_delay_us=0) as e:
-        yield e
-
-
-@pytest.fixture
 def sink(emu, bioloid):
     s = DynamixelSink(emu.device_path, bioloid, latency_ms=25.0, tick_budget_s=0.1)
     s.open()

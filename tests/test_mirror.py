@@ -12,7 +12,6 @@ import pytest
 
 from core.demo import DemoPerformer
 from core.playback.engine import PlaybackEngine
-from core.robot import load_profile
 from core.sources import open_source
 from core.sources.mirror import DISENGAGED, ENGAGED, ENGAGING, Mirror
 
@@ -55,11 +54,6 @@ def _wait(pred, timeout):
             return True
         time.sleep(0.01)
     return pred()
-
-
-@pytest.fixture(scope="module")
-def bioloid():
-    return load_profile("bioloid")
 
 
 def test_demo_on_mujoco_follows_and_engages_without_a_jump(bioloid):

@@ -10,7 +10,6 @@ the end of ``--seconds`` eases to rest before the sinks close.
 from __future__ import annotations
 
 import argparse
-import time
 
 from core.sources.base import SourceError
 
@@ -41,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.cli.play import _print_summary, build_sink
+    from core.cli.play import _print_summary, build_sink, drive_engine
     from core.playback.engine import PlaybackEngine
     from core.robot import load_profile
     from core.sources.mirror import Mirror
@@ -56,7 +55,6 @@ def run(args: argparse.Namespace) -> int:
                             estop_category=args.estop_category, arrival_sync=args.arrival_sync)
     mirror = Mirror(source, profile, engine, engage_speed_dps=args.engage_speed,
                     on_put=engine.notify_arrival if args.arrival_sync else None, inline=args.arrival_sync)
-    interrupted = False
     try:
         engine.start()
     except BaseException:
@@ -65,30 +63,12 @@ def run(args: argparse.Namespace) -> int:
     try:
         mirror.start(engage=True)
         print(f"mirroring {args.source} on {', '.join(s.name for s in sinks)} (Ctrl-C: emergency stop)", flush=True)
-        start = time.monotonic()
-        next_status = start + args.status_every if args.status_every > 0 else float("inf")
-        while args.seconds is None or time.monotonic() - start < args.seconds:
-            state = engine.state
-            if state.estop_latched:
-                break
-            now = time.monotonic()
-            if now >= next_status:
-                print(f"{state.summary()} | clutch {mirror.clutch} | {source.stats().summary()}", flush=True)
-                next_status = now + args.status_every
-            time.sleep(0.02)
-        mirror.stop()
-        if not engine.state.estop_latched:
-            engine.stop().result(5)
-            engine.wait_until(lambda s: s.mode == "hold" or s.estop_latched, 10.0)
-    except KeyboardInterrupt:
-        interrupted = True
-        engine.emergency_stop("Ctrl-C").result(5)
+        state, interrupted = drive_engine(
+            engine, args.seconds, args.status_every,
+            lambda st: f"{st.summary()} | clutch {mirror.clutch} | {source.stats().summary()}",
+            before_rest=mirror.stop)
     finally:
         mirror.stop()
-        if engine.state.estop_latched and engine.running:
-            engine.wait_until(lambda s: s.stop_phase == "torque_off", engine.safety.config.torque_off_delay_s + 1.0)
-        state = engine.state
-        engine.shutdown()
         source.close()
     _print_summary(engine, state)
     st = mirror.status()

@@ -134,7 +134,6 @@ def run(args: argparse.Namespace) -> int:
     sinks = [build_sink(spec, profile) for spec in args.sink]
     engine = PlaybackEngine(profile, sinks, rate_hz=args.rate, estop_category=args.estop_category)
     seconds = args.seconds if args.seconds is not None else (motion.duration if args.once else None)
-    interrupted = False
     engine.start()
     try:
         for setter, value in ((engine.set_amplitude, args.amplitude), (engine.set_tempo, args.tempo),
@@ -143,17 +142,44 @@ def run(args: argparse.Namespace) -> int:
         engine.play(motion, loop=not args.once, name=Path(args.motion).stem).result(5)
         print(f"playing {args.motion} on {', '.join(s.name for s in sinks)} at {args.rate:g} Hz "
               f"(Ctrl-C: emergency stop)", flush=True)
+    except BaseException:
+        engine.shutdown()
+        raise
+    state, interrupted = drive_engine(engine, seconds, args.status_every, lambda st: st.summary())
+    _print_summary(engine, state)
+    if interrupted:
+        return 130
+    return 1 if state.estop_latched or any(f.fatal for f in state.fault_log) else 0
+
+
+def drive_engine(engine, seconds: float | None, status_every: float, status_line,
+                 before_rest=lambda: None) -> tuple:
+    """Run a started engine until ``seconds`` pass (None: until Ctrl-C) or an e-stop latches.
+
+    Prints ``status_line(state)`` every ``status_every`` s (0: never). At the end
+    ``before_rest()`` runs (e.g. stop feeding live targets), then the robot eases
+    to rest; Ctrl-C is an emergency stop. A latched category-1 stop is given time
+    to finish its hold before the sinks close; the engine is shut down.
+
+    Returns
+    -------
+    (EngineState, bool)
+        The final state, and whether Ctrl-C ended the run.
+    """
+    interrupted = False
+    try:
         start = time.monotonic()
-        next_status = start + args.status_every if args.status_every > 0 else float("inf")
+        next_status = start + status_every if status_every > 0 else float("inf")
         while seconds is None or time.monotonic() - start < seconds:
             state = engine.state
             if state.estop_latched:
                 break
             now = time.monotonic()
             if now >= next_status:
-                print(state.summary(), flush=True)
-                next_status = now + args.status_every
+                print(status_line(state), flush=True)
+                next_status = now + status_every
             time.sleep(0.02)
+        before_rest()
         if not engine.state.estop_latched:
             engine.stop().result(5)
             engine.wait_until(lambda s: s.mode == "hold" or s.estop_latched, 10.0)
@@ -161,15 +187,12 @@ def run(args: argparse.Namespace) -> int:
         interrupted = True
         engine.emergency_stop("Ctrl-C").result(5)
     finally:
+        before_rest()
         if engine.state.estop_latched and engine.running:
-            # Let a category-1 stop finish its hold before the sinks close.
             engine.wait_until(lambda s: s.stop_phase == "torque_off", engine.safety.config.torque_off_delay_s + 1.0)
         state = engine.state
         engine.shutdown()
-    _print_summary(engine, state)
-    if interrupted:
-        return 130
-    return 1 if state.estop_latched or any(f.fatal for f in state.fault_log) else 0
+    return state, interrupted
 
 
 def _print_summary(engine, state) -> None:
