@@ -29,10 +29,11 @@ def synthetic_model(rng: np.random.Generator, joints=ROBOT_JOINTS, seed: int = 7
     models = []
     for name in joints:
         k = int(rng.integers(1, 5))
-        goal_times = np.concatenate([[0.0], np.sort(rng.uniform(0.1, 3.0, k - 1))])
+        # knots at least 0.05 s apart (core.upg.limits.MIN_KNOT_SPACING_S is 0.01 s)
+        goal_times = np.concatenate([[0.0], 0.1 + np.cumsum(rng.uniform(0.05, 0.9, k - 1))])
         m = int(rng.integers(0, 4))
         ka = int(rng.integers(1, 4))
-        amp_times = np.concatenate([[0.0], np.sort(rng.uniform(0.1, 3.0, ka - 1))])
+        amp_times = np.concatenate([[0.0], 0.1 + np.cumsum(rng.uniform(0.05, 0.9, ka - 1))])
         models.append(JointModel(
             name,
             DiscretePart(y0=float(rng.normal()), goal_times=goal_times, goals=rng.normal(0, 30, k),

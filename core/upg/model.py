@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.upg.limits import check_motion_bounds
+
 SCHEMA_VERSION = 1
 
 
@@ -190,6 +192,7 @@ class LearnedMotion:
             raise ValueError("field 'omega' must be positive")
         if not (self.duration > 0 and self.dt > 0):
             raise ValueError("fields 'duration' and 'dt' must be positive")
+        check_motion_bounds(self)  # bounds on the work playback does (core/upg/limits.py)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
