@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.errors import ProfileError
+from core.errors import InputFormatError, ProfileError
 from core.trajectory import HUMAN_ANGLES, JointTrajectory
 
 RESOURCES = Path(__file__).resolve().parent.parent / "resources"
@@ -339,12 +339,15 @@ def load_profile(name_or_path: str | Path = "bioloid") -> RobotProfile:
         if not p.exists():
             known = ", ".join(sorted(f.stem for f in ROBOTS_DIR.glob("*.toml")))
             raise ProfileError(f"unknown robot {str(name_or_path)!r}: built-in profiles are {known}, or give a file path")
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ProfileError(f"{p}: cannot read robot profile ({exc.strerror or exc})") from None
+    from core.io.input_limits import MAX_PROFILE_BYTES, check_toml_depth, decode_text, read_bytes_limited
+
+    try:  # size, encoding and nesting checked before tomllib (recursive) parses it
+        text = decode_text(read_bytes_limited(p, MAX_PROFILE_BYTES, "robot profile"), p, "robot profile (TOML)")
+        check_toml_depth(text, p)
+    except InputFormatError as exc:
+        raise ProfileError(f"{exc}; cannot read it as a robot profile") from None
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, ValueError, RecursionError) as exc:  # ValueError: e.g. a 10^4-digit integer
         raise ProfileError(f"{p}: not valid TOML ({exc})") from None
     return profile_from_dict(data, str(p))

@@ -12,6 +12,7 @@ import copy
 import io
 import json
 import zipfile
+import zlib
 
 import numpy as np
 import pytest
@@ -229,3 +230,63 @@ def test_foreign_zip_and_json_documents_are_rejected(original):
     bad_json = _rezip([(n, b"{not json" if n == "library.json" else b) for n, b in
                        [(i.filename, b) for i, b in _members(data)]])
     assert _load_outcome(bad_json, reference) == "error"
+
+
+# --- hostile containers (issue 15, item 5): limits hold before anything is allocated ----------------------
+
+def _npy_with_header(header: dict, payload: bytes) -> bytes:
+    head = io.BytesIO()
+    np.lib.format.write_array_header_1_0(head, header)
+    return head.getvalue() + payload
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(shape=st.lists(st.integers(0, 10**13), min_size=0, max_size=4),
+       descr=st.sampled_from(["<f8", "|b1", "<f4", "<i8", "|V1000000000", "|O", "<U1000000"]),
+       fortran=st.booleans(), payload=st.binary(max_size=64), index_agrees=st.booleans())
+def test_npy_headers_are_checked_before_any_allocation(original, shape, descr, fortran, payload, index_agrees):
+    """A member's .npy header can claim any shape and dtype; the loader compares the claim with the bytes."""
+    import hashlib
+
+    data, reference = original
+    members = [(i.filename, b) for i, b in _members(data)]
+    doc = json.loads(dict(members)["library.json"])
+    target = sorted(doc["arrays"])[0]
+    try:
+        blob = _npy_with_header({"descr": descr, "fortran_order": fortran, "shape": tuple(shape)}, payload)
+    except (ValueError, TypeError):
+        return
+    entry = doc["arrays"][target]
+    entry["sha256"] = hashlib.sha256(blob).hexdigest()
+    if index_agrees:
+        entry["dtype"], entry["shape"] = descr, list(shape)
+    mutant = [(n, json.dumps(doc).encode() if n == "library.json" else blob if n == target else b)
+              for n, b in members]
+    assert _load_outcome(_rezip(mutant), reference) == "error"
+
+
+def test_containers_that_lie_about_sizes_are_rejected(original):
+    from tests.hostile_support import zip_of_raw
+
+    data, reference = original
+    members = [(i.filename, b) for i, b in _members(data)]
+    for declared in (lambda n: n // 2, lambda n: n - 1, lambda n: n + 1, lambda n: 0, lambda n: 2**31):
+        raw = []
+        for name, blob in members:
+            c = zlib.compressobj(6, zlib.DEFLATED, -15)
+            packed = c.compress(blob) + c.flush()
+            size = declared(len(blob)) if name != "library.json" else len(blob)
+            raw.append((name, packed, size, zlib.crc32(blob)))
+        assert _load_outcome(zip_of_raw(raw), reference) == "error"
+
+
+def test_deeply_nested_documents_are_rejected(original):
+    data, reference = original
+    doc = json.loads(dict((i.filename, b) for i, b in _members(data))["library.json"])
+    members = [(i.filename, b) for i, b in _members(data)]
+    doc["motions"][0]["notes"] = "[[[[" * 100  # brackets inside strings do not count
+    doc["motions"][0]["optimiser_settings"] = {"deep": "PLACEHOLDER"}
+    for depth, fails in ((40, False), (65, True), (1000, True), (200_000, True)):
+        text = json.dumps(doc).replace('"PLACEHOLDER"', "[" * depth + "]" * depth)
+        mutant = _rezip([(n, text.encode() if n == "library.json" else b) for n, b in members])
+        assert (_load_outcome(mutant, reference) == "error") == fails, depth

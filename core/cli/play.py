@@ -83,18 +83,11 @@ def build_sink(spec: str, profile: RobotProfile):
 
 
 def load_motion(path_text: str, profile: RobotProfile):
-    """Read a learned-motion JSON and check its joints belong to the robot."""
-    from core.upg.model import LearnedMotion
+    """Read a learned-motion JSON (size, encoding, nesting and playback bounds checked) for the robot."""
+    from core.io.motion_json import read_motion_json
 
     path = Path(path_text)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputFormatError(f"cannot read motion ({exc.strerror or exc})", path) from None
-    try:
-        motion = LearnedMotion.from_json(text)
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise InputFormatError(f"not a learned motion: {exc}", path) from None
+    motion = read_motion_json(path)
     unknown = [n for n in motion.joint_names if n not in profile.joint_names]
     if unknown:
         raise InputFormatError(f"motion joints {', '.join(unknown)} are not joints of robot {profile.name!r}", path)

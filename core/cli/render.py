@@ -120,10 +120,9 @@ def load_targets(motion: str, profile: RobotProfile, loop: bool = True):
         source = TrajectoryTargets(trajectory, profile)
         return source, max(source.duration, 1.0 / 30.0)
     if suffix == ".json":
-        try:
-            learned = LearnedMotion.from_json(path.read_text(encoding="utf-8"))
-        except (ValueError, UnicodeDecodeError) as exc:
-            raise InputFormatError(f"not a learned motion: {exc}", path) from None
+        from core.io.motion_json import read_motion_json
+
+        learned = read_motion_json(path)
         return MotionTargets(learned, profile, loop=loop, path=path), float(learned.duration)
     raise InputFormatError("unknown MOTION type: expected a .json learned motion, a .csv trajectory, or 'demo'", path)
 

@@ -48,7 +48,7 @@ import numpy as np
 from core.errors import InputFormatError
 from core.io.atomic import atomic_write_text
 from core.io.bvh_export import clip_to_bvh_data, hierarchy_meta
-from core.io.bvh_parse import CHANNEL_NAMES, BvhData, BvhJoint, bvh_text, parse_bvh_text
+from core.io.bvh_parse import CHANNEL_NAMES, BvhData, BvhJoint, bvh_text, parse_bvh_text, read_bvh_text
 from core.joint_sets import bvh_joint_set
 from core.skeleton import SkeletonClip
 
@@ -198,16 +198,7 @@ def read_bvh_data(path: str | Path) -> BvhData:
         Malformed file, naming the file and line.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError:
-        try:
-            text = path.read_text(encoding="latin-1")  # some exporters write Windows-1252 joint names
-        except OSError as exc:
-            raise InputFormatError(f"cannot read: {exc}", path) from None
-    except FileNotFoundError:
-        raise InputFormatError("file not found", path) from None
-    return parse_bvh_text(text, path)
+    return parse_bvh_text(read_bvh_text(path), path)  # size-limited; UTF-8, else Latin-1 joint names
 
 
 def read_bvh(path: str | Path, scale: float | None = None) -> SkeletonClip:

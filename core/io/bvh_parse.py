@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from core.errors import InputFormatError
+from core.io.input_limits import MAX_BVH_BYTES, MAX_BVH_DEPTH, MAX_BVH_NODES, read_bytes_limited
 
 #: Channel names as BVH spells them (matched case-insensitively on read).
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
@@ -150,8 +151,16 @@ class _Tokens:
         return value
 
 
-def _parse_node(tok: _Tokens, joints: list[BvhJoint], name: str, parent: int, end_site: bool) -> None:
+def _parse_node(tok: _Tokens, joints: list[BvhJoint], name: str, parent: int, end_site: bool,
+                depth: int = 1) -> None:
     index = len(joints)
+    # Bounded before recursing further: a hostile file nests 20,000 deep (RecursionError) or lists millions.
+    if depth > MAX_BVH_DEPTH:
+        raise InputFormatError(f"hierarchy nested more than {MAX_BVH_DEPTH} joints deep (at {name!r})",
+                               tok.path, tok.items[tok.pos - 1][1] if tok.pos else 1)
+    if index >= MAX_BVH_NODES:
+        raise InputFormatError(f"hierarchy has more than {MAX_BVH_NODES} joints and end sites (at {name!r})",
+                               tok.path, tok.items[tok.pos - 1][1] if tok.pos else 1)
     node = BvhJoint(name=name, parent=parent, offset=np.zeros(3), end_site=end_site)
     joints.append(node)
     tok.expect("{")
@@ -169,6 +178,9 @@ def _parse_node(tok: _Tokens, joints: list[BvhJoint], name: str, parent: int, en
             if not count_tok.isdigit():
                 raise InputFormatError(f"CHANNELS of {name!r}: expected a channel count, found {count_tok!r}",
                                        tok.path, count_line)
+            if len(count_tok) > 2 or int(count_tok) > len(CHANNEL_NAMES):  # (no int() of a 10^6-digit count)
+                raise InputFormatError(f"CHANNELS of {name!r}: {count_tok[:12]!r} channels; a joint has at most "
+                                       f"{len(CHANNEL_NAMES)}", tok.path, count_line)
             names = []
             for _ in range(int(count_tok)):
                 ch, ch_line = tok.take()
@@ -189,10 +201,10 @@ def _parse_node(tok: _Tokens, joints: list[BvhJoint], name: str, parent: int, en
             child = " ".join(tok.rest_of_line(line))
             if not child:
                 raise InputFormatError(f"{word} without a name", tok.path, line)
-            _parse_node(tok, joints, child, index, end_site=False)
+            _parse_node(tok, joints, child, index, end_site=False, depth=depth + 1)
         elif key == "END" and not end_site:
             tok.expect("Site")
-            _parse_node(tok, joints, f"{name}_end", index, end_site=True)
+            _parse_node(tok, joints, f"{name}_end", index, end_site=True, depth=depth + 1)
         elif key == "MOTION":
             raise InputFormatError(f"MOTION before the '}}' closing joint {name!r} (unbalanced braces)", tok.path, line)
         else:
@@ -200,6 +212,25 @@ def _parse_node(tok: _Tokens, joints: list[BvhJoint], name: str, parent: int, en
                                    tok.path, line)
     if not have_offset:
         raise InputFormatError(f"{'End Site of' if end_site else 'joint'} {name!r} has no OFFSET", tok.path, line)
+
+
+def read_bvh_text(path: str | Path) -> str:
+    """The text of a BVH file (at most :data:`~core.io.input_limits.MAX_BVH_BYTES`).
+
+    UTF-8 (with or without a byte-order mark), else Windows-1252/Latin-1,
+    which some exporters use for joint names.
+
+    Raises
+    ------
+    InputFormatError
+        Missing, unreadable or oversized file.
+    """
+    data = read_bytes_limited(path, MAX_BVH_BYTES, "BVH file")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        text = data.decode("latin-1")
+    return text[1:] if text.startswith("\ufeff") else text
 
 
 _FRAMES = re.compile(r"^\s*frames\s*:\s*(\S+)\s*$", re.IGNORECASE)
@@ -269,7 +300,7 @@ def _motion_header(lines: list[str], motion_at: int, path: Path) -> tuple[int, f
     m = _FRAMES.match(lines[i]) if i < len(lines) else None
     if m is None:
         raise InputFormatError("expected 'Frames: N' after MOTION", path, min(i, len(lines) - 1) + 1)
-    if not m.group(1).isdigit() or int(m.group(1)) == 0:
+    if not m.group(1).isdigit() or len(m.group(1)) > 12 or int(m.group(1)) == 0:  # (no int() of 10^6 digits)
         raise InputFormatError(f"'Frames:' needs a positive whole number, found {m.group(1)!r}", path, i + 1)
     n_frames = int(m.group(1))
     i = _next_nonblank(lines, i + 1)

@@ -78,8 +78,11 @@ def detect_format(path: str | Path) -> str:
     suffix = path.suffix.lower()
     if suffix in (".bvh", ".csv"):
         return suffix[1:]
-    with open(path, "rb") as fh:
-        head = fh.read(4096).decode("utf-8", errors="replace").lstrip("\ufeff")
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4096).decode("utf-8", errors="replace").lstrip("\ufeff")
+    except OSError as exc:
+        raise InputFormatError(f"cannot read ({exc.strerror or exc})", path) from None
     lines = [ln.strip() for ln in head.splitlines()]
     first = next((ln for ln in lines if ln), "")
     if not first:

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from core.errors import InputFormatError
+from core.io.input_limits import MAX_MSR_BYTES, read_bytes_limited
 from core.joint_sets import KINECT_V1
 from core.skeleton import SkeletonClip
 
@@ -43,12 +44,12 @@ def read_msr(path: str | Path, fps: float = MSR_FPS) -> SkeletonClip:
         names file and line.
     """
     path = Path(path)
+    data = read_bytes_limited(path, MAX_MSR_BYTES, "MSR skeleton file")
     try:
-        text = path.read_text(encoding="ascii", errors="strict")
+        text = data.decode("ascii")
     except UnicodeDecodeError as exc:
-        raise InputFormatError(f"not an MSR skeleton text file (non-ASCII byte at offset {exc.start})", path) from None
-    except FileNotFoundError:
-        raise InputFormatError("file not found", path) from None
+        raise InputFormatError(f"not an MSR skeleton text file (non-ASCII byte at offset {exc.start})", path,
+                               data.count(b"\n", 0, exc.start) + 1) from None
     pos = _fast_parse(text)
     if pos is None:
         pos = _checked_parse(text, path)

@@ -39,6 +39,7 @@ import numpy as np
 
 from core.errors import InputFormatError
 from core.io.atomic import atomic_write_text
+from core.io.input_limits import MAX_CSV_BYTES, decode_text, read_bytes_limited
 from core.trajectory import JointTrajectory
 
 #: Column names: what trackers and BVH tools call joints ("LeftArm", "mixamorig:LeftArm", "Bip01 L UpperArm").
@@ -114,10 +115,7 @@ def read_csv_table(path: str | Path, text: str | None = None) -> CsvTable:
     """
     path = Path(path)
     if text is None:
-        try:
-            text = path.read_text(encoding="utf-8-sig")
-        except UnicodeDecodeError as exc:
-            raise InputFormatError(f"not a UTF-8 text file (bad byte at offset {exc.start})", path) from None
+        text = decode_text(read_bytes_limited(path, MAX_CSV_BYTES, "CSV file"), path, "CSV file")
     elif text.startswith("\ufeff"):
         text = text[1:]
     comments: dict[str, str] = {}

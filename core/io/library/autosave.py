@@ -27,8 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from core.errors import LibraryError
+from core.errors import InputFormatError, LibraryError
 from core.io.atomic import atomic_write_bytes, atomic_write_text
+from core.io.input_limits import decode_text, parse_json, read_bytes_limited
 from core.io.library import format as fmt
 from core.io.library.codec import encode_joint_set
 from core.io.library.motion import now_iso
@@ -38,6 +39,7 @@ from core.skeleton import JointSet, SkeletonClip, SkeletonFrame
 AUTOSAVE_FORMAT = "upg-puppetry-autosave"
 _HEADER = "header.json"
 _CHUNK_INDEX = "chunk.json"
+_MAX_HEADER_BYTES = 2**20  # a header is a few hundred bytes (a custom joint set a few KB)
 _MEMBERS = {"times": "arrays/chunk/times.npy", "positions": "arrays/chunk/positions.npy",
             "valid": "arrays/chunk/valid.npy"}
 
@@ -220,12 +222,14 @@ def recover(directory: str | Path) -> list[RecoveredRecording]:
         return []
     found = []
     for session in sorted(p for p in directory.iterdir() if p.is_dir() and p.name.startswith("rec-")):
-        try:
-            header = json.loads((session / _HEADER).read_text(encoding="utf-8"))
+        path = session / _HEADER
+        try:  # size, encoding and nesting checked first: a damaged header is skipped, never a traceback
+            header = parse_json(decode_text(read_bytes_limited(path, _MAX_HEADER_BYTES, "autosave header"), path,
+                                            "autosave header"), path, "autosave header")
             if not isinstance(header, dict) or header.get("format") != AUTOSAVE_FORMAT:
                 continue
-            joint_set = decode_joint_set(header.get("joint_set"), str(session / _HEADER))
-        except (OSError, ValueError, LibraryError):
+            joint_set = decode_joint_set(header.get("joint_set"), str(path))
+        except (InputFormatError, LibraryError):
             continue
         found.append(_recover_session(session, header, joint_set))
     return found

@@ -27,7 +27,8 @@ from typing import Mapping
 
 import numpy as np
 
-from core.errors import LibraryError
+from core.errors import InputFormatError, LibraryError
+from core.io.input_limits import check_json_depth
 
 #: Value of the document's ``"format"`` field: says what the file is.
 FORMAT_ID = "upg-puppetry-motion-library"
@@ -35,9 +36,17 @@ FORMAT_ID = "upg-puppetry-motion-library"
 INDEX_NAME = "library.json"
 #: dtypes an array member may have (little-endian float64 and bool).
 ALLOWED_DTYPES = ("<f8", "|b1")
-#: Refuse documents and files bigger than this (guards against zip bombs).
+#: Refuse documents, members and files bigger than this (guards against zip bombs). Checked on the
+#: sizes the container declares before anything is inflated, and again on the bytes actually
+#: inflated (a container can lie about its sizes), so a refused file never fills memory.
+#: A show library of a hundred one-minute takes with their angles and models is ~100 MB.
 MAX_JSON_BYTES = 64 * 2**20
-MAX_TOTAL_BYTES = 4 * 2**30
+MAX_MEMBER_BYTES = 1 * 2**30
+MAX_TOTAL_BYTES = 2 * 2**30
+#: Most members (a motion has at most 4 arrays per recording or trajectory).
+MAX_MEMBERS = 100_000
+#: Deepest nesting of the JSON document (its free-form ``meta`` fields included).
+MAX_JSON_DEPTH = 64
 
 _MEMBER_RX = re.compile(r"^arrays/[A-Za-z0-9_.-]+/[A-Za-z0-9_.-]+\.npy$")
 _FIXED_DATE = (1980, 1, 1, 0, 0, 0)
@@ -60,12 +69,32 @@ def array_to_npy(array: np.ndarray) -> bytes:
 
 
 def npy_to_array(data: bytes, where: str) -> np.ndarray:
-    """Parse .npy bytes; ``LibraryError`` naming ``where`` if they are not a plain array."""
+    """Parse .npy bytes; ``LibraryError`` naming ``where`` if they are not a plain array.
+
+    The header is read first and its shape x dtype size compared with the
+    bytes that follow, so a header claiming 6x10^12 elements is refused
+    before anything is allocated (numpy's reader would allocate first).
+    """
+    fp = io.BytesIO(data)
     try:
-        array = np.lib.format.read_array(io.BytesIO(data), allow_pickle=False)
+        version = np.lib.format.read_magic(fp)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(fp)
+        elif version == (2, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(fp)
+        else:
+            raise ValueError(f".npy format version {version[0]}.{version[1]} (1.0 and 2.0 are read)")
     except _READ_ERRORS as exc:
         raise LibraryError(f"{where}: not a valid .npy array ({exc})") from None
-    return array
+    if dtype.hasobject:
+        raise LibraryError(f"{where}: not a valid .npy array (dtype {dtype} holds Python objects)")
+    count = math.prod(shape)  # Python ints: no overflow on absurd shapes
+    claimed, held = count * dtype.itemsize, len(data) - fp.tell()
+    if claimed != held:
+        raise LibraryError(f"{where}: .npy header claims shape {tuple(shape)} of {dtype.str} ({claimed} bytes) "
+                           f"but the member holds {held} bytes of data")
+    array = np.frombuffer(data, dtype=dtype, count=count, offset=fp.tell())
+    return array.reshape(shape, order="F" if fortran else "C").copy()
 
 
 def _npy_expected(blob: bytes, dtype: str, shape: list[int]) -> np.ndarray | None:
@@ -153,32 +182,77 @@ def read_members(source: str | Path | bytes, label: str | None = None) -> dict[s
         data, label = bytes(source), label or "<bytes>"
     else:
         label = label or str(source)
-        try:
-            data = Path(source).read_bytes()
-        except FileNotFoundError:
-            raise LibraryError(f"{label}: no such file") from None
-        except OSError as exc:
-            raise LibraryError(f"{label}: cannot read ({exc.strerror or exc})") from None
+        data = read_file(Path(source), label)
     if not data.startswith(b"PK"):
         raise LibraryError(f"{label}: not a motion library (not a ZIP container; first bytes {data[:8]!r})")
     try:
         with zipfile.ZipFile(io.BytesIO(data)) as zf:
             infos = zf.infolist()
+            if len(infos) > MAX_MEMBERS:
+                raise LibraryError(f"{label}: {len(infos)} members; at most {MAX_MEMBERS}")
             names = [i.filename for i in infos]
             if len(set(names)) != len(names):
                 raise LibraryError(f"{label}: damaged container (duplicate member names)")
+            for info in infos:
+                limit = _member_limit(info.filename)
+                if info.file_size > limit:
+                    raise LibraryError(f"{label}: member {info.filename!r} claims {info.file_size} bytes inflated; "
+                                       f"at most {limit}; refusing to unpack")
             if sum(i.file_size for i in infos) > MAX_TOTAL_BYTES:
                 raise LibraryError(f"{label}: members claim more than {MAX_TOTAL_BYTES} bytes; refusing to unpack")
-            members = {}
+            members, total = {}, 0
             for info in infos:
                 if info.flag_bits & 0x1:
                     raise LibraryError(f"{label}: member {info.filename!r} is encrypted")
-                members[info.filename] = zf.read(info)
+                members[info.filename] = blob = _inflate(zf, info, label)
+                total += len(blob)
+                if total > MAX_TOTAL_BYTES:
+                    raise LibraryError(f"{label}: members inflate to more than {MAX_TOTAL_BYTES} bytes")
     except LibraryError:
         raise
     except _READ_ERRORS as exc:
         raise LibraryError(f"{label}: damaged or truncated library file ({type(exc).__name__}: {exc})") from None
     return members
+
+
+def read_file(path: Path, label: str) -> bytes:
+    """The bytes of a container file (at most :data:`MAX_TOTAL_BYTES`); ``LibraryError`` naming ``label``."""
+    # Read in one go (a concurrent atomic replace cannot mix two versions), after a size check.
+    try:
+        size = path.stat().st_size
+        if size > MAX_TOTAL_BYTES:
+            raise LibraryError(f"{label}: file is {size} bytes; a library holds at most {MAX_TOTAL_BYTES}")
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_TOTAL_BYTES + 1)
+    except FileNotFoundError:
+        raise LibraryError(f"{label}: no such file") from None
+    except OSError as exc:
+        raise LibraryError(f"{label}: cannot read ({exc.strerror or exc})") from None
+    if len(data) > MAX_TOTAL_BYTES:
+        raise LibraryError(f"{label}: file is larger than {MAX_TOTAL_BYTES} bytes")
+    return data
+
+
+def _member_limit(name: str) -> int:
+    return MAX_JSON_BYTES if name.endswith(".json") else MAX_MEMBER_BYTES
+
+
+def _inflate(zf: zipfile.ZipFile, info: zipfile.ZipInfo, label: str) -> bytes:
+    """A member's bytes, reading no more than its declared size (and its limit) plus one byte.
+
+    Python's reader already stops at the declared size and then fails the
+    CRC; the extra byte makes the limit hold even if that ever changes.
+    """
+    limit = min(info.file_size, _member_limit(info.filename))
+    with zf.open(info) as fh:
+        blob = fh.read(limit + 1)
+    if len(blob) > limit:
+        raise LibraryError(f"{label}: member {info.filename!r} inflates past its declared {info.file_size} bytes "
+                           "(a forged container); refusing to unpack")
+    if len(blob) != info.file_size:
+        raise LibraryError(f"{label}: damaged container: member {info.filename!r} inflates to {len(blob)} bytes, "
+                           f"its header says {info.file_size}")
+    return blob
 
 
 def parse_document(members: Mapping[str, bytes], label: str, index_name: str = INDEX_NAME) -> dict:
@@ -188,6 +262,10 @@ def parse_document(members: Mapping[str, bytes], label: str, index_name: str = I
     raw = members[index_name]
     if len(raw) > MAX_JSON_BYTES:
         raise LibraryError(f"{label}: {index_name} is larger than {MAX_JSON_BYTES} bytes")
+    try:
+        check_json_depth(raw, f"{label}: {index_name}", MAX_JSON_DEPTH)
+    except InputFormatError as exc:
+        raise LibraryError(str(exc)) from None
     try:
         doc = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:

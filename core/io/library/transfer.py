@@ -151,13 +151,13 @@ def export_model_json(motion: Motion, out: str | Path) -> None:
 def import_model_json(library: Library, path: str | Path, name: str | None = None,
                       on_clash: str = "rename") -> Motion:
     """Add a learned model from a JSON file (no recording) as a new motion."""
+    from core.io.motion_json import read_motion_json
+
     path = Path(path)
     try:
-        model = LearnedMotion.from_json(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise LibraryError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise LibraryError(f"{path}: not a learned-motion JSON file ({exc})") from None
+        model = read_motion_json(path)
+    except InputFormatError as exc:
+        raise LibraryError(f"cannot import model: {exc}") from None
     motion = Motion.from_model(name or path.stem, model)
     library.add(motion, on_clash=on_clash)
     return motion
