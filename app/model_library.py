@@ -12,6 +12,10 @@ import numpy as np
 
 from core.io.library import Library, Motion, unique_name
 
+# The save runs on the GUI thread: wait at most this long (s) for another program's save of the same
+# file (those take well under a second), then report it busy rather than freeze the window.
+GUI_LOCK_TIMEOUT_S = 1.0
+
 
 class LibraryMixin:
     """Mixed into :class:`app.model.AppModel` (uses its signals and ``report_error``)."""
@@ -77,13 +81,18 @@ class LibraryMixin:
         return True
 
     def save_library(self, path: str | Path | None = None) -> bool:
+        """Save under the file's lock, merging in what another program (``train -o LIB::NAME``,
+        ``record``, a second window) saved since this library was opened, so no update is lost."""
         try:
-            written = self.library.save(path)
+            written = self.library.save(path, on_disk_change="merge", lock_timeout_s=GUI_LOCK_TIMEOUT_S)
         except Exception as exc:
             self.report_error(f"save: {exc}", repr(exc))
             return False
-        self.statusMessage.emit(f"saved {written}")
+        notes = self.library.merge_notes
+        self.statusMessage.emit(f"saved {written}" + (f"; merged from disk: {'; '.join(notes)}" if notes else ""))
         self.libraryChanged.emit()
+        if self.selected is not None and self.selected not in self.library:
+            self.select(self.library.names()[0] if len(self.library) else None)
         return True
 
     def _replace(self, lib: Library) -> None:

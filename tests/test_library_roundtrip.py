@@ -141,7 +141,8 @@ def test_save_keeps_backup_and_refuses_unstorable(clips, tmp_path):
     with pytest.raises(LibraryError, match="before writing.*motion 'two', trajectory 'human'.*increasing"):
         lib.save()
     assert path.read_bytes() == second
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["l.upglib", "l.upglib.bak"]
+    # no temporaries left; the lock sidecar stays (core.io.library.lock)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["l.upglib", "l.upglib.bak", "l.upglib.lock"]
 
 
 def test_values_marked_valid_but_not_finite_are_stored_as_invalid(clips, tmp_path):

@@ -2,19 +2,26 @@
 
 Every action that changes the library saves it atomically (the previous file
 is kept as ``LIB.bak``); ``add`` and ``merge`` create LIB if it is missing.
+Each such action holds the library's advisory lock (``LIB.lock``) from its
+load to its save, so a concurrent ``train -o LIB::NAME`` or GUI save is not
+lost; a busy lock is waited for (up to 30 s, with a message), then rc 2.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import warnings
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 from core.errors import LibraryError
 from core.io.library import (CLASH_POLICIES, Library, export_angles_csv, export_model_json, import_model_json,
                              import_recording, recover)
 from core.io.library.codec import encode_joint_set
+from core.io.library.lock import library_lock
 from core.io.library.motion import Motion
 
 
@@ -85,6 +92,18 @@ def _load(args) -> Library:
     return Library.load(path)
 
 
+def say_waiting(message: str) -> None:
+    """Tell the user a library is locked by another program (printed once per wait)."""
+    print(f"waiting: {message}", file=sys.stderr, flush=True)
+
+
+@contextmanager
+def _editing(args, create: bool = False) -> Iterator[Library]:
+    """The library, loaded (or created) and saved under its lock: nobody saves in between."""
+    with library_lock(args.library, on_wait=say_waiting):
+        yield Library.open_or_create(args.library) if create else _load(args)
+
+
 def _contents(m: Motion) -> str:
     parts = []
     if m.recording is not None:
@@ -150,54 +169,57 @@ def _save(lib: Library, message: str) -> int:
 
 
 def _add(args) -> int:
-    lib = Library.open_or_create(args.library)
+    # The file is read and its angles computed before the lock is taken (they take a while).
+    scratch = Library()
     if args.file.suffix.lower() == ".json":
-        motion = import_model_json(lib, args.file, name=args.name)
+        motion = import_model_json(scratch, args.file, name=args.name)
     else:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            motion = import_recording(lib, args.file, name=args.name, angles=not args.no_angles)
+            motion = import_recording(scratch, args.file, name=args.name, angles=not args.no_angles)
         for w in caught:
             print(f"warning: {w.message}")
-    if args.tag:
-        lib.tag(motion.name, *args.tag)
-    return _save(lib, f"added {motion.name!r}: {_contents(motion)}, {motion.n_frames} frames")
+    with _editing(args, create=True) as lib:
+        lib.add(motion, on_clash="rename")
+        if args.tag:
+            lib.tag(motion.name, *args.tag)
+        return _save(lib, f"added {motion.name!r}: {_contents(motion)}, {motion.n_frames} frames")
 
 
 def _remove(args) -> int:
-    lib = _load(args)
-    lib.remove(args.name)
-    return _save(lib, f"removed {args.name!r}")
+    with _editing(args) as lib:
+        lib.remove(args.name)
+        return _save(lib, f"removed {args.name!r}")
 
 
 def _rename(args) -> int:
-    lib = _load(args)
-    lib.rename(args.old, args.new)
-    return _save(lib, f"renamed {args.old!r} to {args.new!r}")
+    with _editing(args) as lib:
+        lib.rename(args.old, args.new)
+        return _save(lib, f"renamed {args.old!r} to {args.new!r}")
 
 
 def _duplicate(args) -> int:
-    lib = _load(args)
-    new = lib.duplicate(args.name, args.new)
-    return _save(lib, f"copied {args.name!r} to {new!r}")
+    with _editing(args) as lib:
+        new = lib.duplicate(args.name, args.new)
+        return _save(lib, f"copied {args.name!r} to {new!r}")
 
 
 def _tag(args) -> int:
-    lib = _load(args)
-    lib.tag(args.name, *args.tags)
-    return _save(lib, f"{args.name!r} tags: {', '.join(lib.get(args.name).tags)}")
+    with _editing(args) as lib:
+        lib.tag(args.name, *args.tags)
+        return _save(lib, f"{args.name!r} tags: {', '.join(lib.get(args.name).tags)}")
 
 
 def _untag(args) -> int:
-    lib = _load(args)
-    lib.untag(args.name, *args.tags)
-    return _save(lib, f"{args.name!r} tags: {', '.join(lib.get(args.name).tags) or '-'}")
+    with _editing(args) as lib:
+        lib.untag(args.name, *args.tags)
+        return _save(lib, f"{args.name!r} tags: {', '.join(lib.get(args.name).tags) or '-'}")
 
 
 def _notes(args) -> int:
-    lib = _load(args)
-    lib.set_notes(args.name, args.text)
-    return _save(lib, f"{args.name!r} notes set")
+    with _editing(args) as lib:
+        lib.set_notes(args.name, args.text)
+        return _save(lib, f"{args.name!r} notes set")
 
 
 def _export(args) -> int:
@@ -215,10 +237,10 @@ def _export(args) -> int:
 
 
 def _merge(args) -> int:
-    lib = Library.open_or_create(args.library)
     other = Library.load(args.other)
-    names = lib.merge(other, on_clash=args.on_clash)
-    return _save(lib, f"merged {len(names)} motion(s) from {args.other}")
+    with _editing(args, create=True) as lib:
+        names = lib.merge(other, on_clash=args.on_clash)
+        return _save(lib, f"merged {len(names)} motion(s) from {args.other}")
 
 
 def _recover(args) -> int:
@@ -226,17 +248,17 @@ def _recover(args) -> int:
     if not found:
         print(f"{args.folder}: no unsaved recordings")
         return 0
-    lib = Library.open_or_create(args.library)
-    added = []
-    for rec in found:
-        for problem in rec.problems:
-            print(f"warning: {problem}")
-        if rec.clip.n_frames == 0:
-            continue
-        added.append(lib.add(Motion(name=rec.name, recording=rec.clip, notes=f"recovered from autosave "
-                                                                             f"(started {rec.started})"),
-                             on_clash="rename"))
-    code = _save(lib, f"recovered {len(added)} recording(s): {', '.join(added) or '-'}")
+    with _editing(args, create=True) as lib:
+        added = []
+        for rec in found:
+            for problem in rec.problems:
+                print(f"warning: {problem}")
+            if rec.clip.n_frames == 0:
+                continue
+            added.append(lib.add(Motion(name=rec.name, recording=rec.clip, notes=f"recovered from autosave "
+                                                                                 f"(started {rec.started})"),
+                                 on_clash="rename"))
+        code = _save(lib, f"recovered {len(added)} recording(s): {', '.join(added) or '-'}")
     if not args.keep:
         for rec in found:
             rec.discard()

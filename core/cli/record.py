@@ -28,7 +28,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.sources.recorder import Recorder, save_recording
+    from core.sources.recorder import Recorder
     from core.sources.registry import open_source
 
     if not args.seconds > 0:
@@ -46,9 +46,23 @@ def run(args: argparse.Namespace) -> int:
     finally:
         source.close()
     source.raise_if_failed()
-    where = save_recording(clip, args.output)
+    where = _save(clip, args.output)
     recorder.discard_autosave()
     spans = clip.meta["lost_spans"]
     print(f"{clip.n_frames} frames, {clip.duration:.2f} s, {len(clip.meta['lost_frames'])} lost in "
           f"{len(spans)} span(s); {source.stats().summary()} -> {where}")
     return 0
+
+
+def _save(clip, output: str) -> str:
+    """Save the take; a ``LIB::NAME`` target is loaded, added to and saved under LIB's advisory lock."""
+    from core.sources.recorder import save_recording
+
+    if "::" not in output:
+        return save_recording(clip, output)
+    from core.cli.library import say_waiting
+    from core.io.library.lock import library_lock
+    from core.io.library.transfer import parse_spec
+
+    with library_lock(parse_spec(output)[0], on_wait=say_waiting):
+        return save_recording(clip, output)

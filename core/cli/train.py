@@ -79,4 +79,7 @@ def _save_to_library(spec: str, motion, robot, clip) -> None:
 
         raise LibraryError(f"cannot store in a library ({spec!r}): motion libraries are not available "
                            f"({exc}); write a JSON file with -o MOTION.json instead") from None
-    save_motion_to_library(spec, motion, trajectories={"robot": robot}, clip=clip)
+    from core.cli.library import say_waiting
+
+    # Loaded, edited and saved under LIB's lock: a GUI or another command saving LIB meanwhile is not lost.
+    save_motion_to_library(spec, motion, trajectories={"robot": robot}, clip=clip, on_wait=say_waiting)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import glob
 import os
+import secrets
 import shutil
 import tempfile
 import time
@@ -35,14 +36,7 @@ def atomic_write_bytes(path: str | Path, data: bytes, keep_backup: bool = False)
             fh.flush()
             os.fsync(fh.fileno())
         if keep_backup and path.exists():
-            bak = path.with_name(path.name + ".bak")
-            bak_tmp = path.with_name(f".{path.name}.bak.tmp")
-            try:
-                os.unlink(bak_tmp)
-            except FileNotFoundError:
-                pass
-            _link_or_copy(path, bak_tmp)
-            os.replace(bak_tmp, bak)
+            _replace_backup(path, directory)
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -86,17 +80,49 @@ def _target_mode(path: Path) -> int:
     return 0o644
 
 
-def _link_or_copy(source: Path, target: Path) -> None:
-    # A hard link costs nothing; file systems without links (FAT, some network
-    # shares) get a copy, fsynced so the backup is as durable as the file.
+def _replace_backup(path: Path, directory: Path) -> None:
+    """Make ``path + '.bak'`` a copy of ``path`` through a uniquely named temporary.
+
+    The temporary's name is unique (two savers, even ones that ignore the
+    library lock, never share one); a hard link costs nothing, file systems
+    without links (FAT, some network shares) get a copy, fsynced so the backup
+    is as durable as the file.
+    """
+    bak = path.with_name(path.name + ".bak")
+    for _ in range(100):
+        bak_tmp = directory / f".{path.name}.bak.{secrets.token_hex(6)}.tmp"
+        try:
+            os.link(path, bak_tmp)
+            break
+        except FileExistsError:
+            continue
+        except OSError:
+            fd, name = tempfile.mkstemp(prefix=f".{path.name}.bak.", suffix=".tmp", dir=directory)
+            os.close(fd)
+            bak_tmp = Path(name)
+            try:
+                shutil.copyfile(path, bak_tmp)
+                with open(bak_tmp, "rb+") as fh:
+                    os.fsync(fh.fileno())
+            except BaseException:
+                _unlink_quietly(bak_tmp)
+                raise
+            break
+    else:  # pragma: no cover - 100 collisions of 48 random bits
+        raise FileExistsError(f"no free temporary name for the backup of {path}")
     try:
-        os.link(source, target)
-        return
-    except OSError:
+        os.replace(bak_tmp, bak)
+    finally:
+        # Normally gone by now; but a rename onto another link of the same inode (a concurrent
+        # writer just backed up the same file) does nothing and leaves the temporary behind.
+        _unlink_quietly(bak_tmp)
+
+
+def _unlink_quietly(path: str | Path) -> None:
+    try:
+        os.unlink(path)
+    except FileNotFoundError:
         pass
-    shutil.copyfile(source, target)
-    with open(target, "rb+") as fh:
-        os.fsync(fh.fileno())
 
 
 def remove_stale_temporaries(path: str | Path, older_than_s: float = 60.0) -> list[Path]:

@@ -39,11 +39,12 @@ def encode_library(motions: Iterable[Motion]) -> tuple[dict, dict[str, np.ndarra
     """
     entries, arrays = [], {}
     for i, motion in enumerate(motions):
-        entries.append(_encode_motion(motion, motion_id(i), arrays))
+        entries.append(encode_motion(motion, motion_id(i), arrays))
     return {"format": FORMAT_ID, "schema_version": SCHEMA_VERSION, "motions": entries}, arrays
 
 
-def _encode_motion(motion: Motion, mid: str, arrays: dict[str, np.ndarray]) -> dict:
+def encode_motion(motion: Motion, mid: str, arrays: dict[str, np.ndarray]) -> dict:
+    """One motion's document entry; its arrays are added to ``arrays`` under ``arrays/<mid>/``."""
     where = f"motion {motion.name!r}"
 
     def put(name: str, array: np.ndarray, dtype) -> str:

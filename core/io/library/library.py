@@ -4,7 +4,9 @@
 a caller's current library is only replaced when a load fully succeeds.
 ``save()`` checks that the bytes it is about to write load back, then writes
 them atomically (temporary file, fsync, rename), keeping the previous file as
-``LIB.bak``.
+``LIB.bak``, while holding the file's advisory lock (:mod:`.lock`). With
+``on_disk_change="merge"`` a save first merges what another program saved
+since this library was loaded (:mod:`.merge`) instead of overwriting it.
 """
 
 from __future__ import annotations
@@ -16,12 +18,15 @@ from core.errors import LibraryError
 from core.io.atomic import atomic_write_bytes, remove_stale_temporaries
 from core.io.library import format as fmt
 from core.io.library.codec import encode_library
+from core.io.library.lock import DEFAULT_TIMEOUT_S, library_lock
 from core.io.library.migrate import migrate
 from core.io.library.motion import Motion, name_problem, now_iso
 from core.io.library.validate import decode_library
 
 #: How name clashes are resolved by :meth:`Library.add` and :meth:`Library.merge`.
 CLASH_POLICIES = ("error", "rename", "replace", "skip")
+#: What :meth:`Library.save` does when the file changed on disk since this library read or wrote it.
+DISK_CHANGE_POLICIES = ("overwrite", "merge")
 _TOP_KEYS = {"format", "schema_version", "motions", "arrays"}
 
 
@@ -80,12 +85,18 @@ class Library:
         for motion in motions:
             self.add(motion)
         self.dirty = False
+        #: Lines saying what the last merging save took from the disk's version (empty if nothing).
+        self.merge_notes: list[str] = []
+        # The file as this object last read or wrote it: (path, bytes); the base of a merge.
+        self._base: tuple[Path, bytes] | None = None
 
     # --- reading -------------------------------------------------------------
     @classmethod
     def load(cls, path: str | Path) -> "Library":
         """Load a library file; ``LibraryError`` (and no object) if anything is wrong."""
-        lib = cls(decode_bytes(path), path=path)
+        data = fmt.read_file(Path(path), str(path))
+        lib = cls(decode_bytes(data, label=str(path)), path=path)
+        lib._base = (Path(path), data)
         return lib
 
     @classmethod
@@ -237,30 +248,92 @@ class Library:
         doc, arrays = encode_library(self._motions)
         return fmt.pack(doc, arrays, compress=compress)
 
-    def save(self, path: str | Path | None = None, backup: bool = True, compress: bool = True) -> Path:
-        """Write the library atomically; return the path written.
+    def save(self, path: str | Path | None = None, backup: bool = True, compress: bool = True,
+             on_disk_change: str = "overwrite", lock_timeout_s: float = DEFAULT_TIMEOUT_S,
+             on_wait=None) -> Path:
+        """Write the library atomically under its advisory lock; return the path written.
 
         The bytes are decoded and checked before anything touches the disk, so
         a library that could not be loaded back is never written. The old file
         (if any) is kept as ``<path>.bak``.
 
+        Parameters
+        ----------
+        path : str or Path, optional
+            Default: the file the library was loaded from or last saved to.
+        on_disk_change : {"overwrite", "merge"}
+            If the file is the one this library was loaded from or saved to and
+            another program has saved it since: replace it (the default; a
+            caller holding :func:`~.lock.library_lock` over its whole
+            load-edit-save never meets this case), or first merge the other
+            program's changes into this library (:mod:`.merge`; what was taken
+            is listed in :attr:`merge_notes`).
+        lock_timeout_s : float
+            Longest wait (s) for another program's save to finish.
+        on_wait : callable, optional
+            Called with a message if the lock is busy (see :func:`~.lock.library_lock`).
+
         Raises
         ------
         LibraryError
-            No path given, a motion cannot be stored, or writing failed (the
-            file on disk is then unchanged).
+            No path given, a motion cannot be stored, the lock stayed busy
+            (:class:`~.lock.LibraryLockedError`), or writing failed (the file
+            on disk is then unchanged).
         """
+        if on_disk_change not in DISK_CHANGE_POLICIES:
+            raise LibraryError(f"on_disk_change must be one of {DISK_CHANGE_POLICIES}, got {on_disk_change!r}")
         target = Path(path) if path is not None else self.path
         if target is None:
             raise LibraryError("library has no file yet: give a path to save to")
         data = self.to_bytes(compress=compress)
         decode_bytes(data, label=f"{target} (before writing)")
-        remove_stale_temporaries(target)
-        try:
-            atomic_write_bytes(target, data, keep_backup=backup)
-        except OSError as exc:
-            raise LibraryError(f"{target}: could not save ({exc.strerror or exc}); the file is unchanged") from None
+        self.merge_notes = []
+        with library_lock(target, lock_timeout_s, on_wait):
+            if on_disk_change == "merge":
+                data = self._merge_disk_changes(target, data, compress)
+            remove_stale_temporaries(target)
+            try:
+                atomic_write_bytes(target, data, keep_backup=backup)
+            except OSError as exc:
+                raise LibraryError(f"{target}: could not save ({exc.strerror or exc}); "
+                                   "the file is unchanged") from None
         self.path = target
+        self._base = (target, data)
         self.dirty = False
         return target
+
+    def _merge_disk_changes(self, target: Path, data: bytes, compress: bool) -> bytes:
+        """Under the lock: merge what another program saved to ``target`` since our base; new bytes to write."""
+        from core.io.library.merge import merge_versions
+
+        if self._base is not None:
+            base_path, base_bytes = self._base
+            if not _same_path(base_path, target):
+                return data  # saving over another file (Save As): the caller chose to replace it
+        elif self.path is not None and _same_path(self.path, target):
+            base_bytes = None  # created here and never written: all that is on disk is another program's
+        else:
+            return data
+        if not target.exists():
+            return data
+        on_disk = fmt.read_file(target, str(target))
+        if on_disk == data or on_disk == base_bytes:
+            return data
+        base = decode_bytes(base_bytes, label=f"{target} (as last read)") if base_bytes is not None else []
+        theirs = decode_bytes(on_disk, label=str(target))
+        merged, notes = merge_versions(base, list(self._motions), theirs)
+        self._motions = []
+        for motion in merged:
+            self.add(motion)
+        self.merge_notes = notes
+        data = self.to_bytes(compress=compress)
+        decode_bytes(data, label=f"{target} (merged, before writing)")
+        return data
+
+
+def _same_path(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve()
+    except OSError:
+        return a.absolute() == b.absolute()
 

@@ -14,6 +14,7 @@ from typing import Mapping
 from core.errors import InputFormatError, LibraryError, UPGError
 from core.io.atomic import atomic_write_text
 from core.io.library.library import Library
+from core.io.library.lock import DEFAULT_TIMEOUT_S, library_lock
 from core.io.library.motion import Motion
 from core.skeleton import SkeletonClip
 from core.trajectory import JointTrajectory
@@ -180,8 +181,13 @@ def is_library_spec(text: str) -> bool:
 
 def save_motion_to_library(spec: str, motion: LearnedMotion,
                            trajectories: Mapping[str, JointTrajectory] | None = None,
-                           clip: SkeletonClip | None = None, on_clash: str = "replace") -> str:
+                           clip: SkeletonClip | None = None, on_clash: str = "replace",
+                           lock_timeout_s: float = DEFAULT_TIMEOUT_S, on_wait=None) -> str:
     """Store a trained model (and its data) as motion NAME of library LIB, saving atomically.
+
+    The load, the edit and the save happen under LIB's advisory lock
+    (:func:`~core.io.library.lock.library_lock`), so a concurrent save by the
+    GUI or another command is neither overwritten nor overwrites this one.
 
     Parameters
     ----------
@@ -198,6 +204,10 @@ def save_motion_to_library(spec: str, motion: LearnedMotion,
         ``"replace"`` (default: retraining updates the motion, keeping its
         tags, notes and creation date; the old file stays in ``LIB.bak``),
         ``"rename"`` or ``"error"``.
+    lock_timeout_s : float
+        Longest wait (s) for another program's save of LIB.
+    on_wait : callable, optional
+        Called with a message if LIB is locked (e.g. print it).
 
     Returns
     -------
@@ -205,15 +215,16 @@ def save_motion_to_library(spec: str, motion: LearnedMotion,
         The motion's name in the library.
     """
     path, name = parse_spec(spec)
-    library = Library.open_or_create(path)
-    entry = Motion.from_model(name, motion, trajectories=dict(trajectories or {}), recording=clip)
-    if on_clash == "replace" and name in library:
-        old = library.get(name)
-        entry.tags, entry.notes, entry.created = list(old.tags), old.notes, old.created
-        if entry.recording is None:
-            entry.recording = old.recording
-        for label, traj in old.trajectories.items():
-            entry.trajectories.setdefault(label, traj)
-    final = library.add(entry, on_clash=on_clash)
-    library.save()
+    with library_lock(path, lock_timeout_s, on_wait):
+        library = Library.open_or_create(path)
+        entry = Motion.from_model(name, motion, trajectories=dict(trajectories or {}), recording=clip)
+        if on_clash == "replace" and name in library:
+            old = library.get(name)
+            entry.tags, entry.notes, entry.created = list(old.tags), old.notes, old.created
+            if entry.recording is None:
+                entry.recording = old.recording
+            for label, traj in old.trajectories.items():
+                entry.trajectories.setdefault(label, traj)
+        final = library.add(entry, on_clash=on_clash)
+        library.save(lock_timeout_s=lock_timeout_s)
     return final
