@@ -36,6 +36,11 @@ work, at tempo 2 (the GUI's maximum) with 10 ms ticks:
 * the largest schedule table admitted (a ten-minute motion, 12,000 knots on
   18 joints x 3 oscillators, ~860,000 cells): build 61 ms, step mean 0.16 ms.
 
+With the machine far busier (load average 8 on its 2 cores) the worst
+motion's step measured mean 0.9-1.4 ms, p99 9-10 ms, max 13-26 ms, and the
+learner-shaped one's mean 0.22 ms, p99 4.5 ms, max 38 ms: the tails there are
+the scheduler's, not the motion's.
+
 Before these limits, ``"duration": 1e-300`` made the first step loop ~10^297
 times (the engine thread never returned), and 10^6 knots took seconds to
 build and to step.
@@ -44,9 +49,12 @@ build and to step.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:  # model.py imports this module
+    from core.upg.model import LearnedMotion
 
 #: Most joints a motion may model (the Bioloid has 18).
 MAX_JOINTS = 32
@@ -157,7 +165,7 @@ def check_motion_bounds(motion: Any) -> None:
                          "(each one splits a playback tick)")
 
 
-def worst_step_motion():
+def worst_step_motion() -> "LearnedMotion":
     """The motion these limits admit that makes the player's step costliest (for the measurement and tests).
 
     32 joints x 8 oscillators at 25 Hz; every joint's goal and amplitude knots
