@@ -69,8 +69,7 @@ def test_bvh_nested_20000_deep(tmp_path, capsys):
     assert not out.exists()
     code, err = run_cli(capsys, "train", path, "-o", tmp_path / "m.json")
     assert code == 2 and "hierarchy nested more than 128 joints deep" in err
-    deep_bvh(100)  # a real skeleton's depth still reads (see test_io_bvh for real files)
-    shallow = tmp_path / "chain.bvh"
+    shallow = tmp_path / "chain.bvh"  # a chain of 100 still reads (real skeletons are 10-20 deep)
     shallow.write_text(deep_bvh(100))
     from core.io.bvh import read_bvh_data
 

@@ -145,7 +145,11 @@ def test_the_lock_is_reentrant_in_a_thread_and_exclusive_between_threads(tmp_pat
     with library_lock(lib):
         with library_lock(lib):   # the CLI holds it around Library.save, which takes it again
             Library([Motion("x")]).save(lib)
-        worker = threading.Thread(target=lambda: (library_lock(lib).__enter__(), order.append("other thread")))
+        def other_thread():
+            with library_lock(lib):
+                order.append("other thread")
+
+        worker = threading.Thread(target=other_thread)
         worker.start()
         worker.join(0.3)
         assert worker.is_alive() and order == []
