@@ -140,7 +140,8 @@ class EngineHost:
 
     def _emulator(self) -> "EmulatorProcess":
         if self.emulator is None or not self.emulator.alive():
-            self.emulator = EmulatorProcess(int(self.profile.protocol), self.profile.servo_ids)
+            self.emulator = EmulatorProcess(int(self.profile.protocol), self.profile.servo_ids,
+                                            profile=self.profile)
         return self.emulator
 
     def _stop_engine(self) -> None:
@@ -183,21 +184,10 @@ class EngineHost:
 
 
 def emulator_sink(device: str, profile: RobotProfile):
-    """A DynamixelSink for the emulator, with timeouts for a busy desktop rather than a real bus.
+    """A DynamixelSink for an emulator: the core's pty tolerances (see ``core.io.dynamixel.sink``)."""
+    from core.io.dynamixel.sink import EMULATOR_TOLERANCES, DynamixelSink
 
-    The emulator is a Python process: on a loaded machine it can be scheduled
-    tens of milliseconds late, which real servos never are. So the "silent
-    servo" thresholds and the port write timeout are looser here than the
-    hardware defaults; real ports keep the defaults.
-    """
-    from core.io.dynamixel.sink import DynamixelSink
-
-    return DynamixelSink(device, profile, silent_after=10, silent_after_s=1.0,
-                         write_timeout_s=EMULATOR_WRITE_TIMEOUT_S)
-
-
-#: Port write timeout (s) towards the emulator (hardware default: 0.05 s).
-EMULATOR_WRITE_TIMEOUT_S = 1.0
+    return DynamixelSink(device, profile, **EMULATOR_TOLERANCES)
 
 
 class EmulatorProcess:
@@ -209,7 +199,8 @@ class EmulatorProcess:
     servo never does. As a separate process it behaves like the hardware.
     """
 
-    def __init__(self, protocol: int = 1, ids=range(1, 19), start_timeout_s: float = 20.0):
+    def __init__(self, protocol: int = 1, ids=range(1, 19), start_timeout_s: float = 20.0,
+                 profile: RobotProfile | None = None):
         import os
         import select
         import subprocess
@@ -226,12 +217,29 @@ class EmulatorProcess:
                                          str(protocol), "--ids", id_list],
                                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env, cwd=root,
                                         text=True)
+        deadline = time.monotonic() + start_timeout_s
         ready, _, _ = select.select([self.process.stdout], [], [], start_timeout_s)
         line = self.process.stdout.readline().strip() if ready else ""
         if not line.startswith("/dev/"):
             self.stop()
             raise ServoBusError(f"servo emulator did not start (printed {line!r})")
         self.device_path = line
+        if profile is not None:
+            # It prints its path once it serves; still, wait until every servo has
+            # answered (a loaded machine can delay a fresh process by a second) rather
+            # than race it: the sink's open then finds a bus that is up.
+            from core.io.dynamixel.bus import ServoBus
+
+            bus = ServoBus(line, profile)
+            try:
+                bus.open()
+                silent = bus.wait_until_answering(max(1.0, deadline - time.monotonic()))
+            finally:
+                bus.close()
+            if silent:
+                self.stop()
+                raise ServoBusError(f"servo emulator on {line}: servo(s) {', '.join(map(str, silent))} did not "
+                                    f"answer within {start_timeout_s:g} s of its start")
 
     def alive(self) -> bool:
         return self.process.poll() is None

@@ -38,8 +38,9 @@ def bioloid():
 
 @pytest.fixture
 def emu():
-    """An 18-servo AX-12A emulator (protocol 1.0) on a pseudo-terminal."""
+    """An 18-servo AX-12A emulator (protocol 1.0) on a pseudo-terminal (SCHED_FIFO where allowed:
+    on a loaded machine it answers as promptly as servos do)."""
     from core.io.dynamixel.emulator import ServoEmulator
 
-    with ServoEmulator(protocol=1, ids=range(1, 19), return_delay_us=0) as e:
+    with ServoEmulator(protocol=1, ids=range(1, 19), return_delay_us=0, realtime=True) as e:
         yield e

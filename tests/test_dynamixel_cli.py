@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from core.errors import UPGError
+from core.errors import ServoBusError, UPGError
 from core.io.dynamixel.bus import ServoBus
 from core.io.dynamixel.emulator import ServoEmulator
 from core.io.dynamixel.sink import DynamixelSink
@@ -28,7 +28,7 @@ def run_core(*args: str, timeout: float = 40.0) -> subprocess.CompletedProcess:
 
 
 def test_estop_turns_every_servo_off():
-    with ServoEmulator(1, ids=range(1, 19), return_delay_us=0) as emu:
+    with ServoEmulator(1, ids=range(1, 19), return_delay_us=0, realtime=True) as emu:
         for sid in range(1, 19):
             emu.set_register(sid, "torque_enable", 1)
         since = time.monotonic()
@@ -36,22 +36,54 @@ def test_estop_turns_every_servo_off():
         assert proc.returncode == 0, proc.stderr
         assert "torque off broadcast sent" in proc.stdout
         assert "torque off (read back): servo 1, 2, 3" in proc.stdout
+        assert "verified: 18 of 18 servos read back torque off" in proc.stdout
         off = emu.packets(since=since)
         assert off[0].raw == bytes.fromhex("ff ff fe 04 03 18 00 e2")
         assert not any(emu.torque_states().values())
 
 
-def test_estop_while_another_process_plays():
-    profile = load_profile("bioloid")
+def test_estop_never_claims_what_it_did_not_read_back():
+    with ServoEmulator(1, ids=range(1, 19), return_delay_us=0, realtime=True) as emu:
+        emu.make_silent(18)                      # its torque cannot be read back
+        proc = run_core("estop", "--port", emu.device_path, "--verify-s", "0.3")
+        assert proc.returncode == 1, proc.stdout + proc.stderr
+        assert "NO ANSWER: not verified: servo 18" in proc.stdout
+        assert "NOT VERIFIED: 17 of 18 servos read back torque off" in proc.stdout
+        proc = run_core("estop", "--port", emu.device_path, "--no-verify")
+        assert proc.returncode == 0 and "NOT VERIFIED (--no-verify)" in proc.stdout
+
+
+def test_estop_sends_its_broadcast_before_loading_numpy_or_the_sdk():
+    # -X importtime lists every import on stderr, in order; the broadcast line is on stdout.
+    # With --no-verify nothing heavy is needed at all.
     with ServoEmulator(1, ids=range(1, 19), return_delay_us=0) as emu:
+        proc = subprocess.run([sys.executable, "-X", "importtime", "-m", "core", "estop", "--port",
+                               emu.device_path, "--no-verify"], cwd=REPO, capture_output=True, text=True,
+                              timeout=40)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        imported = {line.split("|")[-1].strip() for line in proc.stderr.splitlines() if "|" in line}
+        assert "core.io.dynamixel.raw_stop" in imported
+        assert not {"numpy", "dynamixel_sdk", "serial", "core.robot"} & imported
+        assert emu.packets()[0].raw == bytes.fromhex("ff ff fe 04 03 18 00 e2")
+
+
+def test_estop_while_another_process_plays_and_its_goals_would_switch_torque_back_on():
+    profile = load_profile("bioloid")
+    with ServoEmulator(1, ids=range(1, 19), return_delay_us=0, realtime=True) as emu:
+        emu.set_goal_enables_torque(True)        # AX-12A firmware: a goal position means torque on
         sink = DynamixelSink(emu.device_path, profile, latency_ms=25.0, silent_after=10**6)
         sink.open()
         stop = threading.Event()
+        stopped_by: list[Exception] = []
 
         def play():
             k = 0
             while not stop.is_set():
-                sink.write(profile.rest_deg, k * 0.01)    # our reads may get the estop's replies: fine
+                try:
+                    sink.write(profile.rest_deg, k * 0.01)   # our reads may get the estop's replies: fine
+                except ServoBusError as exc:
+                    stopped_by.append(exc)                    # what the engine latches on
+                    return
                 k += 1
                 time.sleep(0.01)
 
@@ -64,6 +96,9 @@ def test_estop_while_another_process_plays():
             proc = run_core("estop", "--port", emu.device_path)
             assert proc.returncode == 0, proc.stderr + proc.stdout
             assert emu.packets(since=since, instruction=0x03)[0].raw == bytes.fromhex("ff ff fe 04 03 18 00 e2")
+            player.join(10)
+            assert stopped_by and stopped_by[0].kind == "torque_lost"
+            assert "torque OFF" in str(stopped_by[0])
             assert not any(emu.torque_states().values())
         finally:
             stop.set()

@@ -31,9 +31,12 @@ def test_is_a_sink_and_plays(emu, sink, bioloid):
     targets[4] = 60.0                                   # r_elbow
     for k in range(40):
         sink.write(targets, k * 0.01)
-    time.sleep(0.4)                 # servos arrive (360 dps hardware limit), then a fresh round of reads
-    for k in range(18):
-        sink.write(targets, 0.4 + k * 0.01)
+    # The servos arrive (360 dps hardware limit); keep writing until every one has been read there.
+    deadline, k = time.monotonic() + 20.0, 40
+    while time.monotonic() < deadline and not np.nanmax(np.abs(sink.status().measured_deg - targets)) < 1.0:
+        sink.write(targets, k * 0.01)
+        k += 1
+        time.sleep(0.005)
     assert all(emu.torque_states().values())
     # torque went on only after the first goals were on the bus
     writes = [p for p in emu.packets() if p.instruction == 0x83]
@@ -55,9 +58,11 @@ def test_is_a_sink_and_plays(emu, sink, bioloid):
 
 def test_overheat_alarm_is_reported_fatal(emu, sink, bioloid):
     sink.write(bioloid.rest_deg, 0.0)
-    emu.set_alarm(9, "overheat")
-    for k in range(40):
-        sink.write(bioloid.rest_deg, k * 0.01)
+    emu.set_alarm(9, "overheat")        # the servo's own shutdown switches its torque off
+    with pytest.raises(ServoBusError, match=r"servo 9 .*torque OFF.*alarm shutdown \(overheat\)") as err:
+        for k in range(200):
+            sink.write(bioloid.rest_deg, k * 0.01)
+    assert err.value.kind == "torque_lost"
     alarms = [a for a in sink.status().alarms if a.kind == "overheat"]
     assert alarms and alarms[0].source == "servo 9" and alarms[0].fatal
     assert "overheating" in alarms[0].message
@@ -135,7 +140,10 @@ def test_protocol2_sink_reads_status_by_sync_read():
         st = s.status()
         assert np.allclose(st.measured_deg, targets, atol=0.2)
         assert emu.packets(instruction=0x82)             # Sync Read, not servo-by-servo READs
-        assert not emu.packets(instruction=0x02)
+        # per tick only the torque check reads one register of one servo (Torque Enable, 64);
+        # the status blocks are READ one by one only at open (from where the robot is)
+        since_open = emu.packets(instruction=0x83)[1].time        # [0]: moving speeds, [1]: first goals
+        assert {p.params for p in emu.packets(since=since_open, instruction=0x02)} == {bytes([64, 0, 1, 0])}
         emu.set_alarm(2, "overheat")
         s.write(targets, 0.4)
         kinds = {(a.source, a.kind) for a in s.status().alarms}

@@ -42,6 +42,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the process exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "estop":
+        # The emergency stop must reach the bus fast: start it without importing every
+        # other command (and numpy with them); see core/cli/estop.py.
+        from core.cli import estop
+
+        args = argparse.Namespace(func=lambda _a: estop.main(argv[1:]))
+        return _run(args)
     parser = build_parser()
     if argv and argv[0] == "bench":
         # argparse cannot pass "--help" through a sub-parser's REMAINDER; bench parses its own topics.
@@ -50,6 +57,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = argparse.Namespace(func=lambda _a: bench.main(argv[1:]))
     else:
         args = parser.parse_args(argv)
+    return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         return int(args.func(args) or 0)
     except UPGError as exc:

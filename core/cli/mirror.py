@@ -36,11 +36,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "grid: lower latency (default on; see docs/sources.md)")
     p.add_argument("--estop-category", type=int, choices=(0, 1), default=1)
     p.add_argument("--status-every", type=float, default=1.0, metavar="S", help="status line period (0: never)")
+    from core.cli.play import add_realtime_arg
+
+    add_realtime_arg(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.cli.play import _print_summary, build_sink, drive_engine
+    from core.cli._engine_run import drive_engine, print_summary
+    from core.cli.play import build_sink, describe_realtime
     from core.playback.engine import PlaybackEngine
     from core.robot import load_profile
     from core.sources.mirror import Mirror
@@ -52,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
     sinks = [build_sink(spec, profile) for spec in args.sink]
     source = open_source(args.source)
     engine = PlaybackEngine(profile, sinks, rate_hz=args.rate, watchdog_s=args.watchdog,
-                            estop_category=args.estop_category, arrival_sync=args.arrival_sync)
+                            estop_category=args.estop_category, arrival_sync=args.arrival_sync,
+                            realtime=args.realtime)
     mirror = Mirror(source, profile, engine, engage_speed_dps=args.engage_speed,
                     on_put=engine.notify_arrival if args.arrival_sync else None, inline=args.arrival_sync)
     try:
@@ -61,20 +66,26 @@ def run(args: argparse.Namespace) -> int:
         source.close()
         raise
     try:
-        mirror.start(engage=True)
+        try:
+            mirror.start(engage=True)
+        except BaseException:
+            engine.shutdown()          # drive_engine shuts it down otherwise
+            raise
         print(f"mirroring {args.source} on {', '.join(s.name for s in sinks)} (Ctrl-C: emergency stop)", flush=True)
-        state, interrupted = drive_engine(
+        print(f"  real-time scheduling: {describe_realtime(engine)}", flush=True)
+        result = drive_engine(
             engine, args.seconds, args.status_every,
             lambda st: f"{st.summary()} | clutch {mirror.clutch} | {source.stats().summary()}",
             before_rest=mirror.stop)
     finally:
         mirror.stop()
         source.close()
-    _print_summary(engine, state)
+    state = result.state
+    print_summary(engine, state)
     st = mirror.status()
     print(f"  mirror: {st['frames']} frames tracked, {st['lost_frames']} lost, {st['puts']} poses sent; "
           f"source: {st['source']}")
-    if interrupted:
+    if result.interrupted:
         return 130
     source.raise_if_failed()
-    return 1 if state.estop_latched or any(f.fatal for f in state.fault_log) else 0
+    return result.exit_code()

@@ -3,14 +3,13 @@
 Every tick goes through the playback engine's safety layer (limits, velocity
 clamps, e-stop latch, fault path). Ctrl-C is an emergency stop (then exit);
 the end of ``--seconds`` eases the robot to its rest pose before closing
-(closing a servo sink torques it off).
+(closing a servo sink torques it off). The run always ends with torque off,
+also when the engine thread is stuck (see ``core/cli/_engine_run.py``).
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
-import time
 from pathlib import Path
 
 from core.errors import InputFormatError, UPGError
@@ -70,7 +69,7 @@ def build_sink(spec: str, profile: RobotProfile):
             raise SinkSpecError(f"--sink mujoco is not available: {exc}") from None
         return MujocoSink(profile)
     try:
-        from core.io.dynamixel.sink import DynamixelSink
+        from core.io.dynamixel.sink import sink_for_port
     except ImportError as exc:
         raise SinkSpecError(f"--sink dynamixel is not available: {exc}") from None
     extra = {}
@@ -78,7 +77,8 @@ def build_sink(spec: str, profile: RobotProfile):
         # The status-read budget of a tick must cover the longer reply timeout, or no status is read.
         latency = float(options["latency_ms"])
         extra = {"latency_ms": latency, "tick_budget_s": 0.005 + latency / 1000.0}
-    return DynamixelSink(port, profile, protocol=float(options["protocol"]) if "protocol" in options else None,
+    # A pty is an emulator: its looser timeouts (the app uses the same, see sink_for_port).
+    return sink_for_port(port, profile, protocol=float(options["protocol"]) if "protocol" in options else None,
                          baudrate=int(options["baudrate"]) if "baudrate" in options else None, **extra)
 
 
@@ -121,10 +121,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--robot", default="bioloid", help="robot profile name or TOML path (default bioloid)")
     p.add_argument("--status-every", type=float, default=1.0, metavar="S",
                    help="print a status line every S seconds (0: never)")
+    add_realtime_arg(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from core.cli._engine_run import await_engine, drive_engine, print_summary
     from core.playback.engine import PlaybackEngine
 
     if args.rate <= 0 or (args.seconds is not None and args.seconds < 0):
@@ -132,78 +134,46 @@ def run(args: argparse.Namespace) -> int:
     profile = load_profile(args.robot)
     motion = load_motion(args.motion, profile)
     sinks = [build_sink(spec, profile) for spec in args.sink]
-    engine = PlaybackEngine(profile, sinks, rate_hz=args.rate, estop_category=args.estop_category)
+    engine = PlaybackEngine(profile, sinks, rate_hz=args.rate, estop_category=args.estop_category,
+                            realtime=args.realtime)
     seconds = args.seconds if args.seconds is not None else (motion.duration if args.once else None)
     engine.start()
     try:
-        for setter, value in ((engine.set_amplitude, args.amplitude), (engine.set_tempo, args.tempo),
-                              (engine.set_offset, args.offset)):
-            setter(value).result(5)
-        engine.play(motion, loop=not args.once, name=Path(args.motion).stem).result(5)
+        for what, setter, value in (("set amplitude", engine.set_amplitude, args.amplitude),
+                                    ("set tempo", engine.set_tempo, args.tempo),
+                                    ("set offset", engine.set_offset, args.offset)):
+            await_engine(engine, setter(value), what)
+        await_engine(engine, engine.play(motion, loop=not args.once, name=Path(args.motion).stem), "play")
         print(f"playing {args.motion} on {', '.join(s.name for s in sinks)} at {args.rate:g} Hz "
               f"(Ctrl-C: emergency stop)", flush=True)
+        print(f"  real-time scheduling: {describe_realtime(engine)}", flush=True)
     except BaseException:
         engine.shutdown()
         raise
-    state, interrupted = drive_engine(engine, seconds, args.status_every, lambda st: st.summary())
-    _print_summary(engine, state)
-    if interrupted:
-        return 130
-    return 1 if state.estop_latched or any(f.fatal for f in state.fault_log) else 0
+    result = drive_engine(engine, seconds, args.status_every, lambda st: st.summary())
+    print_summary(engine, result.state)
+    return result.exit_code()
 
 
-def drive_engine(engine, seconds: float | None, status_every: float, status_line,
-                 before_rest=lambda: None) -> tuple:
-    """Run a started engine until ``seconds`` pass (None: until Ctrl-C) or an e-stop latches.
-
-    Prints ``status_line(state)`` every ``status_every`` s (0: never). At the end
-    ``before_rest()`` runs (e.g. stop feeding live targets), then the robot eases
-    to rest; Ctrl-C is an emergency stop. A latched category-1 stop is given time
-    to finish its hold before the sinks close; the engine is shut down.
-
-    Returns
-    -------
-    (EngineState, bool)
-        The final state, and whether Ctrl-C ended the run.
-    """
-    interrupted = False
-    try:
-        start = time.monotonic()
-        next_status = start + status_every if status_every > 0 else float("inf")
-        while seconds is None or time.monotonic() - start < seconds:
-            state = engine.state
-            if state.estop_latched:
-                break
-            now = time.monotonic()
-            if now >= next_status:
-                print(status_line(state), flush=True)
-                next_status = now + status_every
-            time.sleep(0.02)
-        before_rest()
-        if not engine.state.estop_latched:
-            engine.stop().result(5)
-            engine.wait_until(lambda s: s.mode == "hold" or s.estop_latched, 10.0)
-    except KeyboardInterrupt:
-        interrupted = True
-        engine.emergency_stop("Ctrl-C").result(5)
-    finally:
-        before_rest()
-        if engine.state.estop_latched and engine.running:
-            engine.wait_until(lambda s: s.stop_phase == "torque_off", engine.safety.config.torque_off_delay_s + 1.0)
-        state = engine.state
-        engine.shutdown()
-    return state, interrupted
+def describe_realtime(engine) -> str:
+    """``granted (SCHED_FIFO priority 10)``, or why not, for the start-up line."""
+    st = engine.state.realtime
+    if st.startswith("refused"):
+        return st + ": the loop runs at normal priority and its timing suffers when the machine is busy"
+    if st.startswith("off"):
+        return "off (--no-realtime)"
+    return st
 
 
-def _print_summary(engine, state) -> None:
-    stats = engine.final_stats()
-    print("summary: " + stats.summary())
-    print(f"  safety: {state.counters['limit_clips']} limit clips, {state.counters['velocity_clamps']} "
-          f"velocity clamps, {state.counters['nan_holds']} NaN holds")
-    if state.estop_latched:
-        print(f"  EMERGENCY STOP: {state.estop_reason}")
-    for f in state.fault_log:
-        print(f"  fault at t={f.t:.2f}s: {f}" + ("" if f.fatal else " (not fatal)"))
-    if not state.fault_log:
-        print("  no faults")
-    sys.stdout.flush()
+def add_realtime_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
+                   help="ask for SCHED_FIFO scheduling for the engine's loop thread where the system allows it "
+                        "(root, CAP_SYS_NICE or an rtprio limit); the output says whether it was granted "
+                        "(default on; --no-realtime: normal priority)")
+
+
+def drive_engine(*args, **kwargs):
+    """Moved to :func:`core.cli._engine_run.drive_engine` (kept here for callers of the old name)."""
+    from core.cli._engine_run import drive_engine as run_engine
+
+    return run_engine(*args, **kwargs)

@@ -51,6 +51,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--model", default=None, help="servo model (default: AX-12A for 1, XM430-W350 for 2)")
     p.add_argument("--return-delay-us", type=float, default=None,
                    help="return delay of every servo in microseconds (default: factory 500)")
+    p.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
+                   help="serve from a SCHED_FIFO thread where the system allows it, as real servos are never "
+                        "late (default on)")
     p.add_argument("--fault", type=parse_fault, action="append", default=[], metavar="ID:KIND",
                    help=f"inject a fault at start; KIND: {', '.join(FAULT_KINDS)} (repeatable)")
     p.set_defaults(func=run)
@@ -61,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         emu = ServoEmulator(protocol=args.protocol, ids=args.ids, model=args.model,
-                            return_delay_us=args.return_delay_us)
+                            return_delay_us=args.return_delay_us, realtime=args.realtime)
     except (ValueError, KeyError) as exc:
         raise UPGError(f"servo-emulator: {exc}") from None
     for sid, kind in args.fault:
@@ -80,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
         stop.set()
 
     old_term = signal.signal(signal.SIGTERM, _on_signal)
-    emu.start()
+    emu.start()                     # returns once it serves: the path printed is ready to use
     print(emu.device_path, flush=True)
     print(f"servo-emulator: protocol {args.protocol}, {emu.table.model} x {len(emu.servos)} "
           f"(ids {min(emu.servos)}..{max(emu.servos)}); Ctrl-C to stop", file=sys.stderr, flush=True)

@@ -152,6 +152,23 @@ class MujocoPreview:
             self._debt_s = 0.0
             mujoco.mj_forward(self.model, self.data)
 
+    def place(self, pose_deg: np.ndarray) -> None:
+        """Put the robot at ``pose_deg`` (n_joints,) degrees at once, still, targets there.
+
+        Unlike :meth:`reset` the simulated time and the torque state stay as
+        they are; NaN entries leave that joint where it is. Used to make the
+        preview show where the real robot is (the playback engine on start
+        and re-arm, and while the servos are limp).
+        """
+        pose = self._check(pose_deg, "pose_deg")
+        take = np.isfinite(pose)
+        pose = np.clip(np.where(take, pose, 0.0), self.profile.min_deg, self.profile.max_deg)
+        with self._lock:
+            self.data.qpos[self._qadr[take]] = np.radians(pose[take])
+            self.data.qvel[self._dadr[take]] = 0.0
+            self.data.ctrl[self._act[take]] = np.radians(pose[take])
+            mujoco.mj_forward(self.model, self.data)
+
     def _check(self, values: np.ndarray, what: str) -> np.ndarray:
         a = np.asarray(values, dtype=np.float64)
         if a.shape != (len(self.joint_names),):

@@ -9,6 +9,11 @@ arms drop, so an emergency stop is visible in the preview.
 After a torque-off the safety layer stops writing; the limp robot then
 free-runs on the wall clock, advanced whenever :meth:`status` (polled by the
 engine each tick) or :meth:`render` (the GUI) is called.
+
+The sink is ``simulated``: when real servos are connected too, its sagged
+pose never decides where motion (re)starts; the engine puts it at the real
+robot's pose instead (:meth:`MujocoSink.follow_pose`), so the preview follows
+the robot.
 """
 
 from __future__ import annotations
@@ -41,6 +46,8 @@ class MujocoSink:
     name : str
         Sink name the engine reports faults under.
     """
+
+    simulated = True
 
     def __init__(self, profile: RobotProfile | str = "bioloid", preview: MujocoPreview | None = None,
                  width: int = 320, height: int = 240, physics: bool = True, camera: str = "front_side",
@@ -87,6 +94,12 @@ class MujocoSink:
         preview.step(dt)
         self._last_wall = time.monotonic()
         self._writes += 1
+
+    def follow_pose(self, pose_deg: np.ndarray) -> None:
+        """Show the real robot's pose (n_joints,) degrees: the model is put there, still (NaN: unchanged)."""
+        with self._free_run_lock:
+            self.preview.place(pose_deg)
+            self._last_wall = time.monotonic()
 
     def torque_on(self) -> None:
         """Actuators back on, holding the pose the robot has now (used on re-arm)."""

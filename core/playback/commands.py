@@ -20,6 +20,7 @@ from core.playback.safety import EStopLatched
 from core.playback.state import Mode
 from core.playback.targets import (CriticallyDampedBlend, HoldTargets, LiveTargets, MirrorTargets,
                                    PlayerTargets, TargetSource)
+from core.playback.watchdog import SourceOverrun
 
 
 class PlaybackError(UPGError):
@@ -41,8 +42,24 @@ class EngineCommands:
         return fut
 
     def play(self, motion: Any, loop: bool = True, name: str | None = None) -> Future:
-        """Play a learned motion (or a ready player) looping or once, handing over smoothly."""
-        return self._submit(lambda: self._do_play(motion, loop, name))
+        """Play a learned motion (or a ready player) looping or once, handing over smoothly.
+
+        A new player is built here, in the caller's thread (building a large
+        motion must not stall the loop); the engine thread only switches to it.
+        """
+        player = None
+        if not hasattr(motion, "step"):
+            unknown = [j for j in getattr(motion, "joint_names", ()) if j not in self.profile.joint_names]
+            if not unknown:
+                try:
+                    player = self._player_factory(motion, self.profile, loop)
+                except Exception as exc:  # noqa: BLE001 - reported through the future, as before
+                    fut: Future = Future()
+                    fut.set_exception(exc if isinstance(exc, UPGError) else PlaybackError(
+                        f"cannot play {getattr(motion, 'meta', {}).get('name', 'the motion')!r}: "
+                        f"{type(exc).__name__}: {exc}"))
+                    return fut
+        return self._submit(lambda: self._do_play(motion, loop, name, player))
 
     def mirror(self, live: LiveTargets) -> Future:
         """Follow live targets from ``live`` (the watchdog guards their freshness)."""
@@ -105,7 +122,7 @@ class EngineCommands:
         self._mode = mode
         self._blend = CriticallyDampedBlend(self.safety.commanded, self.blend_s) if blend else None
 
-    def _do_play(self, motion: Any, loop: bool, name: str | None) -> None:
+    def _do_play(self, motion: Any, loop: bool, name: str | None, built: Any = None) -> None:
         self._check_armed("play")
         unknown = [j for j in getattr(motion, "joint_names", ()) if j not in self.profile.joint_names]
         if unknown and not hasattr(motion, "step"):
@@ -116,18 +133,26 @@ class EngineCommands:
                 and loop == self._loop_motion:
             # Same kind of source: the player's own transition (a goal change of the
             # discrete part, oscillators fading over) carries the pose on without a jump.
-            current.set_motion(motion)
+            # Bounded like a source step: a half-made switch is dropped for a hold.
+            budget = self.watchdog_config.command_cpu_s if self.watchdog_config is not None else float("inf")
+            try:
+                self.guards.run(current.set_motion, budget, "motion switch", motion)
+            except SourceOverrun:
+                self._source_overrun("switching to the new motion", self._t)
+                raise PlaybackError(f"switching to {label!r} took more than {budget * 1e3:.0f} ms of CPU in the "
+                                    "engine thread (a motion with too many knots?); holding the pose") from None
             self._source.name = label
             self._mode = Mode.PLAY
             return
-        player = motion if hasattr(motion, "step") else self._player_factory(motion, self.profile, loop)
+        player = motion if hasattr(motion, "step") else (
+            built if built is not None else self._player_factory(motion, self.profile, loop))
         self._apply_modulation(player)
         self._loop_motion = loop
         self._switch(PlayerTargets(player, label), Mode.PLAY)
 
     def _do_mirror(self, live: LiveTargets) -> None:
         self._check_armed("mirror")
-        self._mirror_since = time.monotonic()
+        self._mirror_since = self._clock()
         self._switch(MirrorTargets(live), Mode.MIRROR)
 
     def _do_hold(self) -> None:

@@ -6,6 +6,12 @@ sink. Other threads (GUI, CLI, a skeleton source) talk to it only through
 commands, which are queued and executed by the engine thread (an emergency stop
 wakes it at once), and read it only through :attr:`PlaybackEngine.state`, an
 immutable snapshot replaced every tick.
+
+Two things keep that one thread from becoming a single point of failure: the
+loop thread asks for real-time scheduling (``realtime=True``, the default;
+:attr:`EngineState.realtime` says what it got), and a watchdog thread
+(:mod:`core.playback.watchdog`) bounds the work of a source step and torques
+the servos off itself when a tick is stuck (:mod:`core.playback.emergency`).
 """
 
 from __future__ import annotations
@@ -22,11 +28,13 @@ import numpy as np
 
 from core.errors import UPGError
 from core.playback.commands import EngineCommands, PlaybackError
+from core.playback.emergency import EngineEmergency
 from core.playback.loop import RealTimeLoop, TickStats
 from core.playback.safety import Fault, SafetyConfig, SafetyLayer
 from core.playback.sink import Sink
 from core.playback.state import EngineState, Mode, frozen_copy
 from core.playback.targets import CriticallyDampedBlend, HoldTargets, MirrorTargets, PlayerTargets, TargetSource
+from core.playback.watchdog import EngineWatchdog, GuardedCalls, SourceOverrun, WatchdogConfig
 from core.robot import RobotProfile
 
 __all__ = ["PlaybackEngine", "PlaybackError", "default_player_factory"]
@@ -75,7 +83,7 @@ def default_player_factory(motion: Any, profile: RobotProfile, loop: bool) -> An
                         rest=dict(zip(profile.joint_names, profile.rest_deg.tolist())))
 
 
-class PlaybackEngine(EngineCommands):
+class PlaybackEngine(EngineCommands, EngineEmergency):
     """Real-time playback of motions, live mirroring and holds, through one safety layer.
 
     Parameters
@@ -94,13 +102,26 @@ class PlaybackEngine(EngineCommands):
     blend_s : float
         Settling time of the critically damped hand-over between sources.
     player_factory : callable ``(motion, profile, loop) -> player``, optional
-        How :meth:`play` builds a player from a learned motion.
+        How :meth:`play` builds a player from a learned motion (called in the
+        caller's thread, so a large motion never stalls the loop).
+    arrival_sync : bool
+        Live poses pull ticks forward (mirroring latency), see :mod:`core.playback.loop`.
+    realtime : bool
+        Ask for ``SCHED_FIFO`` for the loop thread (and one priority above for
+        its watchdog); :attr:`EngineState.realtime` says whether it was granted.
+    engine_watchdog : WatchdogConfig or None
+        Thresholds of the engine watchdog (None: no watchdog thread; not advised).
+    clock : callable ``() -> float``
+        The clock of live-target ages (default ``time.monotonic``, the clock
+        :class:`LiveTargets` stamps with); tests pass a simulated one.
     """
 
     def __init__(self, profile: RobotProfile, sinks: list[Sink], rate_hz: float = 100.0,
                  watchdog_s: float = 0.2, estop_category: int = 1, safety: SafetyConfig | None = None,
                  blend_s: float = 1.0, player_factory: Callable[..., Any] = default_player_factory,
-                 arrival_sync: bool = False):
+                 arrival_sync: bool = False, realtime: bool = True,
+                 engine_watchdog: WatchdogConfig | None = WatchdogConfig(),
+                 clock: Callable[[], float] = time.monotonic):
         names = [s.name for s in sinks]
         if len(set(names)) != len(names):
             raise PlaybackError(f"sink names must be unique, got {names}")
@@ -114,10 +135,16 @@ class PlaybackEngine(EngineCommands):
         self.blend_s = float(blend_s)
         self._player_factory = player_factory
         self.safety = SafetyLayer(profile, self.sinks, 1.0 / self.rate_hz, cfg)
-        # arrival_sync: live poses pull ticks forward (mirroring latency), see core/playback/loop.py.
         self._loop = RealTimeLoop(self.rate_hz, self._tick, on_wake=self._drain,
                                   on_start=self._open_sinks, on_stop=self._close_sinks, name="playback-engine",
-                                  arrival_sync=arrival_sync)
+                                  arrival_sync=arrival_sync, realtime=realtime)
+        self._clock = clock
+        self.guards = GuardedCalls()
+        self.watchdog_config = None if engine_watchdog is None else engine_watchdog.resolved(1.0 / self.rate_hz)
+        self._watchdog: EngineWatchdog | None = None
+        self._manual = False
+        self.safety.beat = self._loop.beat
+        self._init_emergency()
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
         self._listeners: list[Callable[[EngineState], None]] = []
         self._listeners_lock = threading.Lock()
@@ -162,12 +189,59 @@ class PlaybackEngine(EngineCommands):
             if isinstance(exc, UPGError):
                 raise exc
             raise PlaybackError(str(exc)) from exc
+        if self.watchdog_config is not None:
+            self._watchdog = EngineWatchdog(self._loop, self.watchdog_config, self.guards,
+                                            lambda: self.safety.activity, self._watchdog_trip)
+            self._watchdog.start()
         return self
 
-    def shutdown(self, timeout: float = 5.0) -> None:
-        """Stop the loop and close every sink (closing a servo sink torques it off)."""
+    def start_stepped(self) -> "PlaybackEngine":
+        """Open the sinks in the calling thread and tick only on :meth:`tick_once` (no thread, no watchdog).
+
+        For a simulated clock (tests, offline runs through the safety layer):
+        the calling thread is then the engine thread, and commands resolve at
+        the next :meth:`tick_once`.
+        """
+        self._manual = True
+        self._open_sinks()
+        if self._start_error is not None:
+            raise self._start_error
+        self._k = 0
+        return self
+
+    def tick_once(self) -> EngineState:
+        """Stepped mode: carry out queued commands and run one tick at ``k / rate_hz``; returns the state."""
+        if not self._manual:
+            raise PlaybackError("tick_once() needs start_stepped()")
+        self._drain()
+        self._tick(self._k / self.rate_hz, 1.0 / self.rate_hz)
+        self._k += 1
+        return self._state
+
+    def shutdown(self, timeout: float = 5.0) -> bool:
+        """Stop the loop and close every sink (closing a servo sink torques it off).
+
+        Returns
+        -------
+        bool
+            True when the engine thread stopped and closed its sinks. False when
+            it did not stop within ``timeout`` (stuck): every sink that can was
+            then torqued off through its emergency path from this thread, and
+            :attr:`stuck_on_shutdown` says so.
+        """
+        if self._watchdog is not None:
+            self._watchdog.stop()
+        if self._manual:
+            self._close_sinks()
+            return True
         self._loop.stop(timeout)
         self._restore_switch_interval()
+        if self._loop.running:
+            self.force_torque_off("shutdown: the engine thread did not stop within "
+                                  f"{timeout:g} s ({self.safety.activity})")
+            self.stuck_on_shutdown = True
+            return False
+        return True
 
     def _restore_switch_interval(self) -> None:
         if self._holds_switch:
@@ -191,8 +265,8 @@ class PlaybackEngine(EngineCommands):
     # --- reading (any thread, never blocks) --------------------------------------
     @property
     def state(self) -> EngineState:
-        """The latest immutable snapshot."""
-        return self._state
+        """The latest immutable snapshot (with a watchdog trip the stuck engine thread has not seen yet)."""
+        return self._overlay(self._state)
 
     def add_listener(self, callback: Callable[[EngineState], None]) -> None:
         """Call ``callback(state)`` from the engine thread on events (mode, e-stop, fault,
@@ -208,13 +282,14 @@ class PlaybackEngine(EngineCommands):
         """Poll the state until ``predicate(state)`` holds; False on timeout."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            if predicate(self._state):
+            if predicate(self.state):
                 return True
             time.sleep(0.002)
-        return predicate(self._state)
+        return predicate(self.state)
 
     # --- sinks' lifetime (engine thread) ----------------------------------------------
     def _open_sinks(self) -> None:
+        self._start_error = None
         try:
             for s in self.sinks:
                 try:
@@ -226,9 +301,11 @@ class PlaybackEngine(EngineCommands):
             self._source = HoldTargets(self.safety.commanded)
             self._mode = Mode.HOLD
             self._publish()
-        except BaseException:
+        except BaseException as exc:
             self._close_sinks()
-            raise
+            self._start_error = exc if isinstance(exc, UPGError) else PlaybackError(str(exc))
+            if not self._manual:
+                raise
         finally:
             self._started.set()
 
@@ -245,9 +322,12 @@ class PlaybackEngine(EngineCommands):
     # --- one tick (engine thread) ---------------------------------------------------------
     def _tick(self, t: float, dt: float) -> None:
         self._t = t
+        self.safety.activity = "engine"
         try:
             self._drain()
             self._step(t, dt)
+        except SourceOverrun:     # cannot land outside a guarded call (watchdog.py); never kill the thread
+            self._source_overrun("the engine", t)
         except Exception as exc:  # noqa: BLE001 - the engine thread never dies
             self.safety.record_fault(Fault("engine", "tick_error", f"{type(exc).__name__}: {exc}", True, t))
             self.safety.emergency_stop(f"engine: tick_error: {exc}", t)
@@ -258,16 +338,21 @@ class PlaybackEngine(EngineCommands):
 
     def _step(self, t: float, dt: float) -> None:
         try:
-            desired = np.asarray(self._source.next(dt), dtype=np.float64)
+            self.safety.activity = f"stepping the source ({getattr(self._source, 'kind', 'source')})"
+            budget = self.watchdog_config.source_cpu_s if self.watchdog_config is not None else float("inf")
+            desired = np.asarray(self.guards.run(self._source.next, budget, "source step", dt), dtype=np.float64)
+        except SourceOverrun:
+            desired = self._source_overrun("the source's step", t).next(dt)
         except Exception as exc:  # noqa: BLE001 - a broken source holds, it does not crash
             self._source_errors += 1
             self.safety.record_fault(Fault("source", "source_error", f"{type(exc).__name__}: {exc}", False, t))
             self._switch(HoldTargets(self.safety.commanded), Mode.HOLD, blend=False)
             desired = self._source.next(dt)
+        self.safety.activity = "engine"
         age = None
         if isinstance(self._source, MirrorTargets):
             ts = self._source.last_timestamp()
-            age = time.monotonic() - (self._mirror_since if ts is None else max(ts, self._mirror_since))
+            age = self._clock() - (self._mirror_since if ts is None else max(ts, self._mirror_since))
             tripped = self.safety.watchdog in ("hold", "easing")
             if tripped and age <= self.safety.config.watchdog_s:
                 # Fresh targets again after a watchdog hold: hand over smoothly.
@@ -289,6 +374,16 @@ class PlaybackEngine(EngineCommands):
                 and np.max(np.abs(commanded - self.safety.rest)) < REST_REACHED_DEG:
             self._mode = Mode.HOLD
 
+    def _source_overrun(self, what: str, t: float) -> HoldTargets:
+        """A guarded call was interrupted for using too much CPU: hold, with the fault recorded."""
+        self._source_errors += 1
+        budget = self.watchdog_config.source_cpu_s if self.watchdog_config is not None else float("nan")
+        self.safety.record_fault(Fault("source", "source_overrun",
+                                       f"{what} used more than {budget * 1e3:.1f} ms of CPU in one tick (a motion "
+                                       "with too dense a schedule?); stopped it, holding the pose", False, t))
+        self._switch(HoldTargets(self.safety.commanded), Mode.HOLD, blend=False)
+        return self._source
+
     # --- snapshots ---------------------------------------------------------------------
     def _snapshot(self, running: bool) -> EngineState:
         sf = self.safety
@@ -306,10 +401,12 @@ class PlaybackEngine(EngineCommands):
             amplitude=self._amplitude, tempo=self._tempo,
             offset_deg=self._offset if np.ndim(self._offset) == 0 else frozen_copy(self._offset),
             tick_stats=self._stats, sinks=tuple((s.name, sf.statuses.get(s.name)) for s in self.sinks),
+            realtime=str(self._loop.realtime), engine_watchdog=self._watchdog_text(),
             counters={"limit_clips": sf.limit_clips, "velocity_clamps": sf.velocity_clamps,
                       "nan_holds": sf.nan_holds, "writes_failed": sf.writes_failed,
                       "watchdog_trips": sf.watchdog_trips, "source_errors": self._source_errors,
-                      "listener_errors": self._listener_errors, "estop_latency_s": self._estop_latency_s},
+                      "listener_errors": self._listener_errors, "estop_latency_s": self._estop_latency_s,
+                      "source_interrupts": self.guards.interrupts},
         )
 
     def _publish(self, running: bool = True) -> None:

@@ -20,6 +20,18 @@ tick + period``. A tick that carried an arrival pushes the next fallback tick
 and delay the next one; without arrivals the loop ticks every period. Ticks
 are never closer than one period, so a per-period velocity clamp still bounds
 speed in wall time; ``t`` is then the real elapsed time.
+
+Real-time priority: with ``realtime=True`` the loop thread asks for
+``SCHED_FIFO`` (:mod:`core.playback.realtime`) before its first tick and
+records the answer in :attr:`RealTimeLoop.realtime`.
+
+Heartbeat: while the loop thread runs a tick or a wake handler,
+:attr:`RealTimeLoop.busy` holds ``(perf_counter at the start, the thread's CPU
+time at the start)``, else None (one reference assignment each way), so a
+watchdog in another thread can tell a tick that is stuck computing from one
+that waits for the CPU on a loaded machine (see :mod:`core.playback.watchdog`).
+The tick function calls :meth:`RealTimeLoop.beat` between units of work (each
+sink call), so each unit is judged on its own.
 """
 
 from __future__ import annotations
@@ -30,6 +42,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
+from core.playback.realtime import OFF, RealtimeStatus, request_realtime
 
 #: How many recent ticks the percentiles are computed over.
 STATS_WINDOW = 4096
@@ -85,13 +99,16 @@ class RealTimeLoop:
         Called in the loop thread before the first tick and after the last.
     name : str
         Thread name.
+    realtime : bool
+        Ask for ``SCHED_FIFO`` at ``priority`` for the loop thread (see module docstring).
     """
 
     def __init__(self, rate_hz: float, tick: Callable[[float, float], None],
                  on_wake: Callable[[], None] | None = None,
                  on_start: Callable[[], None] | None = None,
                  on_stop: Callable[[], None] | None = None,
-                 name: str = "realtime-loop", arrival_sync: bool = False, hold_off_periods: float = 3.0):
+                 name: str = "realtime-loop", arrival_sync: bool = False, hold_off_periods: float = 3.0,
+                 realtime: bool = False, priority: int | None = None):
         if not (rate_hz > 0 and np.isfinite(rate_hz)):
             raise ValueError(f"rate_hz must be positive, got {rate_hz!r}")
         self.rate_hz = float(rate_hz)
@@ -119,6 +136,11 @@ class RealTimeLoop:
         self._t_first: float | None = None
         self._t_last: float | None = None
         self.start_error: BaseException | None = None
+        self.want_realtime = bool(realtime)
+        self.priority = priority
+        self.realtime: RealtimeStatus = OFF
+        #: (perf_counter, thread CPU time) at the start of the tick or wake handler running now, else None.
+        self.busy: tuple[float, float] | None = None
 
     # --- control (any thread) -------------------------------------------------
     def start(self) -> None:
@@ -149,6 +171,16 @@ class RealTimeLoop:
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
+    def beat(self) -> None:
+        """Loop thread, inside a tick: "still making progress" (restarts the watchdog's stall clock)."""
+        if self.busy is not None:
+            self.busy = (time.perf_counter(), time.thread_time())
+
+    @property
+    def stopping(self) -> bool:
+        """:meth:`stop` was called."""
+        return self._stop.is_set()
+
     @property
     def thread(self) -> threading.Thread | None:
         return self._thread
@@ -161,6 +193,9 @@ class RealTimeLoop:
             except BaseException as exc:  # reported to the starter, who raises it
                 self.start_error = exc
                 return
+        if self.want_realtime:
+            self.realtime = request_realtime() if self.priority is None else request_realtime(self.priority)
+        np.percentile(self._jitter[:2], [50, 99])   # numpy's first percentile call costs ~20 ms: not in a tick
         period = self.period
         clock = time.perf_counter
         t0 = clock()
@@ -176,7 +211,9 @@ class RealTimeLoop:
                         self._wake.clear()
                         self._wakes += 1
                         if self._on_wake is not None:
+                            self.busy = (clock(), time.thread_time())
                             self._on_wake()
+                            self.busy = None
                         if self._arrived.is_set():
                             self._arrived.clear()
                             got_arrival = True
@@ -189,7 +226,9 @@ class RealTimeLoop:
                     self._arrived.clear()
                     got_arrival = True
                 start = clock()
+                self.busy = (start, time.thread_time())
                 self._tick(start - t0 if self.arrival_sync else k * period, period)
+                self.busy = None
                 end = clock()
                 i = self._ticks % STATS_WINDOW
                 self._lateness[i] = max(0.0, start - t_next)
@@ -215,6 +254,7 @@ class RealTimeLoop:
                     t_next += missed * period
                     k += missed
         finally:
+            self.busy = None
             if self._on_stop is not None:
                 self._on_stop()
 

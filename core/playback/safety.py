@@ -17,7 +17,10 @@ Per tick, in this order:
 6. **Velocity limits**: the per-tick change is clamped to ``max_speed_dps * dt``
    with the *nominal* tick ``dt``, so the bound holds per tick whatever the loop did.
 
-Only the engine thread calls this class (a sink is never shared between threads).
+Only the engine thread calls this class (a sink is never shared between threads),
+except :meth:`SafetyLayer.request_stop` (any thread). The sink calls themselves,
+the torque-state check and where motion starts from (the real robot's measured
+pose, never the preview's) are in :mod:`core.playback.sink_gate`.
 """
 
 from __future__ import annotations
@@ -28,9 +31,8 @@ import numpy as np
 
 from core.errors import UPGError
 from core.playback.sink import Sink, SinkStatus
+from core.playback.sink_gate import FAULT_LOG_SIZE, Fault, SinkGate, is_simulated  # noqa: F401 (re-exported)
 from core.robot import RobotProfile
-
-FAULT_LOG_SIZE = 50
 
 
 class RearmRefused(UPGError):
@@ -39,20 +41,6 @@ class RearmRefused(UPGError):
 
 class EStopLatched(UPGError):
     """A motion command arrived while the emergency stop is latched: re-arm first."""
-
-
-@dataclass(frozen=True)
-class Fault:
-    """Why something stopped: a sink error, a sink alarm, a source error."""
-
-    source: str       # sink name, "source" or "engine"
-    kind: str         # "write_error", "open_error", "alarm", "status_error", "source_error", ...
-    message: str
-    fatal: bool
-    t: float          # engine time (s)
-
-    def __str__(self) -> str:
-        return f"{self.source}: {self.kind}: {self.message}"
 
 
 @dataclass(frozen=True)
@@ -80,7 +68,11 @@ class SafetyConfig:
             raise ValueError(f"safe_speed_dps must be positive, got {self.safe_speed_dps!r}")
 
 
-class SafetyLayer:
+def _no_beat() -> None:
+    """Default progress beat (no engine watchdog)."""
+
+
+class SafetyLayer(SinkGate):
     """Gate between the engine and its sinks (the only code that calls a sink).
 
     Parameters
@@ -122,6 +114,10 @@ class SafetyLayer:
         self.fault_log: list[Fault] = []
         self._fault_keys: set[tuple] = set()
         self.statuses: dict[str, SinkStatus | None] = {s.name: None for s in self.sinks}
+        self._torque_seen_on: set[str] = set()   # sinks that reported torque on since begin/rearm
+        self._stop_request: tuple[str, bool] | None = None   # set by any thread (request_stop)
+        self.activity = "engine"                 # what the engine thread is doing (for its watchdog)
+        self.beat = _no_beat                     # "still making progress", before each sink call
         # watchdog
         self.watchdog = "off"                    # off | ok | hold | easing
         self.watchdog_trips = 0
@@ -136,29 +132,16 @@ class SafetyLayer:
 
     # --- start ---------------------------------------------------------------
     def begin(self, t: float = 0.0) -> None:
-        """Start from where the robot is: the first measured pose a sink reports, else rest."""
+        """Start from where the robot is: its measured pose (real sinks first), else rest.
+
+        Simulated sinks (the preview) are put at that pose when it came from the real robot.
+        """
         self.t = t
         self._poll_statuses(t, check_alarms=False)
         pose = self.measured_pose(self.rest)
         self.commanded = np.clip(pose, self.lo, self.hi)
         self._prev = self.commanded.copy()
-
-    def measured_pose(self, fallback: np.ndarray) -> np.ndarray:
-        """Per joint, the first finite ``measured_deg`` among the sinks, else ``fallback``."""
-        pose = np.array(fallback, dtype=np.float64)
-        have = np.zeros(self.n, dtype=bool)
-        for s in self.sinks:
-            st = self.statuses.get(s.name)
-            m = None if st is None else st.measured_deg
-            if m is None:
-                continue
-            m = np.asarray(m, dtype=np.float64).reshape(-1)
-            if m.shape != (self.n,):
-                continue
-            take = np.isfinite(m) & ~have
-            pose[take] = m[take]
-            have |= take
-        return pose
+        self.follow_real_pose(self.commanded)
 
     # --- per tick ------------------------------------------------------------
     def tick(self, desired_deg: np.ndarray, t: float, target_age_s: float | None = None) -> np.ndarray:
@@ -182,6 +165,7 @@ class SafetyLayer:
         self.t = t
         self.ticks += 1
         self.changed = False
+        self.take_stop_request()            # before the statuses: its reason comes first
         self._poll_statuses(t, check_alarms=True)
         if self.latched:
             self._latched_tick(t)
@@ -213,6 +197,10 @@ class SafetyLayer:
         self.commanded = np.clip(self.commanded + limited, self.lo, self.hi)
         self._write_all(self.commanded, t)
         return self.commanded.copy()
+
+    def _connected(self, sink: Sink) -> bool:
+        st = self.statuses.get(sink.name)
+        return st is not None and st.connected
 
     def _update_watchdog(self, age: float | None) -> None:
         if age is None:
@@ -253,8 +241,8 @@ class SafetyLayer:
             self._write_all(self.commanded, t)
 
     # --- e-stop and rearm --------------------------------------------------------
-    def emergency_stop(self, reason: str, t: float | None = None) -> None:
-        """Latch the stop (the first reason is kept); category 0 torques off now."""
+    def emergency_stop(self, reason: str, t: float | None = None, torque_off_now: bool = False) -> None:
+        """Latch the stop (the first reason is kept); category 0 (or ``torque_off_now``) torques off now."""
         t = self.t if t is None else t
         if self.latched:
             return
@@ -262,7 +250,7 @@ class SafetyLayer:
         self.reason = reason
         self._t_stop = t
         self.changed = True
-        if self.config.estop_category == 0:
+        if self.config.estop_category == 0 or torque_off_now:
             self._torque_off_all()
             self.stop_phase = "torque_off"
         else:
@@ -271,15 +259,31 @@ class SafetyLayer:
             self.stop_phase = "ramp"
 
     def rearm(self) -> None:
-        """Clear the latch when no fatal fault is active; motion resumes from the measured pose.
+        """Clear the latch when no fatal fault is active; motion resumes from the robot's measured pose.
+
+        Sinks that can (``refresh_status``) read every actuator first, so the
+        restart pose is where the real robot is now; the preview is then put
+        there too (it follows the real robot, never the other way round).
 
         Raises
         ------
         RearmRefused
-            A sink is disconnected or reports a fatal alarm (the message names it).
+            A sink is disconnected, reports a fatal alarm, or a real sink cannot
+            tell where some joint is (the message names it).
         """
         if not self.latched:
             return
+        for s in self.sinks:
+            refresh = getattr(s, "refresh_status", None)
+            if refresh is None or s.name in self.failed and not self._connected(s):
+                continue
+            self.activity = f"reading every actuator of sink {s.name!r}"
+            try:
+                refresh(progress=self.beat)
+            except Exception as exc:  # noqa: BLE001 - a sink error must not escape
+                self.activity = "engine"
+                raise RearmRefused(f"cannot re-arm: {s.name}: reading the robot's pose failed: {exc}") from None
+        self.activity = "engine"
         self._poll_statuses(self.t, check_alarms=False)
         problems = []
         for s in self.sinks:
@@ -292,6 +296,13 @@ class SafetyLayer:
             problems += [f"{s.name}: {a.source}: {a.kind}: {a.message}" for a in st.alarms if a.fatal]
         if problems:
             raise RearmRefused("cannot re-arm, fatal fault still active: " + "; ".join(problems))
+        unknown = self.real_pose_unknown()
+        if unknown:
+            raise RearmRefused("cannot re-arm: where the robot is is not known for " + "; ".join(unknown)
+                               + " (no status read answered)")
+        # Move on from where the robot actually is (the arms may have dropped while limp),
+        # not from the last command, and never from the simulation's pose while servos report one.
+        pose = np.clip(self.measured_pose(self.commanded), self.lo, self.hi)
         for s in self.sinks:
             # Optional sink methods (not in the Sink protocol): torque_on() switches
             # torque back on now (MuJoCo); re_enable_torque() with the next write (servos).
@@ -306,88 +317,12 @@ class SafetyLayer:
         self.stop_phase = "none"
         self.failed.clear()
         self._released.clear()
+        self._torque_seen_on.clear()
+        self._stop_request = None
         self.active_faults.clear()
         self._fault_keys.clear()
         self.changed = True
-        # Move on from where the robot actually is, not from the last command.
-        self.commanded = np.clip(self.measured_pose(self.commanded), self.lo, self.hi)
+        self.commanded = pose
         self._prev = self.commanded.copy()
+        self.follow_real_pose(self.commanded)
         self.watchdog = "off"
-
-    # --- sinks -----------------------------------------------------------------
-    def _write_all(self, pose: np.ndarray, t: float) -> None:
-        for s in self.sinks:
-            if s.name in self.failed:
-                continue
-            try:
-                s.write(pose.copy(), t)
-            except Exception as exc:  # noqa: BLE001 - any sink error takes the fault path
-                self.writes_failed += 1
-                self.sink_failed(s, "write_error", exc, t)
-
-    def sink_failed(self, sink: Sink, kind: str, exc: BaseException, t: float) -> None:
-        """A sink raised: record it, stop writing to it, latch the stop."""
-        msg = f"{type(exc).__name__}: {exc}" if not isinstance(exc, UPGError) else str(exc)
-        self.failed.add(sink.name)
-        self._record(Fault(sink.name, kind, msg, True, t))
-        # Category 0 torques it off with every other sink now; category 1 leaves its
-        # actuators holding their last goal and torques it off with the others later.
-        self.emergency_stop(f"{sink.name}: {kind}: {msg}", t)
-
-    def _torque_off(self, sink: Sink) -> None:
-        if sink.name in self._released:
-            return
-        self._released.add(sink.name)
-        try:
-            sink.torque_off()
-        except Exception as exc:  # noqa: BLE001 - record and go on with the other sinks
-            self._record(Fault(sink.name, "torque_off_error", f"{type(exc).__name__}: {exc}", True, self.t))
-
-    def _torque_off_all(self) -> None:
-        for s in self.sinks:
-            self._torque_off(s)
-
-    def _idle_all(self, t: float) -> None:
-        """Torque is off: sinks that can keep reading their status (``idle``) do,
-        so the operator still sees temperatures and alarms after a stop."""
-        for s in self.sinks:
-            idle = getattr(s, "idle", None)
-            if idle is None:
-                continue
-            try:
-                idle(t)
-            except Exception as exc:  # noqa: BLE001  (nothing moves; report, never crash)
-                self._record(Fault(s.name, "status_error", f"{type(exc).__name__}: {exc}", False, t))
-
-    def _poll_statuses(self, t: float, check_alarms: bool) -> None:
-        for s in self.sinks:
-            try:
-                st = s.status()
-            except Exception as exc:  # noqa: BLE001
-                self.statuses[s.name] = None
-                if check_alarms:
-                    self._record(Fault(s.name, "status_error", f"{type(exc).__name__}: {exc}", False, t))
-                continue
-            self.statuses[s.name] = st
-            if not check_alarms or st is None:
-                continue
-            for a in st.alarms:
-                fault = Fault(s.name, "alarm", f"{a.source}: {a.kind}: {a.message}", a.fatal, t)
-                if self._record(fault) and a.fatal:
-                    self.emergency_stop(f"{s.name}: alarm: {a.source}: {a.kind}: {a.message}", t)
-
-    def record_fault(self, fault: Fault) -> bool:
-        """Add a fault (deduplicated while active); True when it is new."""
-        return self._record(fault)
-
-    def _record(self, fault: Fault) -> bool:
-        key = (fault.source, fault.kind, fault.message)
-        if key in self._fault_keys:
-            return False
-        self._fault_keys.add(key)
-        self.faults_total += 1
-        self.active_faults.append(fault)
-        self.fault_log.append(fault)
-        del self.fault_log[:-FAULT_LOG_SIZE]
-        self.changed = True
-        return True

@@ -1,7 +1,10 @@
 """The interface every output (MuJoCo preview, servo bus) implements.
 
 The playback engine calls a sink from its own real-time thread only; a sink is
-never shared between threads (the servo port has exactly one owner).
+never shared between threads (the servo port has exactly one owner). The one
+exception is the optional ``emergency_torque_off()``, which the engine
+watchdog (and the exit path of a command whose engine thread is stuck) calls
+from another thread: a sink that offers it makes it thread-safe.
 """
 
 from __future__ import annotations
@@ -41,10 +44,25 @@ class Sink(Protocol):
     :class:`core.errors.ServoBusError` (or another :class:`core.errors.UPGError`)
     when the output fails; the engine then stops safely and reports why.
 
-    Optional (not part of the protocol, looked up by the safety layer on
-    re-arm after an emergency stop): ``torque_on()`` switches the actuators
-    back on at once, holding where they are; ``re_enable_torque()`` switches
-    them on with the next ``write``. A sink with neither gets no call.
+    Optional (not part of the protocol, looked up with ``getattr``):
+
+    - ``simulated`` (bool attribute, default False): the sink is a simulation
+      (the MuJoCo preview). Its measured pose never decides where motion
+      starts while a real sink reports one; it is made to follow the real
+      robot's pose instead (``follow_pose``).
+    - ``follow_pose(pose_deg)``: a simulated sink puts its model at the real
+      robot's pose (no dynamics, torque state unchanged).
+    - ``refresh_status(progress=None)``: read every actuator now (before a
+      re-arm decides where motion restarts from); engine thread only;
+      ``progress()`` is called between actuators (the engine's heartbeat).
+    - ``torque_on()`` switches the actuators back on at once, holding where
+      they are; ``re_enable_torque()`` switches them on with the next
+      ``write``. Called on re-arm; a sink with neither gets no call.
+    - ``emergency_torque_off()``: torque off that is safe to call from ANY
+      thread while the engine thread is stuck (the engine watchdog's path);
+      afterwards ``write`` sends no goals until re-armed.
+    - ``idle(t)``: called each tick while torque is off after a stop (no
+      targets are sent); a servo sink uses it to keep reading status.
     """
 
     name: str
@@ -60,9 +78,6 @@ class Sink(Protocol):
         ...
 
     def status(self) -> SinkStatus: ...
-
-    # Optional: ``idle(t)`` is called each tick while torque is off after a stop
-    # (no targets are sent); a servo sink uses it to keep reading status.
 
     def close(self) -> None:
         """Torque off (hardware) and release resources; safe to call twice."""

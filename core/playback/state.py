@@ -68,7 +68,14 @@ class EngineState:
         Latest status of each sink, in the order given to the engine.
     counters : dict
         ``limit_clips``, ``velocity_clamps``, ``nan_holds``, ``writes_failed``,
-        ``watchdog_trips``, ``source_errors``, ``listener_errors``.
+        ``watchdog_trips``, ``source_errors``, ``listener_errors``,
+        ``estop_latency_s``, ``source_interrupts``.
+    realtime : str
+        The loop thread's scheduling: ``granted (SCHED_FIFO priority 10)``,
+        ``refused (<why>)`` or ``off (not requested)``.
+    engine_watchdog : str
+        ``off`` or ``on (trips N, source interrupts M ...)``: the thread that
+        torques off when the engine thread is stuck.
     """
 
     mode: str
@@ -94,6 +101,8 @@ class EngineState:
     tick_stats: TickStats
     sinks: tuple[tuple[str, SinkStatus | None], ...]
     counters: dict
+    realtime: str = "off (not requested)"
+    engine_watchdog: str = "off"
 
     def summary(self) -> str:
         """One status line for a terminal."""

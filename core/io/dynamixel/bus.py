@@ -11,7 +11,9 @@ Threading: exactly one thread owns the port (the SDK's ``is_using`` flag is
 not a lock). The owner is the first thread that does I/O after :meth:`open`
 or :meth:`release`; any other thread then gets ``RuntimeError`` while the
 owner is alive, and two overlapping calls raise too. Hand the bus to another
-thread with :meth:`release`.
+thread with :meth:`release`. The one exception is
+:meth:`ServoBus.emergency_torque_off`, safe from any thread (the engine
+watchdog's path past a stuck owner).
 
 Every failure of the SDK (its COMM_* result, the servo's error byte, or a
 pyserial exception when the adapter disappears) becomes one
@@ -22,8 +24,10 @@ pyserial exception when the adapter disappears) becomes one
 from __future__ import annotations
 
 import contextlib
+import os
 import termios
 import threading
+import time
 from typing import Callable, Iterable
 
 import dynamixel_sdk
@@ -31,6 +35,7 @@ import numpy as np
 import serial
 
 from core.io.dynamixel.control_tables import ControlTable, control_table, table_for_protocol
+from core.io.dynamixel import raw_stop
 from core.io.dynamixel.bus_status import StatusReading
 from core.io.dynamixel.ports import SDK_BAUDRATES, BusPortHandler
 from core.io.dynamixel.status import DynamixelError, ServoStatus
@@ -93,6 +98,7 @@ class ServoBus(StatusReading):
         self._port: BusPortHandler | None = None
         self._goal_writer: dynamixel_sdk.GroupSyncWrite | None = None
         self._poll_next = 0
+        self._torque_next = 0
         self._retry_id: int | None = None
         self._owner: threading.Thread | None = None
         self._io_lock = threading.Lock()
@@ -294,6 +300,23 @@ class ServoBus(StatusReading):
                                            garbage=(0, _CORRUPT, 0))
         return int(model) if result == COMM_SUCCESS else None
 
+    def wait_until_answering(self, timeout_s: float, ids: Iterable[int] | None = None) -> list[int]:
+        """Ping ``ids`` (default the profile's) until each has answered once, or ``timeout_s`` passed.
+
+        For a bus that is known to come up (our own emulator starting): waits
+        for it instead of racing it. Returns the IDs that never answered.
+        """
+        waiting = list(self.ids if ids is None else ids)
+        deadline = time.monotonic() + timeout_s
+        saved = self.latency_ms
+        try:
+            self.set_latency_ms(max(saved, 50.0))
+            while waiting and time.monotonic() < deadline:
+                waiting = [sid for sid in waiting if self.ping(sid) is None]
+        finally:
+            self.set_latency_ms(saved)
+        return waiting
+
     def scan(self, ids: Iterable[int] | None = None) -> dict[int, int]:
         """Ping ``ids`` (default the profile's); returns ID -> model number of those answering."""
         found: dict[int, int] = {}
@@ -379,6 +402,47 @@ class ServoBus(StatusReading):
         return int.from_bytes(bytes(data), "little")
 
     # --- emergency stop ---------------------------------------------------------
+    def emergency_torque_off(self, repeats: int = 3) -> None:
+        """Torque-off broadcast from ANY thread, also while the owner thread is stuck.
+
+        Written with one ``write()`` per packet on the open port's file
+        descriptor (or on a descriptor of its own when the port is closed), so
+        it neither needs the owner nor interleaves with the owner's packets
+        (:mod:`core.io.dynamixel.raw_stop`). Sent ``repeats`` times 1 ms apart:
+        on a half-duplex bus a status reply still on the wire would garble a
+        single broadcast.
+
+        Raises
+        ------
+        OSError
+            The port cannot be written at all.
+        """
+        packet = raw_stop.torque_off_packet(int(self.protocol), self.table.reg("torque_enable").address)
+        fd = None
+        port = self._port
+        with contextlib.suppress(Exception):
+            if port is not None and port.is_open and not self.port_lost:
+                fd = port.ser.fileno()
+        try:
+            if fd is None:
+                raise OSError("port not open here")
+            self._send_repeated(fd, packet, repeats)
+        except OSError:
+            # Closed by its owner meanwhile, or never open: a descriptor of our own.
+            own = raw_stop.open_port(self.port_name, self.baudrate)
+            try:
+                self._send_repeated(own, packet, repeats)
+            finally:
+                os.close(own)
+        self.torque_commanded = False
+
+    @staticmethod
+    def _send_repeated(fd: int, packet: bytes, repeats: int) -> None:
+        for i in range(max(1, repeats)):
+            if i:
+                time.sleep(0.001)
+            raw_stop.write_packet(fd, packet)
+
     def torque_off_all(self, verify: bool = True, retries: int = 1) -> dict[int, str]:
         """Torque off every servo NOW: one broadcast write (8 bytes on protocol 1.0).
 

@@ -164,6 +164,27 @@ class StatusReading:
         self._poll_next += n
         return list(self.sync_read_status(chunk).values())
 
+    def torque_check_step(self) -> ServoStatus | None:
+        """Before a goal write: read one servo, round robin, so torque that went off is seen first.
+
+        Protocol 1.0: that servo's whole status block (torque enable is its
+        first byte; the same read :meth:`poll_status_step` would do).
+        Protocol 2.0: its Torque Enable register (the X-series status block
+        does not hold it). Returns the servo's status, or None when the
+        protocol-2.0 read got no answer (not counted: the status reads count).
+        """
+        if self.protocol == 1.0:
+            return self.poll_status_step(float("inf"))[0]
+        sid = self.ids[self._torque_next % len(self.ids)]
+        self._torque_next += 1
+        reg = self.table.reg("torque_enable")
+        data, result, error = self._read("torque read", sid, reg.address, reg.size)
+        if result != COMM_SUCCESS or len(data) != reg.size:
+            return None
+        st = self.statuses[sid]
+        st.torque_on = bool(data[0])
+        return st
+
     def measured_deg(self) -> np.ndarray:
         """Last read joint angles in degrees, shape (n_joints,); NaN where unknown."""
         return np.array([self.statuses[sid].position_deg for sid in self.ids])

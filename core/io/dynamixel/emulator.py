@@ -9,7 +9,9 @@ CRC checks (protocol 1.0: a bad checksum is answered with the checksum error
 bit; protocol 2.0: with error number 3, CRC error).
 
 Faults for tests and demos: :meth:`make_silent`, :meth:`corrupt_checksum`,
-:meth:`set_alarm`, :meth:`close_port` (adapter unplugged).
+:meth:`set_alarm`, :meth:`close_port` (adapter unplugged),
+:meth:`set_goal_enables_torque` (AX-12A firmware: a goal position switches
+torque on), :meth:`move_by_hand` (a limp arm pushed somewhere).
 
 Every received packet is logged with ``time.monotonic()`` of its last byte
 (bounded deque), so a test can check exact bytes and a benchmark can tell
@@ -52,8 +54,10 @@ class ServoEmulator:
     log_size : int
         How many received packets the traffic log keeps.
     realtime : bool
-        Serve from a SCHED_FIFO thread where the OS allows it (benchmarks on
-        a loaded machine: real servos are never late because a compiler ran).
+        Serve from a SCHED_FIFO thread (priority 20, above the playback
+        engine's) where the OS allows it: real servos are never late because
+        a compiler ran, and a test or benchmark on a loaded machine should not
+        see an emulator that is.
     """
 
     def __init__(self, protocol: int = 1, ids: Iterable[int] = range(1, 19), model: str | None = None,
@@ -90,17 +94,22 @@ class ServoEmulator:
         self.device_path = os.ttyname(self._slave)
         self._wake_r, self._wake_w = os.pipe()
         self._thread: threading.Thread | None = None
+        self._serving = threading.Event()
         self._stopping = False
         self.port_closed = False
         self.realtime = realtime
         self.realtime_granted = False
 
     # --- lifecycle ------------------------------------------------------------------
-    def start(self) -> "ServoEmulator":
+    def start(self, timeout: float = 10.0) -> "ServoEmulator":
+        """Start serving; returns once the serving thread waits for packets (so a client
+        that opens :attr:`device_path` afterwards never races the emulator's start)."""
         if self._thread is None:
             self._thread = threading.Thread(target=self._serve, name=f"servo-emulator {self.device_path}",
                                             daemon=True)
             self._thread.start()
+            if not self._serving.wait(timeout):
+                raise RuntimeError(f"servo emulator on {self.device_path} did not start serving within {timeout} s")
         return self
 
     def stop(self) -> None:
@@ -165,6 +174,14 @@ class ServoEmulator:
         with self._lock:
             self._servo(servo_id).clear_alarm(kind)
 
+    def move_by_hand(self, servo_id: int, position: int) -> None:
+        """Someone moves the servo's horn to ``position`` (raw units): a limp arm pushed, or
+        one that settled elsewhere under gravity. With torque on it drives back to its goal."""
+        with self._lock:
+            s = self._servo(servo_id)
+            s.advance(time.monotonic())
+            s.position = float(max(0, min(self.table.resolution - 1, int(position))))
+
     def set_goal_enables_torque(self, enabled: bool = True) -> None:
         """Emulate firmware where writing Goal Position also switches torque on."""
         with self._lock:
@@ -215,12 +232,13 @@ class ServoEmulator:
     # --- serving -------------------------------------------------------------------------
     def _serve(self) -> None:
         if self.realtime:
-            from core.io.dynamixel.bench import request_realtime_priority
+            from core.playback.realtime import request_realtime
 
-            self.realtime_granted = request_realtime_priority()
+            self.realtime_granted = request_realtime(20).granted
         poller = select.poll()
         poller.register(self._master, select.POLLIN)
         poller.register(self._wake_r, select.POLLIN)
+        self._serving.set()
         while not self._stopping:
             timeout_ms = int(proto.STALL_S * 1000) + 1 if self._parser.pending else -1
             events = poller.poll(timeout_ms)

@@ -1,0 +1,122 @@
+"""The torque-off broadcast written straight to a serial port, with the standard library only.
+
+Two callers need a torque-off that does not go through ``dynamixel_sdk``'s
+port object:
+
+- ``python -m core estop`` must reach the bus fast: importing numpy and the
+  SDK costs most of a second, so the broadcast goes out first, from here, and
+  the read-back (which needs the SDK) comes after;
+- the engine watchdog must reach the bus while the engine thread that owns the
+  SDK port is stuck (:meth:`DynamixelSink.emergency_torque_off`).
+
+The packet is one Dynamixel WRITE of 0 to Torque Enable at the broadcast ID
+(protocol 1.0: ``FF FF FE 04 03 18 00 E2`` for the AX-12A), framed by
+:mod:`core.io.dynamixel.emulator_protocol` (written from the protocol
+specification, independent of the SDK). One ``write()`` call carries the
+whole packet: Linux serialises ``write()`` calls on a tty, so it never
+interleaves with another thread's or process's packet.
+"""
+
+from __future__ import annotations
+
+import os
+import termios
+import time
+
+from core.io.dynamixel.emulator_protocol import BROADCAST_ID, WRITE, p1_packet, p2_packet
+
+#: Torque Enable register per protocol for the models we drive (AX-12A: 24, XM430: 64);
+#: checked against the control tables by a test.
+TORQUE_ENABLE_ADDRESS = {1: 24, 2: 64}
+
+
+def torque_off_packet(protocol: int, address: int | None = None) -> bytes:
+    """The broadcast WRITE ``Torque Enable = 0`` for ``protocol`` (1 or 2)."""
+    protocol = int(float(protocol))
+    address = TORQUE_ENABLE_ADDRESS[protocol] if address is None else int(address)
+    if protocol == 1:
+        return p1_packet(BROADCAST_ID, WRITE, bytes([address, 0]))
+    if protocol == 2:
+        return p2_packet(BROADCAST_ID, WRITE, bytes([address & 0xFF, address >> 8, 0]))
+    raise ValueError(f"protocol must be 1 or 2, got {protocol!r}")
+
+
+def open_port(path: str, baudrate: int) -> int:
+    """Open ``path`` for writing, raw at ``baudrate``; returns the file descriptor.
+
+    A port another process already drives at that baud rate keeps its
+    settings untouched (the tty's settings are shared by every open file).
+
+    Raises
+    ------
+    OSError
+        The port cannot be opened or configured.
+    """
+    fd = os.open(path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    try:
+        speed = getattr(termios, f"B{int(baudrate)}", None)
+        if speed is None:
+            raise OSError(f"baud rate {baudrate} has no termios constant on this system")
+        attrs = termios.tcgetattr(fd)
+        if attrs[4] != speed or attrs[5] != speed or attrs[3] & termios.ICANON:
+            # cfmakeraw: no echo, no line discipline, 8N1, then the speed.
+            attrs[0] &= ~(termios.IGNBRK | termios.BRKINT | termios.PARMRK | termios.ISTRIP | termios.INLCR
+                          | termios.IGNCR | termios.ICRNL | termios.IXON)
+            attrs[1] &= ~termios.OPOST
+            attrs[2] = (attrs[2] & ~(termios.CSIZE | termios.PARENB | termios.CSTOPB)) | termios.CS8 \
+                | termios.CLOCAL | termios.CREAD
+            attrs[3] &= ~(termios.ECHO | termios.ECHONL | termios.ICANON | termios.ISIG | termios.IEXTEN)
+            attrs[4] = attrs[5] = speed
+            termios.tcsetattr(fd, termios.TCSANOW, attrs)
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
+
+
+def write_packet(fd: int, packet: bytes, timeout_s: float = 0.05) -> None:
+    """Write ``packet`` in one ``write()``, waiting up to ``timeout_s`` for room in the port's buffer.
+
+    No ``tcdrain``: on a pty it waits for the other side to read, which a
+    stuck peer never does; the bytes are in the driver's queue on return.
+
+    Raises
+    ------
+    OSError
+        The port is gone, or it did not take the packet in time.
+    """
+    end = time.monotonic() + timeout_s
+    while True:
+        try:
+            n = os.write(fd, packet)
+        except BlockingIOError:
+            n = 0
+        if n == len(packet):
+            break
+        if n:
+            raise OSError(f"the port took {n} of {len(packet)} bytes")
+        if time.monotonic() > end:
+            raise OSError(f"the port did not take the packet within {timeout_s * 1e3:.0f} ms")
+        time.sleep(0.0005)
+
+
+def broadcast_torque_off(path: str, baudrate: int, protocol: int, address: int | None = None,
+                         repeats: int = 1) -> float:
+    """Open ``path``, write the torque-off broadcast ``repeats`` times (1 ms apart), close.
+
+    Returns
+    -------
+    float
+        ``time.monotonic()`` just after the first packet was written.
+    """
+    packet = torque_off_packet(protocol, address)
+    fd = open_port(path, baudrate)
+    try:
+        write_packet(fd, packet)
+        sent = time.monotonic()
+        for _ in range(repeats - 1):
+            time.sleep(0.001)
+            write_packet(fd, packet)
+    finally:
+        os.close(fd)
+    return sent
