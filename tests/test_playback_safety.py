@@ -40,29 +40,37 @@ commands = st.lists(st.lists(values, min_size=N, max_size=N), min_size=1, max_si
 def test_random_commands_stay_in_limits_and_velocity_and_never_nan(commands, start):
     layer, (sink,) = make(measured=np.array(start))
     prev = layer.commanded.copy()
-    assert np.all(prev >= PROFILE.min_deg) and np.all(prev <= PROFILE.max_deg)
+    # Motion starts where the robot is, also outside its limits (never a jump onto a limit)...
+    assert np.array_equal(prev, np.array(start))
+    outside = lambda pose: np.maximum(PROFILE.min_deg - pose, pose - PROFILE.max_deg).clip(0)  # noqa: E731
     for k, cmd in enumerate(commands):
         out = layer.tick(np.array(cmd), k * DT)
         assert np.all(np.isfinite(out))
-        assert np.all(out >= PROFILE.min_deg - EPS) and np.all(out <= PROFILE.max_deg + EPS)
+        # ... and never goes further out than it was: limits hold for every joint inside them.
+        assert np.all(outside(out) <= outside(prev) + EPS)
         assert np.all(np.abs(out - prev) <= MAX_STEP + EPS)
         prev = out
     written = np.array(sink.writes())
     assert written.shape == (len(commands), N)
     assert np.all(np.isfinite(written))
-    assert np.all(written >= PROFILE.min_deg - EPS) and np.all(written <= PROFILE.max_deg + EPS)
     assert np.all(np.abs(np.diff(written, axis=0)) <= MAX_STEP + EPS)
+    assert np.all(np.abs(written[0] - np.array(start)) <= MAX_STEP + EPS)
 
 
-def test_begin_starts_from_the_measured_pose_clipped():
+def test_begin_starts_from_the_measured_pose_and_eases_into_the_limits():
     measured = PROFILE.rest_deg.copy()
     measured[0] = 40.0
-    measured[1] = 1000.0          # outside the limits: clipped
-    measured[2] = np.nan          # unknown: rest
-    layer, _ = make(measured=measured)
+    measured[1] = PROFILE.max_deg[1] + 20.0     # pushed past its limit: start there, ease back in
+    measured[2] = np.nan                        # unknown: rest
+    measured[3] = 1000.0                        # no servo reports that: unknown, rest
+    layer, (sink,) = make(measured=measured)
     assert layer.commanded[0] == 40.0
-    assert layer.commanded[1] == PROFILE.max_deg[1]
-    assert layer.commanded[2] == PROFILE.rest_deg[2]
+    assert layer.commanded[1] == PROFILE.max_deg[1] + 20.0
+    assert layer.commanded[2] == PROFILE.rest_deg[2] and layer.commanded[3] == PROFILE.rest_deg[3]
+    for k in range(200):
+        layer.tick(measured, k * DT)            # the source wants it out there: the limit wins
+    steps = np.abs(np.diff([measured] + sink.writes(), axis=0))[:, 1]
+    assert np.all(steps <= MAX_STEP[1] + EPS) and sink.writes()[-1][1] == PROFILE.max_deg[1]
 
 
 def test_nan_holds_the_joint_where_it_is():

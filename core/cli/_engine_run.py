@@ -62,14 +62,15 @@ def await_engine(engine, future, what: str, timeout: float = ANSWER_S):
 
 
 def drive_engine(engine, seconds: float | None, status_every: float, status_line: Callable,
-                 before_rest: Callable[[], None] = lambda: None) -> EngineRunResult:
+                 before_rest: Callable[[], None] = lambda: None, shutdown_timeout: float = 2.0) -> EngineRunResult:
     """Run a started engine until ``seconds`` pass (None: until Ctrl-C) or an e-stop latches.
 
     Prints ``status_line(state)`` every ``status_every`` s (0: never). At the end
     ``before_rest()`` runs (e.g. stop feeding live targets), then the robot eases
     to rest; Ctrl-C (or SIGTERM) is an emergency stop. A latched category-1 stop
     is given time to finish its hold before the sinks close; the engine is shut
-    down; a second Ctrl-C cuts the hold short with torque off at once.
+    down (waiting ``shutdown_timeout`` for its thread); a second Ctrl-C cuts the
+    hold short with torque off at once.
     """
     interrupted = False
     messages: list[str] = []
@@ -99,7 +100,7 @@ def drive_engine(engine, seconds: float | None, status_every: float, status_line
             if engine.emergency_stop_sync("Ctrl-C") != "engine":
                 messages.append("the engine thread did not answer the emergency stop: torque off was sent "
                                 "through the emergency path")
-        _finish(engine, before_rest, messages)
+        _finish(engine, before_rest, messages, shutdown_timeout)
     finally:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
@@ -112,7 +113,7 @@ def drive_engine(engine, seconds: float | None, status_every: float, status_line
     return EngineRunResult(engine.state, interrupted, stuck, messages)
 
 
-def _finish(engine, before_rest: Callable[[], None], messages: list[str]) -> None:
+def _finish(engine, before_rest: Callable[[], None], messages: list[str], shutdown_timeout: float) -> None:
     """Wait out a category-1 hold, then shut down; a Ctrl-C meanwhile torques off at once."""
     try:
         before_rest()
@@ -124,7 +125,7 @@ def _finish(engine, before_rest: Callable[[], None], messages: list[str]) -> Non
     finally:
         while True:
             try:
-                engine.shutdown()
+                engine.shutdown(shutdown_timeout)
                 break
             except KeyboardInterrupt:     # never leave with the engine half shut down
                 engine.force_torque_off("Ctrl-C while shutting down")

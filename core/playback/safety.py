@@ -115,6 +115,7 @@ class SafetyLayer(SinkGate):
         self._fault_keys: set[tuple] = set()
         self.statuses: dict[str, SinkStatus | None] = {s.name: None for s in self.sinks}
         self._torque_seen_on: set[str] = set()   # sinks that reported torque on since begin/rearm
+        self._restart_pending = False            # begin/rearm done, first goal not yet written
         self._stop_request: tuple[str, bool] | None = None   # set by any thread (request_stop)
         self.activity = "engine"                 # what the engine thread is doing (for its watchdog)
         self.beat = _no_beat                     # "still making progress", before each sink call
@@ -138,10 +139,10 @@ class SafetyLayer(SinkGate):
         """
         self.t = t
         self._poll_statuses(t, check_alarms=False)
-        pose = self.measured_pose(self.rest)
-        self.commanded = np.clip(pose, self.lo, self.hi)
+        self.commanded = self._start_pose(self.rest)
         self._prev = self.commanded.copy()
         self.follow_real_pose(self.commanded)
+        self._restart_pending = True
 
     # --- per tick ------------------------------------------------------------
     def tick(self, desired_deg: np.ndarray, t: float, target_age_s: float | None = None) -> np.ndarray:
@@ -170,6 +171,13 @@ class SafetyLayer(SinkGate):
         if self.latched:
             self._latched_tick(t)
             return self.commanded.copy()
+        if self._restart_pending:
+            # Torque comes on with this tick's first goal: start from where the robot is
+            # *now* (a limp arm may have moved since begin/rearm measured it).
+            self._restart_pending = False
+            self.commanded = self._start_pose(self.commanded)
+            self._prev = self.commanded.copy()
+            self.follow_real_pose(self.commanded)
         desired = np.asarray(desired_deg, dtype=np.float64).reshape(-1)
         if desired.shape != (self.n,):
             desired = np.full(self.n, np.nan)
@@ -193,10 +201,27 @@ class SafetyLayer(SinkGate):
         if np.any(limited != delta) and self.watchdog != "easing":   # easing is slow on purpose
             self.velocity_clamps += 1
         self._prev = self.commanded
-        # commanded is inside the limits and so is clipped: the step stays inside.
-        self.commanded = np.clip(self.commanded + limited, self.lo, self.hi)
+        # Between commanded and the clipped goal: inside the limits, or (a robot found
+        # outside them) closer to them by at most one step -- never a jump onto them.
+        self.commanded = self._toward_limits(self.commanded + limited)
         self._write_all(self.commanded, t)
         return self.commanded.copy()
+
+    def _start_pose(self, fallback: np.ndarray) -> np.ndarray:
+        """Where motion (re)starts: the measured pose, *not* clipped to the limits.
+
+        A robot found outside its joint limits (a limp arm pushed past one) is
+        commanded where it is and eased back inside at the velocity limit;
+        clipping here would make the first goal a jump onto the limit. Values no
+        servo can report (beyond a full turn) are taken as unknown.
+        """
+        pose = self.measured_pose(fallback)
+        pose = np.where(np.isfinite(pose) & (np.abs(pose) <= 360.0), pose, fallback)
+        return np.clip(pose, np.minimum(self.lo, -360.0), np.maximum(self.hi, 360.0))
+
+    def _toward_limits(self, pose: np.ndarray) -> np.ndarray:
+        """Clip to the limits, widened to where the robot is now while it is outside them."""
+        return np.clip(pose, np.minimum(self.lo, self.commanded), np.maximum(self.hi, self.commanded))
 
     def _connected(self, sink: Sink) -> bool:
         st = self.statuses.get(sink.name)
@@ -235,7 +260,7 @@ class SafetyLayer(SinkGate):
                     scale = 1.0 - since / c.stop_ramp_s
                     step = np.clip(self._v0 * scale * self.dt, -self.max_step, self.max_step)
                     self._prev = self.commanded
-                    self.commanded = np.clip(self.commanded + step, self.lo, self.hi)
+                    self.commanded = self._toward_limits(self.commanded + step)
                 else:
                     self.stop_phase = "hold"
             self._write_all(self.commanded, t)
@@ -302,7 +327,7 @@ class SafetyLayer(SinkGate):
                                + " (no status read answered)")
         # Move on from where the robot actually is (the arms may have dropped while limp),
         # not from the last command, and never from the simulation's pose while servos report one.
-        pose = np.clip(self.measured_pose(self.commanded), self.lo, self.hi)
+        pose = self._start_pose(self.commanded)
         for s in self.sinks:
             # Optional sink methods (not in the Sink protocol): torque_on() switches
             # torque back on now (MuJoCo); re_enable_torque() with the next write (servos).
@@ -325,4 +350,5 @@ class SafetyLayer(SinkGate):
         self.commanded = pose
         self._prev = self.commanded.copy()
         self.follow_real_pose(self.commanded)
+        self._restart_pending = True
         self.watchdog = "off"
