@@ -149,3 +149,69 @@ def test_protocol2_sink_reads_status_by_sync_read():
         kinds = {(a.source, a.kind) for a in s.status().alarms}
         assert ("servo 2", "overheat") in kinds
         s.close()
+
+
+def test_open_reads_every_servo_so_the_engine_starts_from_the_real_pose(emu, bioloid):
+    for sid in bioloid.servo_ids:
+        emu.move_by_hand(sid, 600)                    # the robot is not at rest
+    s = DynamixelSink(emu.device_path, bioloid, latency_ms=25.0)
+    s.open()
+    try:
+        st = s.status()
+        assert sorted(map(int, st.detail["servos"])) == list(bioloid.servo_ids)
+        assert all(v["answered"] for v in st.detail["servos"].values())
+        expected = bioloid.positions_to_degrees(np.full(len(bioloid.joints), 600))
+        assert np.allclose(st.measured_deg, expected, atol=0.2)
+        assert not any(emu.torque_states().values())            # torque stays off until the first goal
+    finally:
+        s.close()
+
+
+def test_a_missed_status_read_keeps_the_last_reading_and_says_why(emu, bioloid):
+    s = DynamixelSink(emu.device_path, bioloid, latency_ms=10.0, tick_budget_s=0.05, silent_after=1000)
+    s.open()
+    try:
+        s.write(bioloid.rest_deg, 0.0)                             # goals, then torque on
+        before = s.status().detail["servos"]["4"]
+        emu.make_silent(4)
+        k = 1
+        while s.status().detail["servos"]["4"]["misses"] == 0:     # until servo 4's turn has come
+            s.write(bioloid.rest_deg, k * 0.01)
+            k += 1
+            assert k < 500
+        st = s.status()
+        row = st.detail["servos"]["4"]
+        # Not a red row with "-": the last reading stays on show, the miss is counted with its reason.
+        assert row["answered"] is True and row["position"] == before["position"]
+        assert row["misses"] >= 1 and "no status packet" in row["last_comm"].lower()
+        notes = [a for a in st.alarms if a.kind == "missed_read"]
+        assert notes and notes[0].source == "servo 4" and not notes[0].fatal
+        assert "missed a status read" in notes[0].message and st.detail["missed_reads"] >= 1
+        emu.make_silent(4, False)
+        while s.status().detail["servos"]["4"]["misses"] > 0:
+            s.write(bioloid.rest_deg, k * 0.01)
+            k += 1
+            assert k < 1000
+        assert not [a for a in s.status().alarms if a.kind == "missed_read"]
+    finally:
+        s.close()
+
+
+def test_a_bus_that_comes_up_late_is_waited_for_not_raced(bioloid):
+    """The demo's own emulator may answer a second late on a loaded machine (issue 15, item 7)."""
+    import threading
+
+    from core.io.dynamixel.bus import ServoBus
+
+    with ServoEmulator(1, ids=bioloid.servo_ids, return_delay_us=0) as emu:
+        for sid in bioloid.servo_ids:
+            emu.make_silent(sid)
+        waker = threading.Timer(0.5, lambda: [emu.make_silent(sid, False) for sid in bioloid.servo_ids])
+        waker.start()
+        bus = ServoBus(emu.device_path, bioloid)
+        bus.open()
+        try:
+            assert bus.wait_until_answering(30.0) == []
+        finally:
+            bus.close()
+            waker.join()
