@@ -118,28 +118,49 @@ def test_play_once_ends_in_hold(engine_factory):
     assert np.allclose(sink.writes()[-1], held)
 
 
-def test_category0_estop_torques_off_within_one_tick_and_latches(engine_factory):
+def test_category0_estop_torques_off_within_one_tick_and_latches():
+    # Simulated clock (the engine's own code, stepped): "within one tick" is exact, whatever the load.
     sink = RecordingSink("rec", N)
-    eng = engine_factory([sink], estop_category=0, rate_hz=20.0)
-    eng.play(SinePlayer(PROFILE.rest_deg, amp=10.0)).result(2)
-    assert eng.wait_until(lambda s: s.t > 0.3, 10)
+    eng = PlaybackEngine(PROFILE, [sink], estop_category=0, rate_hz=20.0, realtime=False,
+                         engine_watchdog=None).start_stepped()
+    eng.play(SinePlayer(PROFILE.rest_deg, amp=10.0))
+    for _ in range(8):
+        eng.tick_once()
     writes_at_call = len(sink.writes())
-    eng.emergency_stop("test button").result(2)
+    fut = eng.emergency_stop("test button")
+    eng.tick_once()                                       # the next tick carries it out first
+    fut.result(0)
     assert sink.count("torque_off") == 1
     writes_before_off = sum(1 for k, _ in sink.events[:sink.index_of("torque_off")] if k == "write")
-    assert writes_before_off - writes_at_call <= 1
+    assert writes_before_off == writes_at_call
     state = eng.state
     assert state.mode == Mode.ESTOP and state.estop_latched and state.estop_reason == "test button"
-    t_latched = state.t
-    assert eng.wait_until(lambda s: s.t > t_latched + 0.3, 10)
+    for _ in range(6):
+        eng.tick_once()
     assert len(sink.writes()) == writes_before_off        # nothing moved while latched
+    fut = eng.play(SinePlayer(PROFILE.rest_deg))
+    eng.tick_once()
     with pytest.raises(EStopLatched):
-        eng.play(SinePlayer(PROFILE.rest_deg)).result(2)
-    eng.rearm().result(2)
+        fut.result(0)
+    fut = eng.rearm()
+    eng.tick_once()
+    fut.result(0)
     assert sink.count("torque_on") == 1
-    assert eng.wait_until(lambda s: s.mode == Mode.HOLD and not s.estop_latched, 2)
-    assert eng.wait_until(lambda s: len(sink.writes()) > writes_before_off + 3, 10)
+    assert eng.state.mode == Mode.HOLD and not eng.state.estop_latched
+    for _ in range(5):
+        eng.tick_once()
+    assert len(sink.writes()) > writes_before_off + 3
     assert np.all(steps_of(sink) <= PROFILE.max_speed_dps / 20.0 + EPS)
+    eng.shutdown()
+
+
+def test_estop_from_another_thread_wakes_the_engine_thread(engine_factory):
+    sink = RecordingSink("rec", N)
+    eng = engine_factory([sink], estop_category=0, rate_hz=5.0)       # 200 ms between ticks
+    eng.play(SinePlayer(PROFILE.rest_deg, amp=10.0)).result(10)
+    eng.emergency_stop("test").result(10)
+    assert sink.count("torque_off") == 1 and eng.state.estop_latched
+    assert eng.final_stats().wakes >= 1        # carried out between ticks, not at the next one
 
 
 def test_category1_estop_holds_then_torques_off(engine_factory):
@@ -182,42 +203,47 @@ def test_a_sink_raising_mid_playback_stops_safely(engine_factory, category):
     assert len(bad.writes()) == 30
 
 
-def test_mirror_watchdog_holds_eases_to_rest_and_recovers_smoothly(engine_factory):
+def test_mirror_watchdog_holds_eases_to_rest_and_recovers_smoothly():
     from core.playback.targets import LiveTargets
+
+    class Clock:
+        t = 500.0
+
+        def __call__(self):
+            return self.t
+
+    clock = Clock()
     sink = RecordingSink("rec", N)
     cfg = SafetyConfig(watchdog_ease_after_s=0.3, safe_speed_dps=60.0)
-    eng = engine_factory([sink], watchdog_s=0.1, safety=cfg)
+    eng = PlaybackEngine(PROFILE, [sink], rate_hz=RATE, watchdog_s=0.1, safety=cfg, realtime=False,
+                         engine_watchdog=None, clock=clock).start_stepped()
     live = LiveTargets(N)
     pose = np.clip(PROFILE.rest_deg + 25.0, PROFILE.min_deg, PROFILE.max_deg)
-    feeding = threading.Event()
-    feeding.set()
-    done = threading.Event()
-
-    def feed() -> None:
-        while not done.is_set():
-            if feeding.is_set():
-                live.put(pose)
-            time.sleep(0.01)
-    feeder = threading.Thread(target=feed, daemon=True)
-    feeder.start()
     seen: list[str] = []
     eng.add_listener(lambda s: seen.append(s.watchdog))
-    try:
-        eng.mirror(live).result(2)
-        assert eng.wait_until(lambda s: np.allclose(s.commanded_deg, pose, atol=0.5), 10)
-        feeding.clear()
-        assert eng.wait_until(lambda s: s.watchdog == "easing", 10)
-        assert eng.wait_until(lambda s: np.allclose(s.commanded_deg, PROFILE.rest_deg, atol=0.5), 20)
-        feeding.set()
-        assert eng.wait_until(lambda s: s.watchdog == "ok" and np.allclose(s.commanded_deg, pose, atol=0.5), 10)
-    finally:
-        done.set()
-        feeder.join()
+
+    def run(ticks: int, feeding: bool) -> None:
+        for _ in range(ticks):
+            clock.t += 1.0 / RATE
+            if feeding:
+                live.put(pose, timestamp=clock.t)
+            eng.tick_once()
+
+    eng.mirror(live)
+    run(300, True)
+    assert np.allclose(eng.state.commanded_deg, pose, atol=0.5)
+    run(300, False)                       # the source went silent: hold, then ease to rest
+    assert eng.state.watchdog == "easing"
+    run(300, False)
+    assert np.allclose(eng.state.commanded_deg, PROFILE.rest_deg, atol=0.5)
+    run(300, True)
+    assert eng.state.watchdog == "ok" and np.allclose(eng.state.commanded_deg, pose, atol=0.5)
     assert "hold" in seen and "easing" in seen
     assert seen.index("hold") < seen.index("easing")
     assert np.all(steps_of(sink) <= MAX_STEP + EPS)
     assert eng.state.counters["velocity_clamps"] == 0      # engage and recovery were blended
     assert eng.state.counters["watchdog_trips"] == 1
+    eng.shutdown()
 
 
 def test_tick_stats_and_listener_are_consistent(engine_factory):

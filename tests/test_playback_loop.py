@@ -60,14 +60,20 @@ def test_a_slow_tick_counts_overruns_and_skips_ahead_without_bursting():
 def test_wake_runs_the_handler_between_ticks_without_moving_the_grid():
     ticks: list[float] = []
     woke = threading.Event()
-    loop = RealTimeLoop(5.0, lambda t, dt: ticks.append(t), on_wake=woke.set)   # 200 ms period
+    at_wake: list[int] = []
+
+    def on_wake() -> None:
+        at_wake.append(len(ticks))
+        woke.set()
+
+    loop = RealTimeLoop(5.0, lambda t, dt: ticks.append(t), on_wake=on_wake)   # 200 ms period
     loop.start()
     run_until(loop, lambda: len(ticks) >= 1)
-    n = len(ticks)
     loop.wake()
     assert woke.wait(5.0)
-    # The handler ran while the loop was waiting for its next deadline.
-    assert len(ticks) in (n, n + 1)
+    # The handler ran between two ticks (in the loop thread, while it waited for its deadline)...
+    n = at_wake[0]
+    assert n >= 1
     run_until(loop, lambda: len(ticks) >= n + 2)
     loop.stop()
     k = np.array(ticks) / 0.2
