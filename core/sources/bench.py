@@ -15,9 +15,11 @@ its arrival to the first Sync Write sent after the engine read its pose (or
 a newer one: at 120 Hz input and 100 Hz ticks some poses are superseded
 before any tick reads them). The engine ticks on a fixed 100 Hz grid, so the
 latency includes the wait for the next tick (0 to 10 ms). The
-arrival-synced engine (``PlaybackEngine(arrival_sync=True)``) removes that wait; it is
-run with a tick-rate cap above the input rate (``--synced-rate``, 150 Hz).
-The sustained-rate runs use the last mode measured.
+arrival-synced engine (``PlaybackEngine(arrival_sync=True)``, ``mirror``'s default)
+removes that wait; its tick-rate cap is ``mirror``'s ``--rate`` (``--synced-rate``,
+default 100 Hz as ``mirror``). Every chain is built as ``mirror --sink
+dynamixel:PTY`` builds it (see :class:`_Chain`), with and without real-time
+priority for the engine. The sustained-rate runs use the last mode measured.
 """
 
 from __future__ import annotations
@@ -34,15 +36,17 @@ SYNC_WRITE = 0x83
 
 
 def add_mirror_bench_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--realtime", choices=("both", "on", "off"), default="both",
+                        help="engine with real-time priority (as `mirror` asks), without, or both (default)")
     parser.add_argument("--rates", default="60,120", help="input rates for the latency runs, Hz (default 60,120)")
     parser.add_argument("--seconds", type=float, default=4.0, help="length of each latency run (default 4)")
     parser.add_argument("--flood-rates", default="120,240,480,960",
                         help="input rates tried for the sustained-rate test, Hz (default 120,240,480,960)")
     parser.add_argument("--flood-seconds", type=float, default=2.0, help="length of each sustained-rate run")
     parser.add_argument("--engine-rate", type=float, default=100.0, help="engine tick rate, Hz (default 100)")
-    parser.add_argument("--synced-rate", type=float, default=150.0,
-                        help="tick-rate cap of the arrival-synced engine, Hz (default 150: above the 120 Hz input, "
-                             "so every pose gets its own tick; the velocity clamp is per period, so speeds hold)")
+    parser.add_argument("--synced-rate", type=float, default=100.0,
+                        help="tick-rate cap of the arrival-synced engine, Hz (default 100, `mirror`'s --rate; "
+                             "above the input rate every pose gets its own tick)")
     parser.add_argument("--mode", choices=("grid", "synced", "both"), default="both",
                         help="grid: the engine's fixed tick grid; synced: arrival-synced engine "
                              "(PlaybackEngine(arrival_sync=True)); both (default)")
@@ -99,20 +103,28 @@ def _sender(addr, clip, rate_hz: float, seconds: float, seq0: int = 0) -> int:
 
 
 class _Chain:
-    """Emulator + DynamixelSink + engine + udp source + mirror, set up and torn down together."""
+    """Emulator + the sink, engine and mirror that ``mirror --sink dynamixel:PTY`` builds, torn down together.
 
-    def __init__(self, engine_rate: float, synced: bool = False):
-        from core.io.dynamixel.emulator import ServoEmulator
-        from core.io.dynamixel.sink import DynamixelSink
+    The product's settings: :func:`core.cli.play.build_sink` (DynamixelSink, default timeouts and
+    tick budget), the servos' factory return delay (500 us), ``mirror``'s watchdog (0.2 s) and
+    clutch. The emulator runs in a process of its own (as real servos on their own
+    hardware, not sharing this interpreter's lock), serving from a SCHED_FIFO thread where
+    allowed (real servos are never late because the machine is busy).
+    """
+
+    def __init__(self, engine_rate: float, synced: bool = False, realtime: bool = True):
+        from core.cli.play import build_sink
+        from core.io.dynamixel.bench import EmulatorProcess
         from core.playback.engine import PlaybackEngine
         from core.robot import load_profile
         from core.sources.mirror import Mirror
         from core.sources.registry import open_source
 
         self.profile = load_profile("bioloid")
-        self.emu = ServoEmulator(protocol=1, ids=self.profile.servo_ids, return_delay_us=0, realtime=True).start()
-        sink = DynamixelSink(self.emu.device_path, self.profile, latency_ms=10.0, tick_budget_s=0.004)
-        self.engine = PlaybackEngine(self.profile, [sink], rate_hz=engine_rate, watchdog_s=0.3, arrival_sync=synced)
+        self.emu = EmulatorProcess(1, list(self.profile.servo_ids))
+        sink = build_sink(f"dynamixel:{self.emu.device_path}", self.profile)
+        self.engine = PlaybackEngine(self.profile, [sink], rate_hz=engine_rate, watchdog_s=0.2,
+                                     arrival_sync=synced, realtime=realtime)
         self.source = open_source("udp://127.0.0.1:0", capacity=1024)
         self.engine.start()
         self.mirror = Mirror(self.source, self.profile, self.engine, engage_speed_dps=300.0,
@@ -124,7 +136,11 @@ class _Chain:
         self.mirror.stop()
         self.engine.shutdown()
         self.source.close()
-        self.emu.stop()
+        self.emu.close()
+
+    def sync_writes(self, since: float) -> np.ndarray:
+        """Arrival times (monotonic) of the Sync Writes the emulator got after ``since``, sorted."""
+        return np.array(sorted(p.time for p in self.emu.packets() if p.instruction == SYNC_WRITE and p.time > since))
 
 
 def _latencies(box, writes: np.ndarray, since: float) -> tuple[np.ndarray, np.ndarray]:
@@ -144,26 +160,29 @@ def _latencies(box, writes: np.ndarray, since: float) -> tuple[np.ndarray, np.nd
     return np.array(out), np.array(bus)
 
 
-def _latency_run(args, clip, rate: float, synced: bool, label: str) -> None:
-    chain = _Chain(args.synced_rate if synced else args.engine_rate, synced)
+def _latency_run(args, clip, rate: float, synced: bool, label: str, realtime: bool = True) -> None:
+    chain = _Chain(args.synced_rate if synced else args.engine_rate, synced, realtime)
     try:
         _sender(chain.source.bound, clip, rate, 1.0)            # engage and settle
         time.sleep(0.2)
         since = time.monotonic()
         sent = _sender(chain.source.bound, clip, rate, args.seconds, seq0=10 ** 6)
         time.sleep(0.1)
-        writes = np.array(sorted(p.time for p in chain.emu.packets(since=since, instruction=SYNC_WRITE)))
+        writes = chain.sync_writes(since)
         lat, bus = _latencies(chain.mirror.live, writes, since)
         lat, bus = lat * 1e3, bus * 1e3
         put = np.array(chain.mirror.live.put_times[-len(lat):] if lat.size else [0.0]) * 1e3
         stats = chain.engine.final_stats()
         src = chain.source.stats()
+        scheduling = chain.engine.state.realtime
+        latched = chain.engine.state.estop_reason
     finally:
         chain.close()
     if lat.size == 0:
         print(f"  {label}, {rate:g} Hz: no latency samples (is the chain running?)")
         return
     p50, p99, mx = np.percentile(lat, 50), np.percentile(lat, 99), lat.max()
+    print(f"  {label}, engine scheduling {scheduling}" + (f"; E-STOP: {latched}" if latched else ""))
     print(f"  {label}, input {rate:4.0f} Hz, {args.seconds:g} s: {sent} datagrams, {lat.size} poses matched; "
           f"arrival -> Sync Write p50 {p50:.2f} ms, p99 {p99:.2f} ms, max {mx:.2f} ms "
           f"(target p99 <= 5 ms: {'met' if p99 <= 5 else 'NOT met'}); {stats.ticks} ticks, cost p50 "
@@ -182,17 +201,24 @@ def run_mirror_bench(args: argparse.Namespace) -> int:
     rates = [float(r) for r in args.rates.split(",") if r.strip()]
     floods = [float(r) for r in args.flood_rates.split(",") if r.strip()]
     modes = {"grid": [False], "synced": [True], "both": [False, True]}[args.mode]
-    print(f"mirror bench: udp:// JSON -> mirror -> engine (fixed grid {args.engine_rate:g} Hz, or arrival-synced "
-          f"up to {args.synced_rate:g} Hz) -> DynamixelSink -> ServoEmulator (18 AX-12A, protocol 1.0)")
-    for synced in modes:
-        label = (f"arrival-synced engine (<= {args.synced_rate:g} Hz)" if synced
-                 else f"fixed-grid engine ({args.engine_rate:g} Hz)")
-        for rate in rates:
-            _latency_run(args, clip, rate, synced, label)
+    import os
+
+    realtimes = {"both": [True, False], "on": [True], "off": [False]}[args.realtime]
+    print(f"mirror bench ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, load average "
+          f"{[round(x, 2) for x in os.getloadavg()]}): udp:// JSON -> mirror -> engine (fixed grid "
+          f"{args.engine_rate:g} Hz, or arrival-synced up to {args.synced_rate:g} Hz, as `mirror`) -> the sink "
+          f"`mirror --sink dynamixel:PTY` builds -> ServoEmulator (18 AX-12A, protocol 1.0, factory return delay)")
+    for realtime in realtimes:
+        for synced in modes:
+            label = (f"arrival-synced engine (<= {args.synced_rate:g} Hz)" if synced
+                     else f"fixed-grid engine ({args.engine_rate:g} Hz)")
+            label += ", real-time priority" if realtime else ", normal priority"
+            for rate in rates:
+                _latency_run(args, clip, rate, synced, label, realtime)
     synced = modes[-1]
     best = 0.0
     for rate in floods:
-        chain = _Chain(args.synced_rate if synced else args.engine_rate, synced)
+        chain = _Chain(args.synced_rate if synced else args.engine_rate, synced, realtimes[0])
         try:
             _sender(chain.source.bound, clip, 60.0, 0.5)
             time.sleep(0.2)                                         # let the warm-up frames land

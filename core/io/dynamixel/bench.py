@@ -1,17 +1,31 @@
-"""``python -m core bench bus``: servo-bus timing against the emulator.
+"""``python -m core bench bus``: the product's servo path, timed against the emulator.
 
-Measures, with the real ``dynamixel_sdk`` talking to :class:`ServoEmulator`
-over a pty (the emulator runs in a separate process by default, like real
-servos on their own hardware; timestamps are CLOCK_MONOTONIC in both):
+Everything measured runs through the objects ``play`` uses, with its settings:
+the sink ``play --sink dynamixel:PTY`` builds (:func:`core.cli.play.build_sink`,
+a :class:`DynamixelSink` with the default timeouts and tick budget), the
+:class:`~core.playback.engine.PlaybackEngine` at 100 Hz with its safety layer
+and watchdog, a learned motion stepped by the real player, and the servos'
+factory return delay (500 us). The only addition is a wrapper that notes the
+time each ``write`` starts (for tick-to-bus). The emulator runs in a separate
+process, as real servos run on their own hardware, at ``SCHED_FIFO`` where
+allowed (real servos are never late because a compiler ran); timestamps are
+CLOCK_MONOTONIC in both processes.
 
-- tick-to-bus latency: targets computed -> last byte of that tick's Sync
-  Write received by the emulator;
-- loop period jitter at 100 Hz with absolute deadlines (``t_next += period``),
-  each tick doing a full :meth:`DynamixelSink.write` (Sync Write + status read);
-- emergency-stop latency: a stop requested from another thread -> last byte
-  of the torque-off broadcast on the wire (the loop waits on an Event, not a
-  plain sleep, so a request wakes it at once);
-- the MuJoCo preview frame rate at 320x240, if ``core.io.mujoco_preview`` exists.
+Measured, once with real-time priority for the engine (``realtime=True``, as
+``play`` asks) and once without (``--no-realtime``):
+
+- loop jitter (``|period - 10 ms|`` between tick starts), lateness, overruns:
+  the engine's own :class:`~core.playback.loop.TickStats` over the whole run;
+- tick-to-bus: a ``write`` starts -> last byte of its goal Sync Write at the emulator;
+- emergency stop: ``engine.emergency_stop()`` called from this thread (as the
+  app and the CLI do) while the motion plays -> last byte of the torque-off
+  broadcast at the emulator, category 0, over ``--estop-trials`` stops. Every
+  trial counts: a stop whose broadcast never arrives is reported as missed and
+  fails the target.
+
+Then ``python -m core estop --no-verify`` as a fresh process: process start ->
+broadcast at the emulator (median of ``--cli-trials``), and one verified run;
+and the MuJoCo preview frame rate.
 """
 
 from __future__ import annotations
@@ -20,61 +34,44 @@ import argparse
 import json
 import multiprocessing as mp
 import random
+import subprocess
 import sys
-import threading
 import time
+from pathlib import Path
 
 import numpy as np
 
 JITTER_TARGET_MS = 1.0
 ESTOP_TARGET_MS = 10.0
+CLI_TARGET_MS = 300.0
+REPO = Path(__file__).resolve().parents[3]
 
 
 def add_bus_bench_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--protocol", type=int, choices=(1, 2), default=1,
                         help="1: bioloid profile, 18 x AX-12A (default); 2: xm430_arm, 6 x XM430")
-    parser.add_argument("--rate", type=float, default=100.0, help="loop rate in Hz (default 100)")
+    parser.add_argument("--rate", type=float, default=100.0, help="engine rate in Hz (default 100, as play)")
     parser.add_argument("--seconds", type=float, default=10.0, help="length of the jitter run (default 10)")
-    parser.add_argument("--estop-trials", type=int, default=40, help="emergency stops to time (default 40)")
-    parser.add_argument("--return-delay-us", type=float, default=None,
-                        help="servo return delay (default: factory 500 us)")
-    parser.add_argument("--in-process", action="store_true",
-                        help="run the emulator as a thread of this process (shares the GIL)")
-    parser.add_argument("--no-realtime", action="store_true",
-                        help="do not ask for SCHED_FIFO priority for the loop thread and the emulator")
+    parser.add_argument("--estop-trials", type=int, default=100, help="emergency stops to time (default 100)")
+    parser.add_argument("--cli-trials", type=int, default=20, help="`core estop` process starts to time (default 20)")
+    parser.add_argument("--realtime", choices=("both", "on", "off"), default="both",
+                        help="engine with real-time priority, without, or both (default)")
     parser.add_argument("--no-preview", action="store_true", help="skip the MuJoCo preview frame rate")
     parser.add_argument("--json", metavar="PATH", default=None, help="also write the figures as JSON")
 
 
-def request_realtime_priority(priority: int = 10) -> bool:
-    """Put the calling thread in SCHED_FIFO at ``priority``; False where not permitted.
-
-    A real-time loop thread (the playback engine's) keeps its deadlines on a
-    loaded machine only with such a priority; Linux needs root or
-    CAP_SYS_NICE (or an rtprio limit in /etc/security/limits.conf).
-    """
-    import os
-
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        return True
-    except (OSError, AttributeError):
-        return False
-
-
 # --- the emulator in its own process -------------------------------------------------
-def _emulator_child(conn, protocol: int, ids: list[int], return_delay_us: float | None,
-                    realtime: bool) -> None:
+def _emulator_child(conn, protocol: int, ids: list[int]) -> None:
     from core.io.dynamixel.emulator import ServoEmulator
 
-    emu = ServoEmulator(protocol, ids, return_delay_us=return_delay_us, log_size=100_000,
-                        realtime=realtime).start()
+    emu = ServoEmulator(protocol, ids, log_size=200_000, realtime=True).start()
     conn.send(emu.device_path)
     try:
         while True:
             cmd = conn.recv()
             if cmd == "packets":
                 conn.send(list(emu.received))
+                emu.received.clear()
             elif cmd == "torque":
                 conn.send(emu.torque_states())
             elif cmd == "realtime":
@@ -86,34 +83,34 @@ def _emulator_child(conn, protocol: int, ids: list[int], return_delay_us: float 
 
 
 class EmulatorProcess:
-    """A :class:`ServoEmulator` in a child process; ``packets()`` fetches its traffic log."""
+    """A :class:`ServoEmulator` (factory return delay) in a child process; ``packets()`` takes its log."""
 
-    def __init__(self, protocol: int, ids: list[int], return_delay_us: float | None = None,
-                 realtime: bool = False):
+    def __init__(self, protocol: int, ids: list[int]):
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_emulator_child, args=(child, protocol, ids, return_delay_us, realtime),
-                                 daemon=True, name="servo-emulator")
+        self._proc = ctx.Process(target=_emulator_child, args=(child, protocol, ids), daemon=True,
+                                 name="servo-emulator")
         self._proc.start()
         deadline = time.monotonic() + 30.0
         while not self._conn.poll(0.2):
             if not self._proc.is_alive() or time.monotonic() > deadline:
                 self.close()
-                raise RuntimeError("the servo emulator process did not start "
-                                   f"(exit code {self._proc.exitcode})")
+                raise RuntimeError(f"the servo emulator process did not start (exit code {self._proc.exitcode})")
         self.device_path: str = self._conn.recv()
 
-    def packets(self) -> list:
-        self._conn.send("packets")
+    def _ask(self, what: str):
+        self._conn.send(what)
         return self._conn.recv()
+
+    def packets(self) -> list:
+        """Packets received since the last call (the log is cleared)."""
+        return self._ask("packets")
 
     def torque_states(self) -> dict[int, bool]:
-        self._conn.send("torque")
-        return self._conn.recv()
+        return self._ask("torque")
 
     def realtime_granted(self) -> bool:
-        self._conn.send("realtime")
-        return self._conn.recv()
+        return self._ask("realtime")
 
     def close(self) -> None:
         try:
@@ -125,39 +122,43 @@ class EmulatorProcess:
             self._proc.terminate()
 
 
-class _InProcessEmulator:
-    def __init__(self, protocol: int, ids: list[int], return_delay_us: float | None = None,
-                 realtime: bool = False):
-        from core.io.dynamixel.emulator import ServoEmulator
+class _WriteStamps:
+    """The product's sink, unchanged, plus the time each ``write`` starts (tick-to-bus)."""
 
-        self._emu = ServoEmulator(protocol, ids, return_delay_us=return_delay_us, log_size=100_000,
-                                  realtime=realtime).start()
-        self.device_path = self._emu.device_path
+    def __init__(self, sink):
+        self._sink = sink
+        self.name = sink.name
+        self.stamps: list[float] = []
 
-    def packets(self) -> list:
-        return list(self._emu.received)
+    def write(self, targets_deg, t) -> None:
+        self.stamps.append(time.monotonic())
+        self._sink.write(targets_deg, t)
 
-    def torque_states(self) -> dict[int, bool]:
-        return self._emu.torque_states()
+    def __getattr__(self, name):           # open, status, torque_off, emergency path ... as they are
+        return getattr(self._sink, name)
 
-    def realtime_granted(self) -> bool:
-        return self._emu.realtime_granted
 
-    def close(self) -> None:
-        self._emu.stop()
+def bench_motion(profile):
+    """A learned motion on both arms (raise, wave, lower), stepped by the real MotionPlayer."""
+    from core.upg.model import DiscretePart, JointModel, LearnedMotion, RhythmicPart
+
+    joints = []
+    for k, name in enumerate(n for n in profile.joint_names if "shoulder" in n or "elbow" in n):
+        lo, hi = profile.min_deg[profile.joint_names.index(name)], profile.max_deg[profile.joint_names.index(name)]
+        goal = float(np.clip(30.0 + 5 * k, lo + 5, hi - 5))
+        joints.append(JointModel(name, DiscretePart(0.0, [0.0, 1.5], [goal, goal * 0.5]),
+                                 RhythmicPart([1.0], [0.3 * k], [0.0], [[12.0]])))
+    return LearnedMotion(tuple(joints), omega=2 * np.pi * 0.8, duration=3.0, meta={"name": "bench wave"})
 
 
 # --- measurements ----------------------------------------------------------------------
-def _wave(profile, t: float) -> np.ndarray:
-    """A smooth all-joint motion inside the limits, shape (n_joints,)."""
-    lo, hi = profile.min_deg, profile.max_deg
-    mid, half = (lo + hi) / 2, (hi - lo) / 2
-    phase = np.arange(len(lo)) * 0.7
-    return mid + 0.4 * half * np.sin(2 * np.pi * 0.5 * t + phase)
-
-
 def _pct(values, q) -> float:
     return float(np.percentile(np.asarray(values, dtype=float), q)) if len(values) else float("nan")
+
+
+def _trio(values_s) -> dict:
+    v = np.asarray(values_s, dtype=float) * 1e3
+    return {"p50": _pct(v, 50), "p99": _pct(v, 99), "max": float(v.max()) if v.size else float("nan"), "n": int(v.size)}
 
 
 def _is_goal_sync_write(pkt, protocol: int, goal_address: int) -> bool:
@@ -176,182 +177,128 @@ def _is_torque_off_broadcast(pkt, protocol: int, torque_address: int) -> bool:
     return len(p) == 3 and (p[0] | (p[1] << 8)) == torque_address and p[2] == 0
 
 
-def _run_loop(sink, profile, rate: float, seconds: float, stop_request: threading.Event | None = None,
-              on_stop=None, realtime: bool = False) -> dict:
-    """The engine-like loop: absolute deadlines, one sink.write per tick."""
-    granted = request_realtime_priority() if realtime else False
-    period = 1.0 / rate
-    wait = stop_request.wait if stop_request is not None else None
-    lateness, wakes, target_times, write_s = [], [], [], []
-    t_start = time.monotonic()
-    t_next = t_start + period
-    overruns = 0
-    while True:
-        remaining = t_next - time.monotonic()
-        if remaining > 0:
-            if wait is not None:
-                if wait(remaining):
-                    on_stop()
-                    continue
+def _first_after(times: np.ndarray, t: float, before: float = float("inf")) -> float | None:
+    k = int(np.searchsorted(times, t))
+    return float(times[k]) if k < len(times) and times[k] < before else None
+
+
+def engine_run(emu, profile, args, realtime: bool) -> dict:
+    """One engine (play's objects and settings), one motion: jitter, tick-to-bus, e-stops."""
+    from core.cli.play import build_sink
+    from core.playback.engine import PlaybackEngine
+
+    sink = _WriteStamps(build_sink(f"dynamixel:{emu.device_path},protocol={args.protocol}", profile))
+    table = sink.bus.table
+    goal_addr, torque_addr = table.reg("goal_position").address, table.reg("torque_enable").address
+    engine = PlaybackEngine(profile, [sink], rate_hz=args.rate, estop_category=0, realtime=realtime)
+    motion = bench_motion(profile)
+    out: dict = {}
+    emu.packets()                                     # start with an empty log
+    engine.start()
+    try:
+        out["realtime"] = engine.state.realtime
+        engine.play(motion, loop=True).result(10)
+        time.sleep(args.seconds)
+        stats = engine.final_stats()
+        packets = emu.packets()
+        goals = np.array(sorted(p.time for p in packets if _is_goal_sync_write(p, args.protocol, goal_addr)))
+        stamps = list(sink.stamps)
+        to_bus = [g - s for s in stamps if (g := _first_after(goals, s)) is not None and g - s < 1.0]
+        out.update({
+            "ticks": stats.ticks, "mean_rate_hz": stats.mean_rate_hz, "overruns": stats.overruns,
+            "skipped": stats.skipped,
+            "jitter_ms": {"p50": stats.jitter_p50_ms, "p99": stats.jitter_p99_ms, "max": stats.jitter_max_ms},
+            "lateness_ms": {"p50": stats.lateness_p50_ms, "p99": stats.lateness_p99_ms},
+            "tick_cost_ms": {"p50": stats.cost_p50_ms, "p99": stats.cost_p99_ms},
+            "tick_to_bus_ms": _trio(to_bus),
+            "status_reads": sink.bus.reads, "status_read_misses": sink.bus.read_misses,
+            "faults": [str(f) for f in engine.state.fault_log],
+        })
+        # Emergency stops while the motion plays, called from this thread; every trial counts.
+        rng = random.Random(15)
+        requests, engine_side = [], []
+        for _ in range(args.estop_trials):
+            if engine.state.estop_latched:
+                engine.rearm().result(10)
+            engine.play(motion, loop=True).result(10)
+            time.sleep(0.15 + 0.2 * rng.random())
+            t_req = time.monotonic()
+            engine.emergency_stop("bench").result(10)
+            requests.append(t_req)
+            engine_side.append(engine.state.counters["estop_latency_s"])
+        time.sleep(0.2)
+        offs = np.array(sorted(p.time for p in emu.packets() if _is_torque_off_broadcast(p, args.protocol, torque_addr)))
+        lat, missed = [], 0
+        for i, r in enumerate(requests):
+            nxt = requests[i + 1] if i + 1 < len(requests) else float("inf")
+            t_off = _first_after(offs, r, nxt)
+            if t_off is None:
+                missed += 1
             else:
-                time.sleep(remaining)
-        now = time.monotonic()
-        if now - t_start >= seconds:
-            break
-        lateness.append(now - t_next)
-        wakes.append(now)
-        t = now - t_start
-        targets = _wave(profile, t)
-        t_targets = time.monotonic()
-        target_times.append(t_targets)
-        sink.write(targets, t)
-        write_s.append(time.monotonic() - t_targets)
-        t_next += period
-        if time.monotonic() > t_next + period:      # more than a tick behind: resynchronise
-            overruns += 1
-            t_next = time.monotonic() + period
-    periods = np.diff(wakes)
-    return {"lateness_s": lateness, "period_error_s": np.abs(periods - period).tolist(),
-            "mean_period_s": float(np.mean(periods)) if len(periods) else float("nan"),
-            "target_times": target_times, "write_s": write_s, "overruns": overruns,
-            "realtime": granted}
+                lat.append(t_off - r)
+        out["estop_ms"] = _trio(lat) | {"trials": len(requests), "missed": missed}
+        out["estop_engine_ms"] = _trio([x for x in engine_side if x is not None])
+        out["faults_during_estops"] = sorted({f.kind for f in engine.state.fault_log})
+    finally:
+        engine.shutdown()
+    out["servos_torque_off_after"] = sum(1 for on in emu.torque_states().values() if not on)
+    return out
 
 
-def _estop_trials(sink, profile, rate: float, trials: int, realtime: bool) -> tuple[list[float], list[float]]:
-    """Stop requests from this thread while a loop thread plays; returns (request times, direct-call times)."""
-    request = threading.Event()
-    request_times: list[float] = []
-    done = threading.Event()
-    state = {"stops": 0}
+def estop_cli_trials(emu, args, profile) -> dict:
+    """``python -m core estop`` as a fresh process: start -> broadcast at the emulator; one verified run."""
+    from core.io.dynamixel.control_tables import table_for_protocol
 
-    def on_stop():
-        sink.torque_off()
-        request.clear()
-        state["stops"] += 1
-        done.set()
-        sink.re_enable_torque()
-
-    result: dict = {}
-
-    def loop():
-        result.update(_run_loop(sink, profile, rate, trials * 0.25 + 1.0, request, on_stop, realtime))
-
-    sink.bus.release()
-    th = threading.Thread(target=loop, name="bench-engine")
-    th.start()
-    rng = random.Random(6)
-    time.sleep(0.3)
-    for _ in range(trials):
-        time.sleep(0.12 + rng.random() * 0.1)
-        done.clear()
-        request_times.append(time.monotonic())
-        request.set()
-        if not done.wait(1.0):
-            break
-    th.join()
-    sink.bus.release()
-    return request_times, result.get("write_s", [])
+    torque_addr = table_for_protocol(args.protocol).reg("torque_enable").address
+    robot = "bioloid" if args.protocol == 1 else "xm430_arm"
+    base = [sys.executable, "-m", "core", "estop", "--port", emu.device_path, "--robot", robot]
+    emu.packets()
+    starts = []
+    for _ in range(args.cli_trials):
+        t0 = time.monotonic()
+        subprocess.run(base + ["--no-verify"], cwd=REPO, capture_output=True, timeout=60)
+        starts.append(t0)
+        time.sleep(0.05)
+    offs = np.array(sorted(p.time for p in emu.packets() if _is_torque_off_broadcast(p, args.protocol, torque_addr)))
+    lat = [t - s for s in starts if (t := _first_after(offs, s)) is not None]
+    t0 = time.monotonic()
+    verified = subprocess.run(base, cwd=REPO, capture_output=True, text=True, timeout=60)
+    return {"start_to_broadcast_ms": _trio(lat) | {"trials": len(starts), "missed": len(starts) - len(lat)},
+            "verified_run_s": time.monotonic() - t0, "verified_rc": verified.returncode,
+            "verified_last_line": (verified.stdout.strip().splitlines() or [""])[-1]}
 
 
 def _preview_fps() -> dict | str:
     try:
         from core.io import mujoco_preview
-    except ModuleNotFoundError as exc:
-        return f"skipped: core.io.mujoco_preview is not available ({exc})"
-    except Exception as exc:  # a broken preview must not hide the bus figures
-        return f"skipped: core.io.mujoco_preview failed to import ({exc!r})"
+    except Exception as exc:  # a missing or broken preview must not hide the bus figures
+        return f"skipped: core.io.mujoco_preview is not available ({exc!r})"
     try:
-        if hasattr(mujoco_preview, "measure_preview_fps"):
-            return mujoco_preview.measure_preview_fps(width=320, height=240, seconds=3.0)
-        preview = mujoco_preview.MujocoPreview()
-        preview.render()
-        n, start = 0, time.perf_counter()
-        while time.perf_counter() - start < 3.0:
-            preview.render()
-            n += 1
-        preview.close()
-        return {"fps": n / (time.perf_counter() - start), "frames": n}
+        return mujoco_preview.measure_preview_fps(width=320, height=240, seconds=3.0)
     except Exception as exc:
         return f"failed: {exc!r}"
 
 
 def run_bus_bench(args: argparse.Namespace) -> int:
-    from core.io.dynamixel.bus import ServoBus
-    from core.io.dynamixel.sink import DynamixelSink
     from core.robot import load_profile
 
-    sys.setswitchinterval(0.0005)     # platform-notes: a 5 ms GIL slice wrecks a 100 Hz loop
     profile = load_profile("bioloid" if args.protocol == 1 else "xm430_arm")
-    ids = list(profile.servo_ids)
-    emu_cls = _InProcessEmulator if args.in_process else EmulatorProcess
-    realtime = not args.no_realtime
-    emu = emu_cls(args.protocol, ids, args.return_delay_us, realtime)
-    figures: dict = {"protocol": args.protocol, "robot": profile.name, "servos": len(ids),
+    modes = {"both": [True, False], "on": [True], "off": [False]}[args.realtime]
+    emu = EmulatorProcess(args.protocol, list(profile.servo_ids))
+    figures: dict = {"protocol": args.protocol, "robot": profile.name, "servos": len(profile.servo_ids),
                      "rate_hz": args.rate, "seconds": args.seconds,
-                     "emulator": "thread of this process" if args.in_process else "separate process"}
+                     "date_utc": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+                     "load_average": list(np_round(load_avg()))}
     try:
-        # A missed status read is counted, not fatal: on a loaded machine the
-        # emulator may answer late, and the figures are what matters here.
-        sink = DynamixelSink(emu.device_path, profile, silent_after=10**9)
-        sink.open()
-        table = sink.bus.table
-        goal_addr, torque_addr = table.reg("goal_position").address, table.reg("torque_enable").address
-        t_phase = time.monotonic()
-        loop: dict = {}
-        th = threading.Thread(target=lambda: loop.update(_run_loop(sink, profile, args.rate, args.seconds,
-                                                                  realtime=realtime)), name="bench-engine")
-        th.start()
-        th.join()
-        figures["realtime_priority"] = loop["realtime"]
-        figures["emulator_realtime_priority"] = emu.realtime_granted()
-        packets = [p for p in emu.packets() if p.time > t_phase]
-        writes = [p.time for p in packets if _is_goal_sync_write(p, args.protocol, goal_addr)]
-        n = min(len(writes), len(loop["target_times"]))
-        tick_to_bus = [w - t for w, t in zip(writes[:n], loop["target_times"][:n])]
-        reads = sum(1 for p in packets if p.instruction in (0x02, 0x82))
-        figures.update({
-            "ticks": len(loop["target_times"]), "sync_writes_seen": len(writes),
-            "tick_to_bus_ms": {"p50": _pct(tick_to_bus, 50) * 1e3, "p99": _pct(tick_to_bus, 99) * 1e3,
-                               "max": max(tick_to_bus, default=float("nan")) * 1e3},
-            "period_ms_mean": loop["mean_period_s"] * 1e3,
-            "period_jitter_ms": {"p50": _pct(loop["period_error_s"], 50) * 1e3,
-                                 "p99": _pct(loop["period_error_s"], 99) * 1e3,
-                                 "max": max(loop["period_error_s"], default=float("nan")) * 1e3},
-            "wake_lateness_ms": {"p50": _pct(loop["lateness_s"], 50) * 1e3,
-                                 "p99": _pct(loop["lateness_s"], 99) * 1e3},
-            "write_ms": {"p50": _pct(loop["write_s"], 50) * 1e3, "p99": _pct(loop["write_s"], 99) * 1e3},
-            "status_reads_per_s": reads / max(args.seconds, 1e-9), "overruns": loop["overruns"],
-            "status_reads": sink.bus.reads, "status_read_misses": sink.bus.read_misses,
-        })
-        # Emergency stop during playback, requested from another thread.
-        t_phase = time.monotonic()
-        requests, _ = _estop_trials(sink, profile, args.rate, args.estop_trials, realtime)
-        packets = [p for p in emu.packets() if p.time > t_phase]
-        offs = [p.time for p in packets if _is_torque_off_broadcast(p, args.protocol, torque_addr)]
-        estop = []
-        for r in requests:
-            later = [t for t in offs if t >= r]
-            if later:
-                estop.append(later[0] - r)
-        figures["estop_ms"] = {"p50": _pct(estop, 50) * 1e3, "p99": _pct(estop, 99) * 1e3,
-                               "max": max(estop, default=float("nan")) * 1e3, "trials": len(estop)}
-        sink.close()
-        # Broadcast plus read-back of every servo (what `python -m core estop` does).
-        bus = ServoBus(emu.device_path, profile, latency_ms=20.0)    # as `estop` does
-        bus.open()
-        verify = []
-        for _ in range(5):
-            t0 = time.monotonic()
-            report = bus.torque_off_all(verify=True)
-            verify.append(time.monotonic() - t0)
-        bus.close()
-        figures["estop_verified_ms_p50"] = _pct(verify, 50) * 1e3
-        figures["estop_verified_all_off"] = all(v == "off" for v in report.values())
-        figures["servos_torque_off"] = sum(1 for on in emu.torque_states().values() if not on)
+        figures["emulator_realtime"] = emu.realtime_granted()
+        for rt in modes:
+            figures["with_realtime" if rt else "without_realtime"] = engine_run(emu, profile, args, rt)
+        figures["estop_cli"] = estop_cli_trials(emu, args, profile)
     finally:
         emu.close()
     if not args.no_preview:
         figures["preview"] = _preview_fps()
+    figures["load_average_after"] = list(np_round(load_avg()))
     _print(figures)
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:
@@ -359,32 +306,57 @@ def run_bus_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def load_avg() -> tuple[float, float, float]:
+    import os
+
+    try:
+        return os.getloadavg()
+    except OSError:
+        return (float("nan"),) * 3
+
+
+def np_round(values, digits: int = 2):
+    return [round(float(v), digits) for v in values]
+
+
 def _print(f: dict) -> None:
     def trio(d, unit="ms"):
-        return " ".join(f"{k} {v:.3f}" for k, v in d.items() if k in ("p50", "p99", "max")) + f" {unit}"
+        return " / ".join(f"{d[k]:.3f}" for k in ("p50", "p99", "max") if k in d) + f" {unit} (p50/p99/max)"
 
     ok = lambda cond: "PASS" if cond else "FAIL"  # noqa: E731
-    print(f"bus bench: protocol {f['protocol']}, {f['robot']} ({f['servos']} servos), emulator in a "
-          f"{f['emulator']}, {f['rate_hz']:g} Hz for {f['seconds']:g} s ({f['ticks']} ticks)")
-    yes = lambda b: "yes" if b else "no (normal priority)"  # noqa: E731
-    print(f"  SCHED_FIFO: loop thread {yes(f['realtime_priority'])}, "
-          f"emulator thread {yes(f['emulator_realtime_priority'])}")
-    print(f"  tick-to-bus latency (targets -> last Sync Write byte): {trio(f['tick_to_bus_ms'])}")
-    print(f"  loop period: mean {f['period_ms_mean']:.4f} ms, jitter {trio(f['period_jitter_ms'])}, "
-          f"wake-up lateness {trio(f['wake_lateness_ms'])}, overruns {f['overruns']}")
-    print(f"  sink.write (Sync Write + status read): {trio(f['write_ms'])}; "
-          f"status reads {f['status_reads_per_s']:.0f}/s "
-          f"({f['status_read_misses']} of {f['status_reads']} unanswered within the timeout)")
-    print(f"  emergency stop (request from another thread -> last torque-off byte): "
-          f"{trio(f['estop_ms'])} over {f['estop_ms']['trials']} stops")
-    print(f"  torque off + read-back of all {f['servos']} servos: {f['estop_verified_ms_p50']:.2f} ms "
-          f"(all off: {f['estop_verified_all_off']}; emulator reports {f['servos_torque_off']} off)")
+    print(f"bus bench ({f['date_utc']}, load average {f['load_average']}): protocol {f['protocol']}, "
+          f"{f['robot']} ({f['servos']} servos), factory return delay, emulator in its own process "
+          f"(SCHED_FIFO: {'yes' if f['emulator_realtime'] else 'no'}); play's sink and engine at {f['rate_hz']:g} Hz")
+    for key, label in (("with_realtime", "engine WITH real-time priority"),
+                       ("without_realtime", "engine WITHOUT real-time priority")):
+        r = f.get(key)
+        if r is None:
+            continue
+        e = r["estop_ms"]
+        print(f"  {label} (scheduling: {r['realtime']}):")
+        print(f"    {r['ticks']} ticks at {r['mean_rate_hz']:.2f} Hz, loop jitter {trio(r['jitter_ms'])}, "
+              f"{r['overruns']} overruns ({r['skipped']} ticks skipped), tick cost {r['tick_cost_ms']['p50']:.2f} / "
+              f"{r['tick_cost_ms']['p99']:.2f} ms (p50/p99)")
+        print(f"    tick -> last goal Sync Write byte: {trio(r['tick_to_bus_ms'])}; status reads missed "
+              f"{r['status_read_misses']} of {r['status_reads']}")
+        print(f"    e-stop -> last torque-off byte (category 0), {e['trials']} trials, {e['missed']} missed: "
+              f"{trio(e)}; call -> torque_off() returned: {trio(r['estop_engine_ms'])}")
+        print(f"    servos torqued off at the end: {r['servos_torque_off_after']} of {f['servos']}")
+        if key == "with_realtime":
+            print(f"    targets: jitter p99 <= {JITTER_TARGET_MS:g} ms: {ok(r['jitter_ms']['p99'] <= JITTER_TARGET_MS)}; "
+                  f"e-stop max <= {ESTOP_TARGET_MS:g} ms over all trials: "
+                  f"{ok(e['missed'] == 0 and e['max'] <= ESTOP_TARGET_MS)}")
+    c = f.get("estop_cli")
+    if c:
+        s = c["start_to_broadcast_ms"]
+        print(f"  `core estop` process start -> broadcast at the emulator, {s['trials']} runs ({s['missed']} missed): "
+              f"{trio(s)}; median <= {CLI_TARGET_MS:g} ms: {ok(s['missed'] == 0 and s['p50'] <= CLI_TARGET_MS)}")
+        print(f"  `core estop` with read-back: {c['verified_run_s'] * 1e3:.0f} ms to exit {c['verified_rc']} "
+              f"({c['verified_last_line']})")
     prev = f.get("preview")
     if isinstance(prev, dict):
         print(f"  MuJoCo preview 320x240: {prev['fps']:.1f} fps"
               + (f" (render p50 {prev['render_ms_p50']:.1f} ms)" if "render_ms_p50" in prev else ""))
     elif prev is not None:
         print(f"  MuJoCo preview: {prev}")
-    print(f"  targets: p99 jitter <= {JITTER_TARGET_MS:g} ms: {ok(f['period_jitter_ms']['p99'] <= JITTER_TARGET_MS)}; "
-          f"e-stop <= {ESTOP_TARGET_MS:g} ms: {ok(f['estop_ms']['max'] <= ESTOP_TARGET_MS)}"
-          + (f"; preview >= 30 fps: {ok(prev['fps'] >= 30)}" if isinstance(prev, dict) else ""))
+    print(f"  load average after: {f['load_average_after']}")

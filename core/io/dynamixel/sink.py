@@ -96,7 +96,8 @@ class DynamixelSink:
         self.idle_read_s = float(idle_read_s)
         self._lock = threading.Lock()            # guards what status() reads
         self._goal_lock = threading.Lock()       # a goal write vs. an emergency torque off
-        self._published: dict[int, ServoStatus] = {}
+        self._shown: dict[int, ServoStatus] = {}     # servo id -> the reading on show
+        self._published: dict[int, tuple] = {}       # servo id -> (angle, JSON row, alarms) of it
         self._miss_notes: dict[int, str] = {}    # servo id -> why its latest read missed
         self._missed_reads = 0
         self._connected = False
@@ -273,16 +274,11 @@ class DynamixelSink:
         measured = np.full(len(self.profile.joints), np.nan)
         servos = {}
         for k, sid in enumerate(self.profile.servo_ids):
-            st = published.get(sid)
-            if st is None:
+            entry = published.get(sid)
+            if entry is None:
                 continue
-            measured[k] = st.position_deg
-            servos[str(sid)] = st.to_json()
-            for kind in st.alarms:
-                if kind in PACKET_ALARMS:
-                    continue
-                alarms.append(Alarm(source=f"servo {sid}", kind=kind, fatal=kind in FATAL_ALARMS,
-                                    message=_alarm_text(st, kind)))
+            measured[k], servos[str(sid)], servo_alarms = entry
+            alarms += servo_alarms
         for sid, note in notes.items():
             alarms.append(Alarm(source=f"servo {sid}", kind="missed_read", message=note, fatal=False))
         detail = {"port": self.bus.port_name, "protocol": self.bus.protocol,
@@ -355,17 +351,24 @@ class DynamixelSink:
         raise DynamixelError(msg, kind="torque_lost", servo_id=st.servo_id)
 
     def _publish(self, read: list[ServoStatus], t: float | None) -> None:
-        """Show what was read; a missed read keeps the servo's last reading, with a note."""
+        """Show what was read; a missed read keeps the servo's last reading, with a note.
+
+        Each servo's entry (angle, JSON row, alarms) is made here, once per reading,
+        so :meth:`status` (every tick, and the GUI) only assembles them.
+        """
         with self._lock:
             for st in read:
-                prev = self._published.get(st.servo_id)
+                prev = self._shown.get(st.servo_id)
                 if st.answered or st.silent or prev is None or not prev.answered:
-                    self._published[st.servo_id] = dataclasses.replace(st)
+                    shown = dataclasses.replace(st)
                     if st.answered or st.silent:
                         self._miss_notes.pop(st.servo_id, None)
                 else:
-                    self._published[st.servo_id] = dataclasses.replace(prev, misses=st.misses,
-                                                                       last_comm=st.last_comm)
+                    shown = dataclasses.replace(prev, misses=st.misses, last_comm=st.last_comm)
+                self._shown[st.servo_id] = shown
+                self._published[st.servo_id] = (shown.position_deg, shown.to_json(), [
+                    Alarm(source=f"servo {st.servo_id}", kind=kind, fatal=kind in FATAL_ALARMS,
+                          message=_alarm_text(shown, kind)) for kind in shown.alarms if kind not in PACKET_ALARMS])
                 if not st.answered and not st.silent:
                     self._missed_reads += 1
                     self._miss_notes[st.servo_id] = (f"servo {st.servo_id} ({st.joint}) missed a status read "
