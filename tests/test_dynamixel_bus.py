@@ -15,9 +15,10 @@ from core.robot import load_profile
 
 pytestmark = pytest.mark.timeout(60)
 
-# Generous timeouts: the dev machine is shared and an emulator thread can be
-# scheduled late; these tests are about bytes and behaviour, not timing.
-LATENCY_MS = 25.0
+# Generous timeouts: the dev machine is shared, and with both cores busy the
+# kernel's pty worker (not only the emulator thread) can be scheduled tens of ms
+# late; these tests are about bytes and behaviour, not timing.
+LATENCY_MS = 250.0
 
 
 @pytest.fixture

@@ -71,7 +71,8 @@ def test_estop_while_another_process_plays_and_its_goals_would_switch_torque_bac
     profile = load_profile("bioloid")
     with ServoEmulator(1, ids=range(1, 19), return_delay_us=0, realtime=True) as emu:
         emu.set_goal_enables_torque(True)        # AX-12A firmware: a goal position means torque on
-        sink = DynamixelSink(emu.device_path, profile, latency_ms=25.0, silent_after=10**6)
+        sink = DynamixelSink(emu.device_path, profile, latency_ms=25.0, silent_after=10**6,
+                             open_waits_ms=(250.0, 1000.0, 3000.0))
         sink.open()
         stop = threading.Event()
         stopped_by: list[Exception] = []

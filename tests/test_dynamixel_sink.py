@@ -15,11 +15,13 @@ from core.playback.sink import Sink
 from core.robot import load_profile
 
 pytestmark = pytest.mark.timeout(60)
+#: Patient pings and first reads at open: with both cores busy the emulator's replies can be late.
+PATIENT = dict(open_waits_ms=(250.0, 1000.0, 3000.0))
 
 
 @pytest.fixture
 def sink(emu, bioloid):
-    s = DynamixelSink(emu.device_path, bioloid, latency_ms=25.0, tick_budget_s=0.1)
+    s = DynamixelSink(emu.device_path, bioloid, latency_ms=25.0, tick_budget_s=0.1, **PATIENT)
     s.open()
     yield s
     s.close()
@@ -69,7 +71,7 @@ def test_overheat_alarm_is_reported_fatal(emu, sink, bioloid):
 
 
 def test_silent_servo_raises_and_never_hangs(emu, bioloid):
-    s = DynamixelSink(emu.device_path, bioloid, latency_ms=25.0, tick_budget_s=0.1)
+    s = DynamixelSink(emu.device_path, bioloid, latency_ms=25.0, tick_budget_s=0.1, **PATIENT)
     s.open()
     emu.make_silent(12)
     with pytest.raises(ServoBusError, match="servo 12 .*stopped answering"):
@@ -122,7 +124,7 @@ def test_torque_off_and_re_enable(emu, sink, bioloid):
 
 def test_open_fails_when_a_servo_is_missing(bioloid):
     with ServoEmulator(1, ids=range(1, 18), return_delay_us=0) as emu:
-        s = DynamixelSink(emu.device_path, bioloid, latency_ms=25.0)
+        s = DynamixelSink(emu.device_path, bioloid, latency_ms=25.0, **PATIENT)
         with pytest.raises(ServoBusError, match=r"servo\(s\) 18 .* do not answer"):
             s.open()
 
@@ -130,7 +132,7 @@ def test_open_fails_when_a_servo_is_missing(bioloid):
 def test_protocol2_sink_reads_status_by_sync_read():
     arm = load_profile("xm430_arm")
     with ServoEmulator(2, ids=arm.servo_ids, return_delay_us=0) as emu:
-        s = DynamixelSink(emu.device_path, arm, latency_ms=25.0, tick_budget_s=0.2)
+        s = DynamixelSink(emu.device_path, arm, latency_ms=25.0, tick_budget_s=0.2, **PATIENT)
         s.open()
         targets = arm.rest_deg + 10.0
         for k in range(10):
@@ -154,7 +156,7 @@ def test_protocol2_sink_reads_status_by_sync_read():
 def test_open_reads_every_servo_so_the_engine_starts_from_the_real_pose(emu, bioloid):
     for sid in bioloid.servo_ids:
         emu.move_by_hand(sid, 600)                    # the robot is not at rest
-    s = DynamixelSink(emu.device_path, bioloid, latency_ms=25.0)
+    s = DynamixelSink(emu.device_path, bioloid, latency_ms=25.0, **PATIENT)
     s.open()
     try:
         st = s.status()
@@ -168,7 +170,8 @@ def test_open_reads_every_servo_so_the_engine_starts_from_the_real_pose(emu, bio
 
 
 def test_a_missed_status_read_keeps_the_last_reading_and_says_why(emu, bioloid):
-    s = DynamixelSink(emu.device_path, bioloid, latency_ms=10.0, tick_budget_s=0.05, silent_after=1000)
+    s = DynamixelSink(emu.device_path, bioloid, latency_ms=10.0, tick_budget_s=0.05, silent_after=1000,
+                      **PATIENT)
     s.open()
     try:
         s.write(bioloid.rest_deg, 0.0)                             # goals, then torque on

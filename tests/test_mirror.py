@@ -123,11 +123,11 @@ def _send_frames(sock, addr, clip, start, count, rate_hz, seq0, lost=False):
 
 def test_udp_on_servo_emulator_follows_and_watchdog_holds_on_tracking_loss(bioloid):
     from core.io.dynamixel.emulator import ServoEmulator
-    from core.io.dynamixel.sink import DynamixelSink
+    from core.io.dynamixel.sink import sink_for_port
 
     clip = DemoPerformer(seed=2, seconds=6, lost_rate=0.0, glitches=False).clip()
     with ServoEmulator(protocol=1, ids=bioloid.servo_ids, return_delay_us=0, realtime=True) as emu:
-        sink = RecordingSink(DynamixelSink(emu.device_path, bioloid, latency_ms=25.0, tick_budget_s=0.004))
+        sink = RecordingSink(sink_for_port(emu.device_path, bioloid, latency_ms=25.0, tick_budget_s=0.004))
         # A 0.5 s watchdog: the test's own sender may stall a little on a loaded machine.
         engine = PlaybackEngine(bioloid, [sink], watchdog_s=0.5)
         source = open_source("udp://127.0.0.1:0")

@@ -47,7 +47,8 @@ def bus():
     made: list[PlaybackEngine] = []
 
     def engine(category: int = 0, extra_sinks=(), **kw) -> tuple[PlaybackEngine, object]:
-        sink = dxl_sink.DynamixelSink(emu.device_path, PROFILE, latency_ms=LATENCY_MS,
+        # The sink `play` builds for an emulator's pty (patient open, "silent" only after 1 s).
+        sink = dxl_sink.sink_for_port(emu.device_path, PROFILE, latency_ms=LATENCY_MS,
                                       tick_budget_s=0.005 + LATENCY_MS / 1000)
         e = PlaybackEngine(PROFILE, [sink, *extra_sinks], estop_category=category, **kw)
         made.append(e)

@@ -31,6 +31,10 @@ from core.robot import RobotProfile
 #: Longest wall-clock gap (s) simulated in one go while limp (a paused GUI must
 #: not cause a burst of catch-up physics).
 MAX_FREE_RUN_S = 0.1
+#: Most engine time (s) one write simulates: after the engine thread was held up, the
+#: preview skips ahead instead of catching up (0.5 s of physics is ~12 ms of CPU in the
+#: engine's tick, which must stay short: see core/playback/watchdog.py).
+MAX_WRITE_STEP_S = 0.05
 
 
 class MujocoSink:
@@ -89,7 +93,7 @@ class MujocoSink:
         """
         preview = self.preview
         preview.set_targets(targets_deg)
-        dt = 0.0 if self._last_t is None else max(0.0, float(t) - self._last_t)
+        dt = 0.0 if self._last_t is None else min(max(0.0, float(t) - self._last_t), MAX_WRITE_STEP_S)
         self._last_t = float(t)
         preview.step(dt)
         self._last_wall = time.monotonic()

@@ -103,6 +103,7 @@ class EngineCommands:
                 break
             if not fut.set_running_or_notify_cancel():
                 continue
+            self._loop.beat()          # each command is a unit of work for the watchdog
             try:
                 result = fn()
             except Exception as exc:  # noqa: BLE001 - the caller gets it through the future

@@ -38,6 +38,7 @@ the process; ``python -m core estop`` from another shell still works then.
 from __future__ import annotations
 
 import ctypes
+import gc
 import threading
 import time
 from dataclasses import dataclass
@@ -46,6 +47,22 @@ from typing import Any, Callable
 from core.playback.realtime import ENGINE_PRIORITY, OFF, RealtimeStatus, request_realtime
 
 _set_async_exc = ctypes.pythonapi.PyThreadState_SetAsyncExc
+
+# Threads running a garbage collection now. A full collection of a large heap (the app's)
+# can take tens of milliseconds of CPU in whichever thread triggered it; that is a late
+# tick, not a stuck one, so the watchdog waits for it to end.
+_collecting: set[int] = set()
+
+
+def _on_gc(phase: str, info: dict) -> None:
+    if phase == "start":
+        _collecting.add(threading.get_ident())
+    else:
+        _collecting.discard(threading.get_ident())
+
+
+if _on_gc not in gc.callbacks:
+    gc.callbacks.append(_on_gc)
 
 
 class SourceOverrun(BaseException):
@@ -152,6 +169,7 @@ class EngineWatchdog:
         self.trips = 0
         self.realtime: RealtimeStatus = OFF
         self.tripped_busy: tuple | None = None     # the heartbeat that tripped (one trip per stuck tick)
+        self._rebased: tuple | None = None         # (heartbeat, wall, CPU) after a garbage collection in it
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._run, name=self._name, daemon=True)
@@ -194,14 +212,23 @@ class EngineWatchdog:
         busy = self.loop.busy
         if busy is None or busy is self.tripped_busy:
             return
+        if thread.ident in _collecting:           # judge only what comes after the collection
+            self._rebased = (busy, time.perf_counter(), self._cpu_of(thread.ident))
+            return
+        # A guarded call in progress gets its own budget first (its interrupt comes then);
+        # only a call that goes on computing past that as well trips the watchdog.
+        active = self.guards.active
+        extra = active[1] if active is not None else 0.0
         since, cpu0 = busy
+        if self._rebased is not None and self._rebased[0] is busy:
+            since, cpu0 = self._rebased[1], self._rebased[2]
         wall = time.perf_counter() - since
-        if wall < cfg.stall_s:
+        if wall < cfg.stall_s + extra:
             return
         cpu = self._cpu_of(thread.ident) - cpu0
-        if cpu >= cfg.stall_cpu_s:
+        if cpu >= cfg.stall_cpu_s + extra:
             why = f"computing for {wall * 1e3:.0f} ms ({cpu * 1e3:.0f} ms of CPU)"
-        elif wall >= cfg.hang_s:
+        elif wall >= cfg.hang_s + extra:
             why = f"not answering for {wall * 1e3:.0f} ms"
         else:
             return
