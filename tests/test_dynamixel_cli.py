@@ -140,3 +140,18 @@ def test_servo_emulator_rejects_bad_arguments():
     args = build_parser().parse_args(["servo-emulator", "--ids", "1-2", "--fault", "9:silent"])
     with pytest.raises(UPGError, match="names no emulated servo"):
         args.func(args)
+
+
+def test_the_estop_broadcast_written_by_hand_is_the_protocols_packet():
+    """raw_stop frames its one packet itself (no imports before the broadcast): check it."""
+    from core.io.dynamixel import emulator_protocol as proto
+    from core.io.dynamixel import raw_stop
+    from core.io.dynamixel.control_tables import CONTROL_TABLES
+
+    for table in CONTROL_TABLES.values():
+        assert raw_stop.TORQUE_ENABLE_ADDRESS[int(table.protocol)] == table.reg("torque_enable").address
+    assert raw_stop.torque_off_packet(1) == proto.p1_packet(0xFE, proto.WRITE, bytes([24, 0]))
+    assert raw_stop.torque_off_packet(2) == proto.p2_packet(0xFE, proto.WRITE, bytes([64, 0, 0]))
+    assert raw_stop.torque_off_packet(2) == bytes.fromhex("ff ff fd 00 fe 06 00 03 40 00 00") + bytes(
+        [proto.crc16(bytes.fromhex("ff ff fd 00 fe 06 00 03 40 00 00")) & 0xFF,
+         proto.crc16(bytes.fromhex("ff ff fd 00 fe 06 00 03 40 00 00")) >> 8])

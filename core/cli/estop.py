@@ -70,7 +70,7 @@ def bus_settings(robot: str, protocol: int | None, baudrate: int | None) -> tupl
     from pathlib import Path
 
     from core.errors import ProfileError
-    from core.io.dynamixel.control_tables import control_table, table_for_protocol
+    from core.io.dynamixel.raw_stop import TORQUE_ENABLE_ADDRESS
 
     path = Path(robot)
     if not path.suffix and not path.exists():
@@ -82,15 +82,13 @@ def bus_settings(robot: str, protocol: int | None, baudrate: int | None) -> tupl
     head = data.get("robot", {})
     proto = int(float(protocol if protocol is not None else head.get("protocol", 1)))
     baud = int(baudrate if baudrate is not None else head.get("baudrate", 1_000_000))
-    model = str(head.get("servo_model", ""))
-    try:
-        table = control_table(model)
-        if int(table.protocol) != proto:
-            table = table_for_protocol(proto)
-    except ProfileError:
-        table = table_for_protocol(proto)
+    if proto not in TORQUE_ENABLE_ADDRESS:
+        raise ProfileError(f"{path}: protocol must be 1 or 2, got {proto}")
+    # The servo model's control table is checked with the read-back; the broadcast needs only
+    # the protocol's Torque Enable address (the same for every model we drive, see raw_stop).
+    model = str(head.get("servo_model", "")) if protocol is None else f"protocol {proto} servos"
     ids = tuple(int(j["servo_id"]) for j in data.get("joints", []) if "servo_id" in j)
-    return proto, baud, table.model, table.reg("torque_enable").address, ids
+    return proto, baud, model, TORQUE_ENABLE_ADDRESS[proto], ids
 
 
 def run(args: argparse.Namespace) -> int:
@@ -103,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise ServoBusError(f"cannot open servo port {args.port}: {exc.strerror or exc}") from None
     since = _since_process_start_ms(sent)
-    print(f"torque off broadcast sent on {args.port} (protocol {proto}, {model})"
+    print(f"torque off broadcast sent on {args.port} (protocol {proto}, {model or 'servos'})"
           + (f", {since:.0f} ms after the command started" if since is not None else ""), flush=True)
     if args.no_verify:
         print("  NOT VERIFIED (--no-verify): no servo was read back")

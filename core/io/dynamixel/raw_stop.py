@@ -10,11 +10,12 @@ port object:
   SDK port is stuck (:meth:`DynamixelSink.emergency_torque_off`).
 
 The packet is one Dynamixel WRITE of 0 to Torque Enable at the broadcast ID
-(protocol 1.0: ``FF FF FE 04 03 18 00 E2`` for the AX-12A), framed by
-:mod:`core.io.dynamixel.emulator_protocol` (written from the protocol
-specification, independent of the SDK). One ``write()`` call carries the
-whole packet: Linux serialises ``write()`` calls on a tty, so it never
-interleaves with another thread's or process's packet.
+(protocol 1.0: ``FF FF FE 04 03 18 00 E2`` for the AX-12A), framed here in a
+few lines (importing even ``dataclasses`` costs ``estop`` time before its
+broadcast); a test checks the bytes against the emulator's framing
+(:mod:`core.io.dynamixel.emulator_protocol`) and the SDK's. One ``write()``
+call carries the whole packet: Linux serialises ``write()`` calls on a tty,
+so it never interleaves with another thread's or process's packet.
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ import os
 import termios
 import time
 
-from core.io.dynamixel.emulator_protocol import BROADCAST_ID, WRITE, p1_packet, p2_packet
+BROADCAST_ID = 0xFE
+WRITE = 0x03
 
 #: Torque Enable register per protocol for the models we drive (AX-12A: 24, XM430: 64);
 #: checked against the control tables by a test.
@@ -34,11 +36,24 @@ def torque_off_packet(protocol: int, address: int | None = None) -> bytes:
     """The broadcast WRITE ``Torque Enable = 0`` for ``protocol`` (1 or 2)."""
     protocol = int(float(protocol))
     address = TORQUE_ENABLE_ADDRESS[protocol] if address is None else int(address)
-    if protocol == 1:
-        return p1_packet(BROADCAST_ID, WRITE, bytes([address, 0]))
-    if protocol == 2:
-        return p2_packet(BROADCAST_ID, WRITE, bytes([address & 0xFF, address >> 8, 0]))
+    if protocol == 1:      # FF FF ID LEN INST PARAMS CHK, CHK = ~(ID + LEN + INST + PARAMS)
+        body = bytes([BROADCAST_ID, 4, WRITE, address, 0])
+        return b"\xff\xff" + body + bytes([~sum(body) & 0xFF])
+    if protocol == 2:      # FF FF FD 00 ID LEN_L LEN_H INST PARAMS CRC_L CRC_H (nothing to stuff here)
+        head = bytes([0xFF, 0xFF, 0xFD, 0x00, BROADCAST_ID, 6, 0, WRITE, address & 0xFF, address >> 8, 0])
+        crc = _crc16(head)
+        return head + bytes([crc & 0xFF, crc >> 8])
     raise ValueError(f"protocol must be 1 or 2, got {protocol!r}")
+
+
+def _crc16(data: bytes) -> int:
+    """Dynamixel protocol 2.0 CRC-16 (polynomial 0x8005, MSB first, initial 0), bit by bit."""
+    crc = 0
+    for b in data:
+        crc ^= b << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x8005) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
 
 
 def open_port(path: str, baudrate: int) -> int:
