@@ -159,7 +159,9 @@ def test_cli_plays_on_the_emulator_and_eases_to_rest(tmp_path):
         out, _ = proc.communicate(timeout=60)
         assert proc.returncode == 0, out
         # (A status read the loaded machine made late is a non-fatal note, not a fault that stops.)
-        assert "summary:" in out and "EMERGENCY STOP" not in out and "real-time scheduling:" in out
+        assert "summary:" in out and "EMERGENCY STOP" not in out
+        start = out.split("summary:")[0]                 # what it said when it started
+        assert "real-time scheduling: granted" in start or "real-time scheduling: refused" in start
         assert sum(1 for p in emu.packets(instruction=0x83)) > 50      # Sync Writes, one a tick
         assert not any(emu.torque_states().values())                   # closed: torque off
 

@@ -22,8 +22,8 @@ are never closer than one period, so a per-period velocity clamp still bounds
 speed in wall time; ``t`` is then the real elapsed time.
 
 Real-time priority: with ``realtime=True`` the loop thread asks for
-``SCHED_FIFO`` (:mod:`core.playback.realtime`) before its first tick and
-records the answer in :attr:`RealTimeLoop.realtime`.
+``SCHED_FIFO`` (:mod:`core.playback.realtime`) as it starts (before
+``on_start``) and records the answer in :attr:`RealTimeLoop.realtime`.
 
 Heartbeat: while the loop thread runs a tick or a wake handler,
 :attr:`RealTimeLoop.busy` holds ``(perf_counter at the start, the thread's CPU
@@ -187,14 +187,14 @@ class RealTimeLoop:
 
     # --- the loop ---------------------------------------------------------------
     def _run(self) -> None:
+        if self.want_realtime:      # first, so that what was granted is in the first state published
+            self.realtime = request_realtime() if self.priority is None else request_realtime(self.priority)
         if self._on_start is not None:
             try:
                 self._on_start()
             except BaseException as exc:  # reported to the starter, who raises it
                 self.start_error = exc
                 return
-        if self.want_realtime:
-            self.realtime = request_realtime() if self.priority is None else request_realtime(self.priority)
         np.percentile(self._jitter[:2], [50, 99])   # numpy's first percentile call costs ~20 ms: not in a tick
         period = self.period
         clock = time.perf_counter
