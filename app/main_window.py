@@ -10,9 +10,10 @@ from __future__ import annotations
 
 
 from PySide6.QtCore import QSettings, Qt, QTimer
-from PySide6.QtGui import QAction, QKeySequence, QShortcut
+from PySide6.QtGui import QAction, QKeySequence
 from PySide6.QtWidgets import QDockWidget, QLabel, QMainWindow, QToolBar
 
+from app.estop_guard import EStopGuard
 from app.widgets.angle_plots import AnglePlotsPanel
 from app.widgets.error_log import ErrorLogPanel
 from app.widgets.estop import EmergencyStopBar
@@ -76,15 +77,10 @@ class MainWindow(QMainWindow):
         self.docks["training"].raise_()
         self._menus()
 
-        # Application-wide: they fire whichever panel or dock has focus. A focused
-        # text field (line edit, spin box) takes Space itself (Qt's ShortcutOverride),
-        # so typing a space never stops the robot; Escape always does.
-        self.shortcuts = []
-        for key, label in ((Qt.Key_Escape, "Escape key"), (Qt.Key_Space, "Space key")):
-            sc = QShortcut(QKeySequence(key), self)
-            sc.setContext(Qt.ApplicationShortcut)
-            sc.activated.connect(lambda label=label: model.emergency_stop(f"operator pressed the {label}"))
-            self.shortcuts.append(sc)
+        # Escape / Space and the STOP button over every dialog, menu and modal loop: an
+        # application-wide event filter, and no Qt modality (see app/estop_guard.py).
+        self.estop_guard = EStopGuard(self.estop_bar, self)
+        self.estop_guard.install()
 
         self.status_label = QLabel()
         self.statusBar().addPermanentWidget(self.status_label)
@@ -199,6 +195,7 @@ class MainWindow(QMainWindow):
         if self._shut:
             return
         self._shut = True
+        self.estop_guard.uninstall()
         self.frame_timer.stop()
         self.save_settings()
         self.model.shutdown()

@@ -155,6 +155,7 @@ class AppModel(LibraryMixin, TrainingMixin, QObject):
                 self.connecting = False
                 if exc is not None:
                     self.report_error(f"servo port {port}: {exc}", repr(exc))
+                self._latch_new_engine()
                 self.sync_safety()
                 self.engineChanged.emit()
                 pending, self._pending_play = self._pending_play, None
@@ -178,6 +179,17 @@ class AppModel(LibraryMixin, TrainingMixin, QObject):
             self.estop_latched, self.estop_reason = True, reason
             self.statusMessage.emit(f"EMERGENCY STOP: {reason}")
             self.safetyChanged.emit()
+
+    def _latch_new_engine(self) -> None:
+        """A stop pressed while the engine was being rebuilt reaches the new engine too.
+
+        The host starts a new engine latched when the app is (``estop_reason_on_start``),
+        but a press after it asked and before the new engine was in place reached no
+        engine at all; sending it again here is harmless (the first reason is kept).
+        """
+        engine = self.host.engine
+        if engine is not None and self.estop_latched:
+            engine.emergency_stop(self.estop_reason)
 
     def rearm(self) -> None:
         """Ask the engine to re-arm; the latch is released only once the engine agreed."""

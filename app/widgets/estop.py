@@ -11,7 +11,8 @@ class EmergencyStopBar(QWidget):
 
     The widget owns no state: it calls ``model.emergency_stop`` / ``model.rearm``
     and shows ``model.estop_latched`` / ``model.estop_reason`` when the model
-    signals ``safetyChanged``.
+    signals ``safetyChanged``. It stays usable while a dialog is open
+    (:class:`app.estop_guard.EStopGuard`).
     """
 
     def __init__(self, model, parent: QWidget | None = None):
@@ -37,10 +38,15 @@ class EmergencyStopBar(QWidget):
         layout.addWidget(self.stop_button)
         layout.addWidget(self.state_label, 1)
         layout.addWidget(self.rearm_button)
-        self.stop_button.clicked.connect(lambda: self._model.emergency_stop("operator pressed the STOP button"))
+        # On press, not on release: a hand that slides off the button before letting go still stops.
+        self.stop_button.pressed.connect(lambda: self.stop("operator pressed the STOP button"))
         self.rearm_button.clicked.connect(self._model.rearm)
         self._model.safetyChanged.connect(self.refresh)
         self.refresh()
+
+    def stop(self, reason: str) -> None:
+        """Latch the emergency stop (the keys, the button and the e-stop guard all come here)."""
+        self._model.emergency_stop(reason)
 
     def refresh(self) -> None:
         latched = self._model.estop_latched
