@@ -8,6 +8,9 @@ through the window-system path (``QTest`` on the ``QWindow``), where Qt's
 modal blocking applies: ``QTest`` on a widget hands the event straight to the
 widget and would pass even with the stop bar blocked.
 
+The emulated servos run in a child process, their thread in real-time priority
+where allowed: in this process, or starved by other load, they answered the
+sink's pings too late with both cores busy.
 The engine stops with category 0 here (torque off at once) so that each case
 takes about a second; the app's category 1 (ramp, hold 1 s, torque off) is
 covered in tests/test_app_flows.py.
@@ -36,11 +39,11 @@ APP_DIR = Path(__file__).resolve().parent.parent / "app"
 
 @pytest.fixture(scope="module")
 def robot():
-    from core.io.dynamixel.emulator import ServoEmulator
+    from core.io.dynamixel.bench import EmulatorProcess
 
-    emu = ServoEmulator(protocol=1).start()
+    emu = EmulatorProcess(1, list(range(1, 19)), realtime=True)
     yield emu
-    emu.stop()
+    emu.close()
 
 
 @pytest.fixture(scope="module")

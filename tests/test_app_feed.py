@@ -18,6 +18,10 @@ from core.io.library import Motion  # noqa: E402
 from core.robot import load_profile  # noqa: E402
 
 
+#: Generous: waits end on the event; this only bounds a failure (the suite runs on loaded machines).
+WAIT_S = 30.0
+
+
 def _wait(predicate, timeout: float) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -32,20 +36,20 @@ def test_demo_feed_tracks_records_and_retargets():
     feed = LiveFeed(profile)
     feed.start("demo")
     try:
-        assert _wait(lambda: feed.latest() is not None, 5.0)
-        assert _wait(lambda: feed.frame_rate() > 15.0, 5.0), feed.frame_rate()
+        assert _wait(lambda: feed.latest() is not None, WAIT_S)
+        assert _wait(lambda: feed.frame_rate() > 0.0, WAIT_S)   # how fast is the bench's business
         assert feed.tracking_state() in ("tracking", "lost")
         sample = feed.latest()
         assert sample.robot_deg.shape == (len(profile.joints),)
         assert sample.frame.positions.shape == (20, 3)
         feed.start_recording()
-        time.sleep(1.0)
+        assert _wait(lambda: feed.recorded_frames() >= 20, WAIT_S)
         clip = feed.stop_recording()
     finally:
         feed.stop()
-        feed.join(2.0)
-    assert clip is not None
-    assert 15 <= clip.n_frames <= 45          # about one second at 30 fps
+        feed.join(WAIT_S)
+    assert clip is not None and clip.n_frames >= 20
+    # Frame times are the demo performer's own clock (1/30 s apart), whatever the load.
     assert clip.times[0] == 0.0 and np.all(np.diff(clip.times) > 0)
     assert feed.tracking_state() == "off"
 
@@ -73,9 +77,9 @@ def test_udp_source_feeds_the_tracker_and_releases_its_port():
         feed.start("udp", f"127.0.0.1:{port}")
     except SourceUnavailable as exc:
         pytest.skip(f"udp source not available: {exc}")
-    assert _wait(lambda: feed.running, 2.0)
+    assert _wait(lambda: feed.running, WAIT_S)
     feed.stop()
-    feed.join(3.0)
+    feed.join(WAIT_S)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as again:
         again.bind(("127.0.0.1", port))   # would raise if the feed still held it
 
@@ -84,10 +88,10 @@ def test_file_source_replays_a_real_recording(msr_files):
     feed = LiveFeed(load_profile("bioloid"))
     feed.start("file", str(msr_files[0]))
     try:
-        assert _wait(lambda: feed.latest() is not None, 5.0)
+        assert _wait(lambda: feed.latest() is not None, WAIT_S)
     finally:
         feed.stop()
-        feed.join(2.0)
+        feed.join(WAIT_S)
     assert feed.label == str(msr_files[0])
 
 

@@ -20,6 +20,10 @@ from app.model import AppModel  # noqa: E402
 from core.io.library import Library, Motion  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
+#: Generous waits (they end on the event): the suite must pass with both cores busy.
+WAIT_MS = 30000
+#: A training run: a child process at nice +10 (app/training_process.py), starved under load.
+TRAIN_MS = 240000
 
 
 def _window(qtbot, settings_path: Path) -> MainWindow:
@@ -67,7 +71,7 @@ def test_space_stops_unless_typing_and_stays_latched_until_rearm(qtbot, window):
     window.docks["optimiser"].raise_()
     spin = window.optimiser.forms["fast"].editors["n_freq"]
     spin.setFocus()
-    qtbot.waitUntil(spin.hasFocus, timeout=2000)
+    qtbot.waitUntil(spin.hasFocus, timeout=WAIT_MS)
     qtbot.keyClick(spin, Qt.Key_Space)
     assert not model.estop_latched                             # nor into a number field
     button = window.library.buttons["new"]
@@ -79,7 +83,7 @@ def test_space_stops_unless_typing_and_stays_latched_until_rearm(qtbot, window):
     assert "Space" in model.estop_reason
     qtbot.wait(300)
     assert model.estop_latched                         # latched: nothing releases it by itself
-    with qtbot.waitSignal(model.safetyChanged, timeout=3000):
+    with qtbot.waitSignal(model.safetyChanged, timeout=WAIT_MS):
         qtbot.mouseClick(window.estop_bar.rearm_button, Qt.LeftButton)
     assert not model.estop_latched and not window.estop_bar.rearm_button.isEnabled()
 
@@ -149,11 +153,12 @@ def test_unsaved_changes_are_protected(qtbot, window, tmp_path, monkeypatch):
     assert len(model.library) == 0 and model.selected is None
 
 
+@pytest.mark.timeout(600)
 def test_comparison_fills_the_table_and_errors_reach_the_panel(qtbot, window):
     model = window.model
     opt = window.optimiser
     # Training with nothing selected is an error shown in the status bar and the error panel.
-    with qtbot.waitSignal(model.errorRaised, timeout=3000):
+    with qtbot.waitSignal(model.errorRaised, timeout=WAIT_MS):
         qtbot.mouseClick(opt.train_button, Qt.LeftButton)
     assert window.errors.list.count() == 1 and "select or record" in window.statusBar().currentMessage()
     model.add_motion(_demo_motion())
@@ -162,7 +167,7 @@ def test_comparison_fills_the_table_and_errors_reach_the_panel(qtbot, window):
     opt.forms["pso"].set_field("budget", 60)
     opt.forms["pso"].set_field("population", 10)
     opt.set_checked(["fast", "pso"])
-    with qtbot.waitSignal(model.trainingEnded, timeout=90000):
+    with qtbot.waitSignal(model.trainingEnded, timeout=TRAIN_MS):
         qtbot.mouseClick(opt.compare_button, Qt.LeftButton)
         assert not opt.compare_button.isEnabled()
     assert opt.table.rowCount() == 2
@@ -179,14 +184,14 @@ def test_training_can_be_cancelled(qtbot, window):
     model.add_motion(_demo_motion())
     window.optimiser.set_method("pso")
     window.optimiser.forms["pso"].set_field("budget", 10_000_000)
-    with qtbot.waitSignal(model.trainingProgress, timeout=30000):
+    with qtbot.waitSignal(model.trainingProgress, timeout=TRAIN_MS):
         qtbot.mouseClick(window.optimiser.train_button, Qt.LeftButton)
     assert window.training.cancel_button.isEnabled()
     with qtbot.waitSignal(model.trainingEnded, timeout=30000):
         qtbot.mouseClick(window.training.cancel_button, Qt.LeftButton)
     assert model.library.get("wave").model is None          # a cancelled run changes nothing
     assert not window.training.cancel_button.isEnabled() and window.optimiser.train_button.isEnabled()
-    qtbot.waitUntil(lambda: "cancelled" in window.statusBar().currentMessage(), timeout=5000)
+    qtbot.waitUntil(lambda: "cancelled" in window.statusBar().currentMessage(), timeout=WAIT_MS)
 
 
 def test_import_a_real_recording_from_the_gui(qtbot, window, msr_files, monkeypatch):
@@ -207,7 +212,7 @@ def test_screenshot_command_writes_a_png(tmp_path):
     env = dict(os.environ, QT_QPA_PLATFORM="offscreen", PYTHONPATH=str(REPO))
     proc = subprocess.run([sys.executable, "-m", "app", "--settings", str(tmp_path / "s.ini"), "--port", "none",
                            "--no-demo-motion", "--screenshot", str(out), "--after", "2", "--size", "1200x800"],
-                          cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     data = out.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n"

@@ -16,7 +16,7 @@ from core.trajectory import HUMAN_ANGLES
 REPO = Path(__file__).resolve().parent.parent
 
 
-def run_core(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+def run_core(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "core", *args], cwd=REPO, capture_output=True, text=True,
                           timeout=timeout)
 

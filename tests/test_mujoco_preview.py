@@ -17,6 +17,9 @@ from core.io.mujoco_sink import MujocoSink  # noqa: E402
 from core.playback.sink import Sink  # noqa: E402
 from core.robot import load_profile  # noqa: E402
 
+#: The limp arm falls below 45 deg within 0.6 s of wall clock; this only bounds a failure on a loaded machine.
+FALL_WAIT_S = 20.0
+
 #: Tracking tolerance (degrees) of the simulated servos after 2 s of settling.
 TRACK_TOL_DEG = 3.0
 
@@ -113,9 +116,10 @@ def test_sink_after_torque_off_keeps_falling_on_the_wall_clock(profile):
     sink.torque_off()
     status = sink.status()
     assert not status.torque_on
-    # The safety layer writes nothing once torque is off; status polls advance the fall.
-    deadline = time.monotonic() + 0.6
-    while time.monotonic() < deadline:
+    # The safety layer writes nothing once torque is off; status polls advance the fall
+    # (about 0.3 s of wall clock; a loaded machine only makes the polls fewer).
+    deadline = time.monotonic() + FALL_WAIT_S
+    while status.measured_deg[k] >= 45.0 and time.monotonic() < deadline:
         time.sleep(0.01)
         status = sink.status()
     assert status.measured_deg[k] < 45.0
@@ -199,10 +203,10 @@ def test_emergency_stop_through_the_safety_layer_is_visible(profile):
     assert sink.status().measured_deg[k] > 85.0
     safety.emergency_stop("test", 1.0)
     assert not sink.status().torque_on
-    deadline = time.monotonic() + 0.8
+    deadline = time.monotonic() + FALL_WAIT_S
     t = 1.0
-    while time.monotonic() < deadline:            # the engine keeps ticking; nothing is written
-        t += 0.01
+    while sink.status().measured_deg[k] >= 45.0 and time.monotonic() < deadline:
+        t += 0.01                                 # the engine keeps ticking; nothing is written
         safety.tick(raised, t)
         time.sleep(0.01)
     assert sink.status().measured_deg[k] < 45.0, "the limp arm drops under gravity"

@@ -23,7 +23,7 @@ REPO = Path(__file__).resolve().parent.parent
 def _render(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(REPO))
     return subprocess.run([sys.executable, "-m", "core", "render", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=60)
+                          capture_output=True, text=True, timeout=300)
 
 
 def _read_rgb(path: Path) -> np.ndarray:

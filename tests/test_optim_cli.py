@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 def _run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "core", *args], cwd=REPO, capture_output=True, text=True,
-                          timeout=120)
+                          timeout=300)
 
 
 def test_train_writes_a_motion_that_plays_back(msr_dir, tmp_path):

@@ -20,6 +20,16 @@ from core.sources.recorder import Recorder, RecordError, lost_spans, save_record
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def _wait(predicate, timeout: float = 30.0) -> bool:
+    """Until ``predicate()``; the generous timeout only bounds a failure on a loaded machine."""
+    end = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.005)
+    return True
+
+
 def test_lost_spans_helper():
     t = np.arange(8) / 10.0
     lost = np.array([0, 1, 1, 0, 0, 1, 0, 1], bool)
@@ -44,10 +54,14 @@ def test_udp_recording_marks_lost_tracking_and_silence(tmp_path):
             send(k, k, lost=True)        # the tracker reports the person lost
         for k in range(26, 40):
             send(k, k)
-        time.sleep(0.8)                  # silence: no packets at all
+        # Silence: no packets at all, three times the recorder's gap (a late arrival of
+        # frame 39 on a loaded machine must not shorten it below the gap).
+        time.sleep(3 * rec.gap_s)
         for k in range(40, 50):
             send(k, k)
-        time.sleep(0.2)
+        # Stop once the last frame is in, not after a guessed time: a frame still in the
+        # source's buffer when stop() comes is not recorded.
+        assert _wait(lambda: rec.n_frames == 50 + 1)
         out = rec.stop()
     finally:
         sock.close()
@@ -92,7 +106,7 @@ def test_cli_record_into_library_and_csv(tmp_path):
     lib = tmp_path / "motions.upglib"
     r = subprocess.run([sys.executable, "-m", "core", "record", "--source", "demo://?seconds=1&rate=4&loop=0",
                         "--seconds", "5", "-o", f"{lib}::drum"], cwd=ROOT, capture_output=True, text=True,
-                       timeout=60)
+                       timeout=300)
     assert r.returncode == 0, r.stderr
     assert "30 frames" in r.stdout and f"{lib}::drum" in r.stdout
     from core.io.library.library import Library
@@ -101,19 +115,20 @@ def test_cli_record_into_library_and_csv(tmp_path):
     assert motion.recording.n_frames == 30 and "human" in motion.trajectories
     assert motion.recording.meta["lost_spans"] == [] and motion.recording.meta["source_url"].startswith("demo://")
     r = subprocess.run([sys.executable, "-m", "core", "record", "--source", "nope://", "--seconds", "1",
-                        "-o", str(tmp_path / "x.csv")], cwd=ROOT, capture_output=True, text=True, timeout=60)
+                        "-o", str(tmp_path / "x.csv")], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and "unknown source scheme" in r.stderr
 
 
 def test_silence_at_the_end_is_a_lost_span():
     src = open_source("udp://127.0.0.1:0")
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    rec = Recorder(src, gap_s=0.2).start()
+    rec = Recorder(src, gap_s=0.5).start()
     try:
         for k in range(5):
             sock.sendto(json.dumps({"seq": k, "joints": {"head": [0, 1, 2]}}).encode(), src.bound)
             time.sleep(0.01)
-        time.sleep(0.5)
+        assert _wait(lambda: rec.n_frames == 5)
+        time.sleep(3 * rec.gap_s)          # the silence at the end (the behaviour under test)
         out = rec.stop()
     finally:
         sock.close()

@@ -15,7 +15,7 @@ from core.skeleton import SkeletonFrame
 from core.joint_sets import KINECT_V1
 
 
-def _collect(src, until, timeout=10.0):
+def _collect(src, until, timeout=60.0):
     out = []
     end = time.monotonic() + timeout
     while time.monotonic() < end and not until(out):
@@ -28,22 +28,22 @@ def test_msr_file_replays_once_at_its_rate(msr_files):
     path = msr_files[0]
     clip = load_skeleton(path)
     rate = 8.0
+    opened = time.monotonic()
     src = open_source(f"file://{path}?rate={rate}")
     try:
-        time.sleep(0.05)
-        early = len(src.buffer)
         got = _collect(src, lambda out: src.finished and not len(src.buffer))
     finally:
         src.close()
-    assert early < clip.n_frames / 2          # paced, not dumped at once
     assert len(got) == clip.n_frames and src.finished and src.error is None
     for i, g in enumerate(got):
         np.testing.assert_array_equal(g.frame.valid, clip.valid[i])
         np.testing.assert_array_equal(np.nan_to_num(g.frame.positions), np.nan_to_num(clip.positions[i]))
         assert g.frame.time == clip.times[i] and g.index == i
-    span = got[-1].received_at - got[0].received_at
-    expected = clip.duration / rate
-    assert 0.8 * expected <= span <= 2.0 * expected + 0.1
+    # Paced, not dumped at once: no frame comes before its time at 8x, counted from before
+    # the source started. A loaded machine can only make frames late: how late is not asserted.
+    arrivals = np.array([g.received_at for g in got]) - opened
+    due = (clip.times - clip.times[0]) / rate
+    assert np.all(arrivals >= due)
 
 
 def test_csv_file_loops_with_increasing_times(tmp_path):
