@@ -46,6 +46,11 @@ _INPUT = {QEvent.MouseButtonPress, QEvent.MouseButtonRelease, QEvent.MouseButton
           QEvent.TouchBegin, QEvent.TouchUpdate, QEvent.TouchEnd, QEvent.TabletPress, QEvent.DragEnter,
           QEvent.DragMove, QEvent.Drop, QEvent.Close}
 _KEY_EVENTS = {QEvent.KeyPress, QEvent.ShortcutOverride, QEvent.KeyRelease}
+_SHOW, _PRESS = QEvent.Show, QEvent.MouseButtonPress
+#: Every event of the application passes the filter (about a thousand a second in the
+#: demo): all but these return at the first test. (Looking ``QEvent.X`` up costs
+#: microseconds in PySide, so the types are module constants.)
+_WATCHED = frozenset(_INPUT | _KEY_EVENTS | {_SHOW})
 #: A ShortcutOverride and the KeyPress after it (and the KeyPress offered to each parent
 #: widget in turn) are one press: the same key and timestamp within this time.
 _SAME_PRESS_S = 0.25
@@ -119,14 +124,16 @@ class EStopGuard(QObject):
     # --- the filter --------------------------------------------------------------------
     def eventFilter(self, obj: QObject, ev: QEvent) -> bool:  # noqa: N802 (Qt's name)
         t = ev.type()
+        if t not in _WATCHED:
+            return False
         if t in _KEY_EVENTS:
             consumed = self._key(obj, ev)
             if consumed:
                 return True
-        elif t == QEvent.Show:
+        elif t is _SHOW:
             self._shown(obj)
             return False
-        elif t == QEvent.MouseButtonPress and _is_popup(obj):
+        elif t is _PRESS and _is_popup(obj):
             self._popup_press(obj, ev)
             return False
         if t in _INPUT and self._dialogs:

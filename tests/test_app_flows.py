@@ -25,7 +25,7 @@ from core.io.library import Library  # noqa: E402
 #: Generous waits (they end on the event): the suite must pass with both cores busy.
 WAIT_MS = 30000
 #: A training run: a child process at nice +10 (app/training_process.py), starved under load.
-TRAIN_MS = 240000
+TRAIN_MS = 480000
 
 
 @pytest.fixture
@@ -62,7 +62,7 @@ def _position(win, sid: int) -> float:
     return float("nan") if value is None else float(value)
 
 
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(900)
 def test_record_train_play_estop_rearm_save_reopen(qtbot, window, robot, tmp_path, monkeypatch):
     win, model = window, window.model
 

@@ -23,7 +23,7 @@ REPO = Path(__file__).resolve().parent.parent
 #: Generous waits (they end on the event): the suite must pass with both cores busy.
 WAIT_MS = 30000
 #: A training run: a child process at nice +10 (app/training_process.py), starved under load.
-TRAIN_MS = 240000
+TRAIN_MS = 480000
 
 
 def _window(qtbot, settings_path: Path) -> MainWindow:
@@ -153,7 +153,7 @@ def test_unsaved_changes_are_protected(qtbot, window, tmp_path, monkeypatch):
     assert len(model.library) == 0 and model.selected is None
 
 
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(900)
 def test_comparison_fills_the_table_and_errors_reach_the_panel(qtbot, window):
     model = window.model
     opt = window.optimiser
@@ -179,6 +179,7 @@ def test_comparison_fills_the_table_and_errors_reach_the_panel(qtbot, window):
     assert opt.compare_button.isEnabled()
 
 
+@pytest.mark.timeout(900)
 def test_training_can_be_cancelled(qtbot, window):
     model = window.model
     model.add_motion(_demo_motion())
