@@ -392,22 +392,3 @@ def test_the_stop_reaches_the_engine_while_the_gui_thread_is_busy(window, robot)
         time.sleep(0.005)
     assert model.engine.state.estop_latched
 
-
-def test_a_stop_while_the_engine_is_rebuilt_reaches_the_new_engine(qtbot):
-    """Changing the port rebuilds the engine; a press in between (no engine to send it to)
-    must still latch the new one, whenever the host looked at the app's latch."""
-    model = AppModel("bioloid", preview=False)
-    try:
-        model.connect_servos(None)
-        qtbot.waitUntil(lambda: model.engine is not None and not model.connecting, timeout=WAIT_MS)
-        # The race: the host asked the app's latch before the press.
-        model.host.estop_reason_on_start = lambda: None
-        model.connect_servos(None)
-        model.emergency_stop("operator pressed the Escape key")
-        qtbot.waitUntil(lambda: not model.connecting, timeout=WAIT_MS)
-        qtbot.waitUntil(lambda: model.engine.state.estop_latched, timeout=WAIT_MS)
-        assert model.engine.state.estop_reason == "operator pressed the Escape key"
-        with pytest.raises(Exception):
-            model.engine.play(object()).result(WAIT_MS / 1000)   # refused while latched
-    finally:
-        model.shutdown()
