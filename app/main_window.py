@@ -11,10 +11,11 @@ from __future__ import annotations
 
 from PySide6.QtCore import QSettings, Qt, QTimer
 from PySide6.QtGui import QAction, QKeySequence
-from PySide6.QtWidgets import QDockWidget, QLabel, QMainWindow, QToolBar
+from PySide6.QtWidgets import QDockWidget, QLabel, QMainWindow, QScrollArea, QToolBar, QVBoxLayout, QWidget
 
 from app.estop_guard import EStopGuard
 from app.widgets.angle_plots import AnglePlotsPanel
+from app.widgets.error_banner import ErrorBanner
 from app.widgets.error_log import ErrorLogPanel
 from app.widgets.estop import EmergencyStopBar
 from app.widgets.library_panel import LibraryPanel, confirm_discard
@@ -28,6 +29,15 @@ from app.widgets.transport import TransportBar
 #: Frame timer rate: telemetry sampling and plot redraws (PlotJuggler / acconeer pattern).
 FRAME_MS = 30   # 33 per second: >= 30 redraws/s with a little room for a late tick
 SETTINGS_VERSION = 1
+
+
+def _scrolled(widget: QWidget) -> QScrollArea:
+    """A tall panel in a scroll area: its dock can be short without squeezing its content."""
+    area = QScrollArea()
+    area.setWidget(widget)
+    area.setWidgetResizable(True)
+    area.setFrameShape(QScrollArea.NoFrame)
+    return area
 
 
 class MainWindow(QMainWindow):
@@ -53,7 +63,14 @@ class MainWindow(QMainWindow):
         self.addToolBar(Qt.TopToolBarArea, self.estop_toolbar)
 
         self.plots = AnglePlotsPanel(model)
-        self.setCentralWidget(self.plots)
+        self.error_banner = ErrorBanner(model, lambda: self.show_dock("errors"))
+        central = QWidget()
+        central_layout = QVBoxLayout(central)
+        central_layout.setContentsMargins(0, 0, 0, 0)
+        central_layout.setSpacing(0)
+        central_layout.addWidget(self.error_banner)
+        central_layout.addWidget(self.plots, 1)
+        self.setCentralWidget(central)
         self.skeleton = SkeletonPanel(model)
         self.preview = PreviewPanel(model)
         self.training = TrainingPanel(model)
@@ -63,18 +80,15 @@ class MainWindow(QMainWindow):
         self.transport = TransportBar(model, self.optimiser.train)
         self.errors = ErrorLogPanel(model)
         self.docks: dict[str, QDockWidget] = {}
+        # One line per panel: key, title, widget, area (default_layout() arranges the known ones).
         self._dock("skeleton", "Live skeleton", self.skeleton, Qt.LeftDockWidgetArea)
         self._dock("library", "Motion library", self.library, Qt.LeftDockWidgetArea)
+        self._dock("optimiser", "Optimiser", _scrolled(self.optimiser), Qt.LeftDockWidgetArea)
         self._dock("preview", "MuJoCo preview", self.preview, Qt.RightDockWidgetArea)
         self._dock("servos", "Servos", self.servos, Qt.RightDockWidgetArea)
-        self._dock("optimiser", "Optimiser", self.optimiser, Qt.LeftDockWidgetArea)
         self._dock("transport", "Transport", self.transport, Qt.BottomDockWidgetArea)
         self._dock("training", "Training", self.training, Qt.BottomDockWidgetArea)
         self._dock("errors", "Errors", self.errors, Qt.BottomDockWidgetArea)
-        self.tabifyDockWidget(self.docks["library"], self.docks["optimiser"])
-        self.tabifyDockWidget(self.docks["training"], self.docks["errors"])
-        self.docks["library"].raise_()
-        self.docks["training"].raise_()
         self._menus()
 
         # Escape / Space and the STOP button over every dialog, menu and modal loop: an
@@ -95,6 +109,7 @@ class MainWindow(QMainWindow):
         self.frame_timer.timeout.connect(self.on_frame)
         self.frame_timer.start(FRAME_MS)
         self._shut = False
+        self._sizes_pending = False
         self.restore_settings()
         self._update_title()
 
@@ -123,6 +138,15 @@ class MainWindow(QMainWindow):
         view_menu = self.menuBar().addMenu("&View")
         for dock in self.docks.values():
             view_menu.addAction(dock.toggleViewAction())
+        view_menu.addSeparator()
+        self.reset_layout_action = QAction("&Reset layout", self)
+        self.reset_layout_action.triggered.connect(self.default_layout)
+        view_menu.addAction(self.reset_layout_action)
+
+    def show_dock(self, key: str) -> None:
+        dock = self.docks[key]
+        dock.show()
+        dock.raise_()
 
     # --- running ----------------------------------------------------------------------
     def on_frame(self) -> None:
@@ -161,17 +185,65 @@ class MainWindow(QMainWindow):
         else:
             self.default_layout()
         self.estop_toolbar.show()  # whatever a saved layout says, the e-stop stays visible
+        self.optimiser.remember(s)
+        self.transport.remember(s)
+        self.plots.remember(s)
         port = s.value("servo/port")
         if port:
             self.servos.set_port(str(port))
 
     def default_layout(self) -> None:
-        """First-run proportions: a tall skeleton view, a wide training panel."""
+        """The first-run arrangement (also *View > Reset layout*), sized for 1600x1000.
+
+        The right column (preview over the servo table, which needs its 18 rows and
+        8 columns) runs the full height; the bottom area, under the skeleton and the
+        joint angles, holds the transport beside the training plots. Panels added
+        by other features (a key not named here) keep where ``_dock`` put them.
+        """
         d = self.docks
-        self.resizeDocks([d["skeleton"], d["library"]], [560, 300], Qt.Vertical)
-        self.resizeDocks([d["preview"], d["servos"]], [330, 500], Qt.Vertical)
-        self.resizeDocks([d["transport"], d["training"]], [420, 1180], Qt.Horizontal)
-        self.resizeDocks([d["skeleton"], d["preview"]], [560, 420], Qt.Horizontal)
+        self.setCorner(Qt.TopRightCorner, Qt.RightDockWidgetArea)
+        self.setCorner(Qt.BottomRightCorner, Qt.RightDockWidgetArea)
+        self.setCorner(Qt.TopLeftCorner, Qt.TopDockWidgetArea)
+        self.setCorner(Qt.BottomLeftCorner, Qt.BottomDockWidgetArea)
+        placed = {"skeleton": Qt.LeftDockWidgetArea, "library": Qt.LeftDockWidgetArea,
+                  "optimiser": Qt.LeftDockWidgetArea, "preview": Qt.RightDockWidgetArea,
+                  "servos": Qt.RightDockWidgetArea, "transport": Qt.BottomDockWidgetArea,
+                  "training": Qt.BottomDockWidgetArea, "errors": Qt.BottomDockWidgetArea,
+                  "timeline": Qt.TopDockWidgetArea}
+        for key, area in placed.items():
+            if key in d:
+                d[key].setFloating(False)
+                self.addDockWidget(area, d[key])
+                d[key].show()
+        self.splitDockWidget(d["skeleton"], d["library"], Qt.Vertical)
+        self.tabifyDockWidget(d["library"], d["optimiser"])
+        self.splitDockWidget(d["preview"], d["servos"], Qt.Vertical)
+        self.splitDockWidget(d["transport"], d["training"], Qt.Horizontal)
+        self.tabifyDockWidget(d["training"], d["errors"])
+        d["library"].raise_()
+        d["training"].raise_()
+        self.estop_toolbar.show()
+        if self.isVisible():
+            self._default_sizes()
+        else:   # dock sizes only take once the window has its layout: see showEvent
+            self._sizes_pending = True
+
+    def _default_sizes(self) -> None:
+        d = self.docks
+        height = max(self.height(), 600)
+        self.resizeDocks([d["preview"], d["servos"]], [300, height - 300], Qt.Vertical)
+        self.resizeDocks([d["skeleton"], d["library"]], [300, 320], Qt.Vertical)
+        self.resizeDocks([d["preview"], d["skeleton"]], [self.servos.preferred_width(), 380], Qt.Horizontal)
+        self.resizeDocks([d["transport"], d["training"]], [360, 700], Qt.Horizontal)
+        self.resizeDocks([d["training"]], [self.training.preferred_height()], Qt.Vertical)
+        if "timeline" in d:
+            self.resizeDocks([d["timeline"]], [200], Qt.Vertical)
+
+    def showEvent(self, event) -> None:
+        super().showEvent(event)
+        if self._sizes_pending:
+            self._sizes_pending = False
+            self._default_sizes()
 
     def save_settings(self) -> None:
         s = self.settings

@@ -271,12 +271,12 @@ class AppModel(LibraryMixin, TrainingMixin, QObject):
         self._watch(engine.mirror(live), "mirror")
 
     def set_modulation(self, what: str, value: float) -> None:
-        """``what``: amplitude (factor), tempo (factor) or offset (degrees); acts live."""
+        """``what``: amplitude (factor), tempo (factor) or offset (degrees: a scalar or one per joint); acts live."""
         engine = self.host.engine
         if engine is None:
             return
         setter = {"amplitude": engine.set_amplitude, "tempo": engine.set_tempo, "offset": engine.set_offset}[what]
-        self._watch(setter(float(value)), f"set {what}")
+        self._watch(setter(value if what == "offset" else float(value)), f"set {what}")
 
     # --- sampling (GUI timer) ---------------------------------------------------------------
     def sample(self) -> None:

@@ -22,6 +22,7 @@ class TrainingMixin:
         self._ending: list[Worker] = []
         self.training: Worker | None = None
         self.last_result: TrainResult | None = None
+        self.training_outcome = ""   # how the last run ended: finished, cancelled, failed
 
     # --- generic workers ------------------------------------------------------------
     def run_worker(self, fn: Callable[[Callable[[Any], bool]], Any], name: str,
@@ -48,6 +49,7 @@ class TrainingMixin:
             self._ending = [w for w in self._ending if w.is_running()] + [worker]
         if worker is self.training:
             self.training = None
+            self.training_outcome = worker.outcome
             self.trainingEnded.emit()
 
     # --- recording --------------------------------------------------------------------

@@ -47,6 +47,8 @@ class Worker(QObject):
         self._min_interval = 1.0 / max_rate_hz
         self._last_emit = 0.0
         self._pending: Any = None
+        #: "running", then "finished", "cancelled" or "failed" (set before the signal is emitted).
+        self.outcome = "running"
         self._thread = QThread()
         self._thread.setObjectName(f"worker:{name}")
         self.moveToThread(self._thread)
@@ -86,15 +88,19 @@ class Worker(QObject):
             if self._pending is not None:
                 self.progressed.emit(self._pending)
             if self._cancel.is_set():
+                self.outcome = "cancelled"
                 self.cancelled.emit()
             else:
+                self.outcome = "finished"
                 self.finished.emit(result)
         except Exception as exc:  # every error reaches the one handler, never the void
             from core.errors import CancelledError
 
             if isinstance(exc, CancelledError) or self._cancel.is_set():
+                self.outcome = "cancelled"
                 self.cancelled.emit()
             else:
+                self.outcome = "failed"
                 detail = traceback.format_exc()
                 child = getattr(exc, "detail", "")  # e.g. a training process's own traceback
                 self.errored.emit(f"{self.name}: {exc}", f"{child}\n{detail}" if child else detail)

@@ -1,20 +1,27 @@
 """Joint-angle plots: demonstration, learned rollout and commanded angles, live.
 
 Redrawn by the window's frame timer from ``model.telemetry`` (the latest
-window of samples), never per sample.
+window of samples), never per sample. Each trace can be switched off (a
+switched-off trace is not drawn at all); the commanded trace is drawn thin and
+underneath, so when the three agree the blue and grey stay visible on top of it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtWidgets import QComboBox, QHBoxLayout, QLabel, QVBoxLayout, QWidget
+from PySide6.QtWidgets import QCheckBox, QComboBox, QHBoxLayout, QLabel, QVBoxLayout, QWidget
 
 _PENS = {
-    "demonstration": pg.mkPen("#757575", width=2, style=pg.QtCore.Qt.DashLine),
-    "learned": pg.mkPen("#1565c0", width=2),
-    "commanded": pg.mkPen("#c62828", width=2),
+    "demonstration": pg.mkPen("#9e9e9e", width=2, style=pg.QtCore.Qt.DashLine),
+    "learned": pg.mkPen("#42a5f5", width=2),
+    "commanded": pg.mkPen("#ef5350", width=1),
 }
+#: Drawing order (higher on top): commanded underneath, the demonstration's dashes on top.
+_Z = {"commanded": 0, "learned": 1, "demonstration": 2}
+SERIES = ("demonstration", "learned", "commanded")
+_TITLES = {"demonstration": "- - demonstration", "learned": "\u2014 learned rollout", "commanded": "\u2014 commanded"}
+_COLOURS = {"demonstration": "#757575", "learned": "#1565c0", "commanded": "#c62828"}
 DEFAULT_JOINTS = ("r_shoulder_pitch", "r_elbow", "l_shoulder_pitch")
 #: Seconds of history shown.
 WINDOW_S = 20.0
@@ -30,10 +37,20 @@ class AnglePlotsPanel(QWidget):
         self._model = model
         names = list(model.profile.joint_names)
         layout = QVBoxLayout(self)
-        legend = QLabel("<span style='color:#757575'>- - demonstration</span> &nbsp; "
-                        "<span style='color:#1565c0'>&#8212; learned rollout</span> &nbsp; "
-                        "<span style='color:#c62828'>&#8212; commanded</span> &nbsp; (last 20 s)")
-        layout.addWidget(legend)
+        legend = QHBoxLayout()
+        self.toggles: dict[str, QCheckBox] = {}
+        self._prefs = None
+        for s in SERIES:
+            box = QCheckBox(_TITLES[s])
+            box.setChecked(True)
+            box.setStyleSheet(f"QCheckBox {{ color: {_COLOURS[s]}; font-weight: bold; }}")
+            box.setToolTip(f"show the {s} trace")
+            box.toggled.connect(lambda on, name=s: self._toggled(name, on))
+            self.toggles[s] = box
+            legend.addWidget(box)
+        legend.addWidget(QLabel("(last 20 s)"))
+        legend.addStretch(1)
+        layout.addLayout(legend)
         self.selectors: list[QComboBox] = []
         self.plots: list[pg.PlotWidget] = []
         self.curves: list[dict] = []
@@ -53,7 +70,9 @@ class AnglePlotsPanel(QWidget):
             plot.disableAutoRange()
             plot.setXRange(-WINDOW_S, 0.0, padding=0.0)
             plot.setYRange(-10.0, 10.0, padding=0.0)
-            curves = {s: plot.plot([], [], pen=_PENS[s]) for s in ("demonstration", "learned", "commanded")}
+            curves = {s: plot.plot([], [], pen=_PENS[s]) for s in SERIES}
+            for s, curve in curves.items():
+                curve.setZValue(_Z[s])
             row.addWidget(combo)
             row.addWidget(plot, 1)
             layout.addLayout(row, 1)
@@ -70,13 +89,35 @@ class AnglePlotsPanel(QWidget):
         for k, (combo, curves) in enumerate(zip(self.selectors, self.curves)):
             j = joint_index[combo.currentText()]
             column = data[:, :, j]
-            for s, series in enumerate(("demonstration", "learned", "commanded")):
+            for s, series in enumerate(SERIES):
+                if not self.toggles[series].isChecked():
+                    continue
                 y = column[s]
                 ok = np.isfinite(y)
                 curves[series].setData(t[ok], y[ok], skipFiniteCheck=True)
             if check_range:
                 self._fit_range(k, column)
         self.redraws += 1
+
+    def shown(self, series: str) -> bool:
+        return self.toggles[series].isChecked()
+
+    def _toggled(self, series: str, on: bool) -> None:
+        for curves in self.curves:
+            curves[series].setVisible(on)
+            if not on:
+                curves[series].setData([], [])
+        if self._prefs is not None:
+            self._prefs.setValue(f"plots/show_{series}", on)
+
+    def remember(self, prefs) -> None:
+        """Restore the trace toggles from ``prefs`` (QSettings) and keep them there."""
+        self._prefs = None
+        for s, box in self.toggles.items():
+            v = prefs.value(f"plots/show_{s}")
+            if v is not None:
+                box.setChecked(str(v).lower() in ("true", "1"))
+        self._prefs = prefs
 
     def _fit_range(self, k: int, column: np.ndarray) -> None:
         # Grow at once to show everything; shrink only when the data use under half the range.

@@ -3,12 +3,23 @@ with unsaved-changes protection (asked before anything would drop unsaved edits)
 
 from __future__ import annotations
 
-from PySide6.QtWidgets import (QFileDialog, QGridLayout, QInputDialog, QLabel, QMessageBox, QPushButton,
+from pathlib import Path
+
+from PySide6.QtWidgets import (QFileDialog, QGridLayout, QHeaderView, QInputDialog, QLabel, QMessageBox, QPushButton,
                                QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget)
 
-COLUMNS = ("name", "tags", "optimiser", "mean error %", "duration s", "model")
+COLUMNS = ("name", "tags", "learner", "error %", "length s", "model")
 LIBRARY_FILTER = "Motion libraries (*.upglib *.zip *.json);;All files (*)"
 RECORDING_FILTER = "Recordings (*.txt *.bvh *.csv);;All files (*)"
+
+
+def start_dir(model) -> str:
+    """Where file dialogs open: the open library's folder, else the user's home (never the
+    folder the app was started from, which was the source checkout)."""
+    path = model.library.path
+    if path is not None and Path(path).parent.is_dir():
+        return str(Path(path).parent)
+    return str(Path.home())
 
 
 def confirm_discard(parent: QWidget, model) -> bool:
@@ -20,7 +31,7 @@ def confirm_discard(parent: QWidget, model) -> bool:
         QMessageBox.Save | QMessageBox.Discard | QMessageBox.Cancel, QMessageBox.Save)
     if answer == QMessageBox.Save:
         if model.library.path is None:
-            path, _ = QFileDialog.getSaveFileName(parent, "Save motion library", "", LIBRARY_FILTER)
+            path, _ = QFileDialog.getSaveFileName(parent, "Save motion library", start_dir(model), LIBRARY_FILTER)
             if not path:
                 return False
             return model.save_library(path)
@@ -39,6 +50,10 @@ class LibraryPanel(QWidget):
         self.table.setEditTriggers(QTableWidget.NoEditTriggers)
         self.table.setSelectionBehavior(QTableWidget.SelectRows)
         self.table.setSelectionMode(QTableWidget.SingleSelection)
+        # Sized to content: every column but the name as wide as its values, the name takes the rest.
+        header = self.table.horizontalHeader()
+        header.setSectionResizeMode(QHeaderView.ResizeToContents)
+        header.setSectionResizeMode(0, QHeaderView.Stretch)
         self.buttons = {}
         row = QGridLayout()
         for k, (key, text) in enumerate( (("new", "New"), ("open", "Open..."), ("save", "Save"), ("save_as", "Save as..."),
@@ -100,7 +115,7 @@ class LibraryPanel(QWidget):
     def open(self) -> None:
         if not confirm_discard(self, self._model):
             return
-        path, _ = QFileDialog.getOpenFileName(self, "Open motion library", "", LIBRARY_FILTER)
+        path, _ = QFileDialog.getOpenFileName(self, "Open motion library", start_dir(self._model), LIBRARY_FILTER)
         if path:
             self._model.open_library(path)
 
@@ -111,12 +126,12 @@ class LibraryPanel(QWidget):
             self._model.save_library()
 
     def save_as(self) -> None:
-        path, _ = QFileDialog.getSaveFileName(self, "Save motion library", "", LIBRARY_FILTER)
+        path, _ = QFileDialog.getSaveFileName(self, "Save motion library", start_dir(self._model), LIBRARY_FILTER)
         if path:
             self._model.save_library(path)
 
     def import_recording(self) -> None:
-        path, _ = QFileDialog.getOpenFileName(self, "Import recording", "", RECORDING_FILTER)
+        path, _ = QFileDialog.getOpenFileName(self, "Import recording", start_dir(self._model), RECORDING_FILTER)
         if path:
             self._model.import_file(path)
 

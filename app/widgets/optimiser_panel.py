@@ -1,12 +1,18 @@
-"""Optimiser selector with each learner's settings, Train, and a Table-1 comparison run."""
+"""Optimiser selector with each learner's settings, presets, Train, and a Table-1 comparison run.
+
+The fast learner comes first and is the default (milliseconds, the most
+accurate here). The chosen learner and every field a user edited are
+remembered (QSettings, :meth:`OptimiserPanel.remember`).
+"""
 
 from __future__ import annotations
 
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import (QComboBox, QHBoxLayout, QLabel, QListWidget, QListWidgetItem, QPushButton,
+from PySide6.QtWidgets import (QComboBox, QHBoxLayout, QHeaderView, QLabel, QListWidget, QListWidgetItem, QPushButton,
                                QScrollArea, QSpinBox, QStackedWidget, QTableWidget, QTableWidgetItem,
                                QVBoxLayout, QWidget)
 
+from app.learner_presets import PRESETS, apply_preset
 from app.widgets.settings_form import SettingsForm
 
 #: Human names of the registered learners (the paper's methods).
@@ -23,19 +29,39 @@ class OptimiserPanel(QWidget):
         from core.optim.base import default_settings, learners
 
         self._model = model
-        self.names = list(learners())
+        # The fast learner first: the default (issue 16: the form used to open on ABC).
+        self.names = sorted(learners(), key=lambda n: (n != "fast", n != "enac", n))
+        self._prefs = None
         self.method_combo = QComboBox()
         self.forms: dict[str, SettingsForm] = {}
         self.stack = QStackedWidget()
         for name in self.names:
             self.method_combo.addItem(LEARNER_TITLES.get(name, name), name)
             form = SettingsForm(default_settings(name))
+            form.changed.connect(lambda n=name: self._store(n))
             self.forms[name] = form
             self.stack.addWidget(form)
+        self.preset_buttons: dict[str, QPushButton] = {}
+        presets = QHBoxLayout()
+        presets.addWidget(QLabel("Preset:"))
+        for preset in PRESETS:
+            b = QPushButton(preset)
+            b.setToolTip({"quick": "a first look: smaller budgets and searches",
+                          "accurate": "larger budgets and finer searches, for the motion you keep",
+                          "paper": "the seed paper's integration step (1 ms); about 10x slower"}[preset])
+            b.clicked.connect(lambda _=False, p=preset: self.apply_preset(p))
+            self.preset_buttons[preset] = b
+            presets.addWidget(b)
+        defaults = QPushButton("defaults")
+        defaults.setToolTip("the learner's default settings")
+        defaults.clicked.connect(lambda: self.apply_preset(None))
+        self.preset_buttons["defaults"] = defaults
+        presets.addWidget(defaults)
+        presets.addStretch(1)
         scroll = QScrollArea()
         scroll.setWidget(self.stack)
         scroll.setWidgetResizable(True)
-        scroll.setMinimumHeight(60)
+        scroll.setMinimumHeight(160)
         self.seed_spin = QSpinBox()
         self.seed_spin.setRange(0, 2**31 - 1)
         self.train_button = QPushButton("Train selected motion")
@@ -52,7 +78,12 @@ class OptimiserPanel(QWidget):
         self.table.setHorizontalHeaderLabels(TABLE_COLUMNS)
         self.table.verticalHeader().setVisible(False)
         self.table.setEditTriggers(QTableWidget.NoEditTriggers)
-        self.table.setMinimumHeight(60)
+        # Sized to its content: the header and one row per learner.
+        self.table.verticalHeader().setDefaultSectionSize(self.fontMetrics().height() + 6)
+        self.table.setMinimumHeight(self.table.horizontalHeader().sizeHint().height()
+                                    + len(self.names) * self.table.verticalHeader().defaultSectionSize() + 4)
+        self.table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeToContents)
+        self.table.horizontalHeader().setSectionResizeMode(0, QHeaderView.Stretch)
         row = QHBoxLayout()
         row.addWidget(QLabel("Method:"))
         row.addWidget(self.method_combo, 1)
@@ -60,18 +91,62 @@ class OptimiserPanel(QWidget):
         row.addWidget(self.seed_spin)
         layout = QVBoxLayout(self)
         layout.addLayout(row)
+        layout.addLayout(presets)
         layout.addWidget(scroll, 2)
         layout.addWidget(self.train_button)
         layout.addWidget(QLabel("Comparison (same motion, each method's settings above):"))
         layout.addWidget(self.compare_list)
         layout.addWidget(self.compare_button)
         layout.addWidget(self.table, 1)
-        self.method_combo.currentIndexChanged.connect(lambda i: self.stack.setCurrentIndex(i))
+        self.method_combo.currentIndexChanged.connect(self._method_changed)
         self.train_button.clicked.connect(self.train)
         self.compare_button.clicked.connect(self.compare)
         model.comparisonRow.connect(self._add_row)
         model.trainingStarted.connect(lambda _: self._busy(True))
         model.trainingEnded.connect(lambda: self._busy(False))
+
+    # --- remembered choices ------------------------------------------------------------
+    def remember(self, prefs) -> None:
+        """Restore the learner and edited fields from ``prefs`` (QSettings) and keep them there."""
+        self._prefs = None   # no writes while restoring
+        for name, form in self.forms.items():
+            prefs.beginGroup(f"learner/{name}")
+            for key in prefs.childKeys():
+                if key in form.editors:
+                    try:
+                        form.set_field(key, prefs.value(key))
+                    except (TypeError, ValueError):
+                        pass   # a value from an older version that no longer fits: keep the default
+            prefs.endGroup()
+        method = prefs.value("learner/method")
+        if method in self.names:
+            self.set_method(str(method))
+        self._prefs = prefs
+
+    def _store(self, name: str) -> None:
+        if self._prefs is None:
+            return
+        values = self.forms[name].value()
+        for key in self.forms[name].editors:
+            self._prefs.setValue(f"learner/{name}/{key}", getattr(values, key))
+
+    def _method_changed(self, index: int) -> None:
+        self.stack.setCurrentIndex(index)
+        if self._prefs is not None:
+            self._prefs.setValue("learner/method", self.current_method())
+
+    def apply_preset(self, preset: str | None) -> None:
+        """Show ``preset``'s settings (None: the defaults) in the current learner's form."""
+        from core.optim.base import default_settings
+
+        name = self.current_method()
+        try:
+            settings = default_settings(name) if preset is None else apply_preset(preset, name)
+        except ValueError as exc:
+            self._model.report_error(f"preset {preset}: {exc}")
+            return
+        self.forms[name].set_values(settings)
+        self._store(name)
 
     def current_method(self) -> str:
         return self.method_combo.currentData()

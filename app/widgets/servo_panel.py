@@ -3,14 +3,14 @@ colour-coded; port selector (serial ports + the emulator) and connect/disconnect
 
 from __future__ import annotations
 
-from PySide6.QtCore import QTimer
+from PySide6.QtCore import Qt, QTimer
 from PySide6.QtGui import QColor
 from PySide6.QtWidgets import (QComboBox, QHBoxLayout, QLabel, QPushButton, QTableWidget, QTableWidgetItem,
                                QVBoxLayout, QWidget)
 
 from app.engine_host import EMULATOR_PORT
 
-COLUMNS = ("id", "joint", "position deg", "load %", "temp C", "voltage V", "torque", "alarms")
+COLUMNS = ("id", "joint", "pos deg", "load %", "temp C", "volt V", "torque", "alarm")
 OK, WARN, BAD, UNKNOWN = QColor("#c8e6c9"), QColor("#fff9c4"), QColor("#ffcdd2"), QColor("#eeeeee")
 #: Thresholds for the colours (AX-12A: shuts down at 70 C by default, 9-12 V supply).
 TEMP_WARN_C, TEMP_BAD_C = 55.0, 70.0
@@ -42,7 +42,19 @@ class ServoPanel(QWidget):
                 self.table.setItem(r, c, QTableWidgetItem(""))
             self.table.item(r, 0).setText(str(spec.servo_id))
             self.table.item(r, 1).setText(spec.name)
-        self.table.resizeColumnsToContents()
+        # Sized to its content: compact rows (all 18 fit under the preview at 1600x1000) and
+        # columns as wide as their longest value, so the dock's width shows every column.
+        self.table.verticalHeader().setDefaultSectionSize(self.fontMetrics().height() + 6)
+        self.table.horizontalHeader().setStretchLastSection(True)
+        self.table.setHorizontalScrollBarPolicy(Qt.ScrollBarAsNeeded)
+        samples = ("18", max((s.name for s in profile.joints), key=len), "-150.0", "-100", "100", "12.6", "off",
+                   "overload")
+        self._columns_width = 0
+        for c, sample in enumerate(samples):
+            header = self.table.horizontalHeader().fontMetrics().horizontalAdvance(COLUMNS[c])
+            width = max(self.fontMetrics().horizontalAdvance(sample), header) + 16
+            self.table.setColumnWidth(c, width)
+            self._columns_width += width
         self._shown: dict[tuple[int, int], tuple[str, int]] = {}  # (row, column) -> (text, colour) on screen
         row = QHBoxLayout()
         row.addWidget(QLabel("Port:"))
@@ -62,6 +74,15 @@ class ServoPanel(QWidget):
         self._timer = QTimer(self)
         self._timer.timeout.connect(self.refresh)
         self._timer.start(200)  # 5 Hz: status is read on the bus one servo per tick anyway
+
+    def preferred_width(self) -> int:
+        """Width that shows every column (the dock is sized to it by the default layout)."""
+        return self._columns_width + self.table.verticalScrollBar().sizeHint().width() + 2 * self.table.frameWidth() + 24
+
+    def content_height(self) -> int:
+        """Height of the header and every row."""
+        rows = sum(self.table.rowHeight(r) for r in range(self.table.rowCount()))
+        return rows + self.table.horizontalHeader().height() + 2 * self.table.frameWidth()
 
     def rescan(self) -> None:
         from core.io.dynamixel.ports import list_serial_ports

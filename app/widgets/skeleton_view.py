@@ -80,7 +80,9 @@ class SkeletonPanel(QWidget):
             self._model.report_error(f"source: {exc}", repr(exc))
 
     def _browse(self) -> None:
-        path, _ = QFileDialog.getOpenFileName(self, "Skeleton file", "",
+        from app.widgets.library_panel import start_dir
+
+        path, _ = QFileDialog.getOpenFileName(self, "Skeleton file", start_dir(self._model),
                                               "Skeletons (*.txt *.bvh *.csv);;All files (*)")
         if path:
             self.source_combo.setCurrentText("file")

@@ -27,6 +27,8 @@ from PySide6.QtWidgets import QGridLayout, QHBoxLayout, QLabel, QProgressBar, QP
 MAX_POINTS = 400
 #: Seconds between redraws of the training plots (they change slowly; dozens of curves).
 REDRAW_S = 0.25
+#: Readable at the default window size (issue 16: the four plots were about 10 px tall).
+PLOT_MIN_HEIGHT = 120
 _COLOURS = ["#1565c0", "#c62828", "#2e7d32", "#ef6c00", "#6a1b9a", "#00838f", "#5d4037", "#ad1457"]
 
 
@@ -41,7 +43,7 @@ def _plot(title: str, left: str) -> pg.PlotWidget:
     w.setLabel("left", left)
     w.setLabel("bottom", "iteration")
     w.setMouseEnabled(False, False)
-    w.setMinimumHeight(70)
+    w.setMinimumHeight(PLOT_MIN_HEIGHT)
     w.disableAutoRange()  # ranges are set in refresh(), once, with hysteresis
     return w
 
@@ -95,7 +97,7 @@ class TrainingPanel(QWidget):
         self.amp_plot = _plot("oscillator amplitudes", "deg")
         self.error_plot = pg.PlotWidget(title="per-joint error (NRMSE %)")
         self.error_plot.setMouseEnabled(False, False)
-        self.error_plot.setMinimumHeight(70)
+        self.error_plot.setMinimumHeight(PLOT_MIN_HEIGHT)
         self.loss_curve = self.loss_plot.plot([], [], pen=pg.mkPen("#c62828", width=2))
         # One item per colour and plot; each draws many series separated by NaN.
         self._colour_curves = {
@@ -128,6 +130,7 @@ class TrainingPanel(QWidget):
         #: (kind "f"/"a", joint, oscillator index) -> (iterations, values), thinned like the loss.
         self.series: dict[tuple[str, str, int], tuple[list[int], list[float]]] = {}
         self._k = 0
+        self._what = getattr(self, "_what", "")
         self._dirty = True
         self._last_redraw = 0.0
         self._status = ""
@@ -138,6 +141,8 @@ class TrainingPanel(QWidget):
 
     def _started(self, what: str) -> None:
         self._reset()
+        self._what = what
+        self._finished_text = ""
         self.title_label.setText(f"Training: {what}")
         self.progress_bar.setRange(0, 0)  # busy until the learner tells how far it is
         self.cancel_button.setEnabled(True)
@@ -161,8 +166,10 @@ class TrainingPanel(QWidget):
                         xs, ys = _thin(xs), _thin(ys)
                     self.series[key] = (xs, ys)
         self._rollouts = int(info.rollouts or 0)
-        self._status = (f"Training {info.learner}: {info.stage} iteration {info.iteration},"
-                        f" loss {info.loss:.2f} %")
+        # Says what runs: the learner of this message, and the comparison it belongs to.
+        head = (f"Comparing ({self._what.split(':', 1)[1].strip()}): now {info.learner}"
+                if self._what.startswith("comparison") else f"Training {info.learner}")
+        self._status = f"{head}: {info.stage} iteration {info.iteration}, loss {info.loss:.2f} %"
         self._dirty = True
 
     def _finished(self, result) -> None:
@@ -185,6 +192,16 @@ class TrainingPanel(QWidget):
             ax.setTicks([[(i, s.joint.replace("_shoulder", "_sh")) for i, s in enumerate(scores)]])
 
     def _ended(self) -> None:
+        # The run is over: no pending progress text may come back after this.
+        self._dirty = False
+        self._to_draw = ["loss", "f", "a"]
+        outcome = getattr(self._model, "training_outcome", "") or "ended"
+        if self._what.startswith("comparison"):
+            self.title_label.setText(f"Comparison {outcome}: {self._what.split(':', 1)[1].strip()}"
+                                     + (" (see the table in Optimiser)" if outcome == "finished" else ""))
+        elif outcome != "finished":
+            self.title_label.setText(f"Training {outcome}: {self._what}"
+                                     + (" (the old model is kept)" if outcome == "cancelled" else ""))
         self.progress_bar.setRange(0, 1)
         self.progress_bar.setValue(1)
         self.cancel_button.setEnabled(False)
@@ -241,6 +258,10 @@ class TrainingPanel(QWidget):
                 curve.setData([], [])
         if all_y and self._k:
             self._ranges[part].fit(self._k, np.concatenate(all_y))
+
+    def preferred_height(self) -> int:
+        """Dock height that shows the two rows of plots at their minimum height."""
+        return 2 * PLOT_MIN_HEIGHT + self.title_label.sizeHint().height() + 60
 
     @property
     def n_series(self) -> int:

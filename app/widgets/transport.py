@@ -1,9 +1,17 @@
-"""Transport: record, train, play once, loop, stop, blend to next, mirror; live sliders."""
+"""Transport: record, train, play once, loop, stop, blend to next, mirror; live sliders.
+
+Amplitude and tempo act on the whole motion; the offset is per joint (a joint
+selector and its slider: one slider for all 18 joints twisted the legs). Every
+slider has a reset button; the values are remembered (QSettings,
+:meth:`TransportBar.remember`) and sent again to a rebuilt engine.
+"""
 
 from __future__ import annotations
 
+import numpy as np
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import QGridLayout, QLabel, QPushButton, QSlider, QVBoxLayout, QWidget
+from PySide6.QtWidgets import (QComboBox, QGridLayout, QLabel, QPushButton, QSlider, QToolButton, QVBoxLayout,
+                               QWidget)
 
 #: slider name -> (minimum, maximum, default, scale to the engine's unit, unit text)
 SLIDERS = {
@@ -19,6 +27,9 @@ class TransportBar(QWidget):
     def __init__(self, model, train_callback, parent: QWidget | None = None):
         super().__init__(parent)
         self._model = model
+        self._prefs = None
+        self.joint_names = list(model.profile.joint_names)
+        self.offsets = np.zeros(len(self.joint_names))   # degrees, one per joint
         self.record_button = QPushButton("Record")
         self.record_button.setCheckable(True)
         self.train_button = QPushButton("Train")
@@ -27,28 +38,47 @@ class TransportBar(QWidget):
         self.stop_button = QPushButton("Stop")
         self.blend_button = QPushButton("Blend to next")
         self.mirror_button = QPushButton("Mirror live")
-        buttons = QGridLayout()
+        self.buttons = QGridLayout()
         for k, b in enumerate((self.record_button, self.train_button, self.mirror_button, self.play_once_button,
                                self.loop_button, self.blend_button, self.stop_button)):
             b.setMinimumHeight(30)
-            buttons.addWidget(b, k // 4, k % 4)
+            self.buttons.addWidget(b, k // 4, k % 4)
         grid = QGridLayout()
         self.sliders: dict[str, QSlider] = {}
         self.value_labels: dict[str, QLabel] = {}
+        self.reset_buttons: dict[str, QToolButton] = {}
+        self.offset_joint = QComboBox()
+        self.offset_joint.addItems(self.joint_names)
+        self.offset_joint.setToolTip("the joint the offset slider moves (each joint keeps its own offset)")
         for row, (name, (lo, hi, default, scale, unit)) in enumerate(SLIDERS.items()):
             s = QSlider(Qt.Horizontal)
             s.setRange(lo, hi)
             s.setValue(default)
             label = QLabel()
-            self.sliders[name], self.value_labels[name] = s, label
+            label.setMinimumWidth(self.fontMetrics().horizontalAdvance("-30.00 deg") + 4)
+            reset = QToolButton()
+            reset.setText("reset")
+            reset.setToolTip(f"{name} back to {default * scale:g} {unit}")
+            self.sliders[name], self.value_labels[name], self.reset_buttons[name] = s, label, reset
             grid.addWidget(QLabel(name), row, 0)
             grid.addWidget(s, row, 1)
             grid.addWidget(label, row, 2)
+            grid.addWidget(reset, row, 3)
             s.valueChanged.connect(lambda v, n=name: self._slid(n, v))
+            reset.clicked.connect(lambda _=False, n=name: self.sliders[n].setValue(SLIDERS[n][2]))
             self._show(name, default)
+        self.reset_offsets_button = QPushButton("Reset all offsets")
+        row = len(SLIDERS)
+        grid.addWidget(QLabel("joint"), row, 0)
+        grid.addWidget(self.offset_joint, row, 1)
+        grid.addWidget(self.reset_offsets_button, row, 2, 1, 2)
+        self.offsets_label = QLabel()
+        self.offsets_label.setWordWrap(True)
         layout = QVBoxLayout(self)
-        layout.addLayout(buttons)
+        layout.addLayout(self.buttons)
         layout.addLayout(grid)
+        layout.addWidget(self.offsets_label)
+        layout.addStretch(1)
         self.record_button.toggled.connect(self._record)
         self.train_button.clicked.connect(train_callback)
         self.play_once_button.clicked.connect(lambda: model.play_selected(loop=False))
@@ -56,16 +86,82 @@ class TransportBar(QWidget):
         self.stop_button.clicked.connect(model.stop)
         self.blend_button.clicked.connect(model.blend_to_next)
         self.mirror_button.clicked.connect(model.mirror)
+        self.offset_joint.currentIndexChanged.connect(self._joint_chosen)
+        self.reset_offsets_button.clicked.connect(self.reset_offsets)
         model.recordingChanged.connect(self._recording_changed)
+        model.engineChanged.connect(self._resend)
+        self._show_offsets()
 
+    # --- sliders -------------------------------------------------------------------------
     def _show(self, name: str, v: int) -> None:
         lo, hi, default, scale, unit = SLIDERS[name]
         self.value_labels[name].setText(f"{v * scale:.2f} {unit}")
 
     def _slid(self, name: str, v: int) -> None:
         self._show(name, v)
-        self._model.set_modulation(name, v * SLIDERS[name][3])
+        value = v * SLIDERS[name][3]
+        if name == "offset":
+            self.offsets[self.offset_joint.currentIndex()] = value
+            self._show_offsets()
+            self._model.set_modulation("offset", self.offsets.copy())
+        else:
+            self._model.set_modulation(name, value)
+        self._save()
 
+    def _joint_chosen(self, index: int) -> None:
+        s = self.sliders["offset"]
+        s.blockSignals(True)
+        s.setValue(int(round(self.offsets[index])))
+        s.blockSignals(False)
+        self._show("offset", s.value())
+
+    def reset_offsets(self) -> None:
+        self.offsets[:] = 0.0
+        self._joint_chosen(self.offset_joint.currentIndex())
+        self._show_offsets()
+        self._model.set_modulation("offset", self.offsets.copy())
+        self._save()
+
+    def _show_offsets(self) -> None:
+        moved = [f"{n} {v:+.0f}" for n, v in zip(self.joint_names, self.offsets) if v != 0.0]
+        self.offsets_label.setText("offsets: " + (", ".join(moved) if moved else "none"))
+
+    def _resend(self) -> None:
+        """A (re)built engine starts at 1x, 1x, 0 deg: send what the sliders show."""
+        if self._model.engine is None:
+            return
+        for name in ("amplitude", "tempo"):
+            if self.sliders[name].value() != SLIDERS[name][2]:
+                self._model.set_modulation(name, self.sliders[name].value() * SLIDERS[name][3])
+        if np.any(self.offsets):
+            self._model.set_modulation("offset", self.offsets.copy())
+
+    # --- remembered values -------------------------------------------------------------------
+    def remember(self, prefs) -> None:
+        """Restore the slider values from ``prefs`` (QSettings) and keep them there."""
+        self._prefs = None
+        for name in ("amplitude", "tempo"):
+            v = prefs.value(f"transport/{name}")
+            if v is not None:
+                lo, hi = SLIDERS[name][:2]
+                self.sliders[name].setValue(int(np.clip(int(v), lo, hi)))
+        for joint, v in zip(self.joint_names, range(len(self.joint_names))):
+            saved = prefs.value(f"transport/offset/{joint}")
+            if saved is not None:
+                self.offsets[v] = float(np.clip(float(saved), SLIDERS["offset"][0], SLIDERS["offset"][1]))
+        self._joint_chosen(self.offset_joint.currentIndex())
+        self._show_offsets()
+        self._prefs = prefs
+
+    def _save(self) -> None:
+        if self._prefs is None:
+            return
+        for name in ("amplitude", "tempo"):
+            self._prefs.setValue(f"transport/{name}", self.sliders[name].value())
+        for joint, v in zip(self.joint_names, self.offsets):
+            self._prefs.setValue(f"transport/offset/{joint}", float(v))
+
+    # --- recording ------------------------------------------------------------------------------
     def _record(self, on: bool) -> None:
         if on and not self._model.feed.recording:
             self._model.start_recording()

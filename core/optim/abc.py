@@ -87,7 +87,13 @@ class ABC:
 
 @dataclass
 class ABCSettings(PopulationSettings):
-    """ABC: abandonment limit (failed trials; 0 = n_sources * dim / 2)."""
+    """ABC: the abandonment limit.
+
+    Attributes
+    ----------
+    limit : int
+        Failed trials before a food source is abandoned (0: n_sources * dim / 2).
+    """
 
     limit: int = 0
 

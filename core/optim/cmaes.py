@@ -56,7 +56,13 @@ class CMAES:
 
 @dataclass
 class CMAESSettings(PopulationSettings):
-    """CMA-ES: initial step size in box units."""
+    """CMA-ES: the initial step size.
+
+    Attributes
+    ----------
+    sigma0 : float
+        Initial step size, in units of the search box (0-1 per coordinate).
+    """
 
     sigma0: float = 0.3
 

@@ -111,7 +111,21 @@ class ICA:
 
 @dataclass
 class ICASettings(PopulationSettings):
-    """ICA: empires, assimilation coefficient, deviation angle, revolution rate, colony weight."""
+    """ICA: empires, assimilation coefficient, deviation angle, revolution rate, colony weight.
+
+    Attributes
+    ----------
+    n_empires : int
+        Imperialists (the best countries of the first population).
+    beta : float
+        Assimilation: a colony steps up to beta times its distance toward its imperialist.
+    gamma : float
+        Deviation angle (rad) of the assimilation step.
+    revolution : float
+        Share of colonies re-drawn at random per iteration.
+    zeta : float
+        Weight of the colonies' mean cost in an empire's power.
+    """
 
     n_empires: int = 5
     beta: float = 2.0

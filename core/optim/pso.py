@@ -66,7 +66,17 @@ class PSO:
 
 @dataclass
 class PSOSettings(PopulationSettings):
-    """PSO: constriction coefficients (see :class:`PSO`)."""
+    """PSO: constriction coefficients (see :class:`PSO`).
+
+    Attributes
+    ----------
+    inertia : float
+        Share of a particle's velocity kept from one iteration to the next (Clerc-Kennedy: 0.7298).
+    c_personal : float
+        Pull toward the particle's own best point (acceleration coefficient c1).
+    c_global : float
+        Pull toward the swarm's best point (acceleration coefficient c2).
+    """
 
     inertia: float = 0.7298
     c_personal: float = 1.49618
