@@ -51,6 +51,7 @@ def create_window(args: argparse.Namespace, settings=None):
     settings = settings if settings is not None else make_settings(args.settings)
     robot = args.robot or str(settings.value("robot/profile", "bioloid") or "bioloid")
     model = AppModel(robot)
+    model.training_process.warm_up()   # the learners' process starts now, not on the first click
     window = MainWindow(model, settings)
     library = args.library or settings.value("library/last")
     if library and os.path.exists(str(library)):

@@ -131,6 +131,7 @@ class AppModel(LibraryMixin, TrainingMixin, QObject):
             self.errors.add(f"shutdown: {exc}")
         self.feed.join(1.0)
         self.wait_training(2000)
+        self.training_process.shutdown()
         sys.setswitchinterval(self._prev_switch)
 
     # --- live source ------------------------------------------------------------------

@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Any, Callable
 
 from app.training import TrainResult, robot_trajectory, settings_to_dict
-from app.training_process import run_job
+from app.training_process import TrainingProcess
 from app.workers import Worker
 from core.io.library import Motion
 
@@ -23,6 +23,7 @@ class TrainingMixin:
         self.training: Worker | None = None
         self.last_result: TrainResult | None = None
         self.training_outcome = ""   # how the last run ended: finished, cancelled, failed
+        self.training_process = TrainingProcess()   # the warm child every job runs in
 
     # --- generic workers ------------------------------------------------------------
     def run_worker(self, fn: Callable[[Callable[[Any], bool]], Any], name: str,
@@ -113,7 +114,7 @@ class TrainingMixin:
 
         def job(progress):
             traj = robot_trajectory(motion, profile)
-            return run_job("train", dict(trajectory=traj, optimizer=optimizer, settings=settings, seed=seed,
+            return self.training_process.run("train", dict(trajectory=traj, optimizer=optimizer, settings=settings, seed=seed,
                                          profile_name=profile.name), progress, is_cancelled=self._training_cancelled)
 
         def finished(result: TrainResult):
@@ -150,7 +151,7 @@ class TrainingMixin:
 
         def job(progress):
             traj = robot_trajectory(motion, profile)
-            return run_job("compare", dict(trajectory=traj, methods=methods, seed=seed), progress,
+            return self.training_process.run("compare", dict(trajectory=traj, methods=methods, seed=seed), progress,
                            on_row=lambda row: self.post(lambda: self.comparisonRow.emit(row)),
                            is_cancelled=self._training_cancelled)
 
@@ -182,7 +183,7 @@ class TrainingMixin:
         was_clean = not self.library.dirty and len(self.library) == 0
 
         def job(progress):
-            return run_job("demo", dict(profile=profile, settings=settings, seconds=seconds), progress,
+            return self.training_process.run("demo", dict(profile=profile, settings=settings, seconds=seconds), progress,
                            is_cancelled=self._training_cancelled)
 
         def finished(out):
