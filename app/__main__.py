@@ -3,7 +3,7 @@
     python -m app                          the demo: demo performer, MuJoCo preview, servo emulator
     python -m app --port /dev/ttyUSB0      real servos (the port is remembered)
     python -m app --screenshot OUT.png [--after S]   render the window after S s of the demo, exit
-    python -m app --bench [--seconds S]    GUI stall and plot redraw rate with training running
+    python -m app --bench [--seconds S] [--json OUT]   idle CPU, GUI stalls under a busy core, fast-train latency
 """
 
 from __future__ import annotations
@@ -31,7 +31,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds of demo before the screenshot (default 8)")
     p.add_argument("--size", default="1600x1000", help="window size for --screenshot / --bench (WxH)")
     p.add_argument("--bench", action="store_true", help="measure GUI stalls and redraw rate, then exit")
-    p.add_argument("--seconds", type=float, default=15.0, help="--bench duration (default 15)")
+    p.add_argument("--seconds", type=float, default=15.0, help="--bench: seconds per measured phase (default 15)")
+    p.add_argument("--json", metavar="OUT", help="--bench: also write the figures to this JSON file")
     return p
 
 
@@ -98,9 +99,14 @@ def main(argv: list[str] | None = None) -> int:
 
         bench = GuiBench(window, seconds=args.seconds)
         bench.start()
-        rc = app.exec()
+        try:
+            rc = app.exec()
+        finally:
+            bench.close()
         window.shutdown()
         print(bench.report())
+        if args.json:
+            bench.write_json(args.json)
         return rc
     if args.screenshot:
         def shoot():

@@ -21,6 +21,8 @@ import numpy as np
 
 from core.robot import RobotProfile
 
+#: A preview frame is rendered again only when a joint moved more than this (rad) since the last one.
+POSE_EPS_RAD = 2e-4
 #: The port name that means "the in-process servo emulator".
 EMULATOR_PORT = "emulator"
 
@@ -40,7 +42,7 @@ class EngineHost:
     """
 
     def __init__(self, profile: RobotProfile, preview: bool = True,
-                 listener: Callable | None = None, render_fps: float = 15.0,
+                 listener: Callable | None = None, render_fps: float = 12.0,
                  preview_size: tuple[int, int] = (320, 240)):
         self.profile = profile
         self.want_preview = preview
@@ -58,6 +60,8 @@ class EngineHost:
         self._render_stop = threading.Event()
         self._render_thread: threading.Thread | None = None
         self.render_error: str | None = None
+        #: False while no panel shows the preview: the render thread then sleeps (the physics runs on).
+        self.render_wanted = True
         self.estop_reason_on_start: Callable[[], str | None] = lambda: None
 
     # --- jobs (return at once) ---------------------------------------------------
@@ -163,16 +167,29 @@ class EngineHost:
             self._preview = None
 
     # --- render thread ------------------------------------------------------------------
+    def _preview_pose(self) -> np.ndarray | None:
+        """The preview's joint positions (rad), or None if it has none to read."""
+        preview = self._preview
+        data = getattr(preview, "data", None)
+        return None if data is None else np.array(data.qpos)
+
     def _render_loop(self) -> None:
         period = 1.0 / self.render_fps
         t_next = time.monotonic()
+        shown_pose: np.ndarray | None = None
         while not self._render_stop.is_set():
             sink = self.mujoco_sink
             try:
-                if sink is not None:
-                    frame = sink.render()
-                    self._frame = frame
-                    self._frame_seq += 1
+                if sink is not None and self.render_wanted:
+                    # Rendering (llvmpipe, 15-30 ms of CPU) is the preview's cost: only when the
+                    # robot moved since the frame on screen (a held or stopped pose costs nothing).
+                    pose = self._preview_pose()
+                    if pose is None or shown_pose is None or pose.shape != shown_pose.shape \
+                            or float(np.max(np.abs(pose - shown_pose))) > POSE_EPS_RAD:
+                        frame = sink.render()
+                        shown_pose = None if pose is None else pose.copy()
+                        self._frame = frame
+                        self._frame_seq += 1
             except Exception as exc:  # reported once in the preview panel; rendering stops
                 self.render_error = f"preview: {exc}"
                 return

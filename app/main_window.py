@@ -104,6 +104,9 @@ class MainWindow(QMainWindow):
         model.libraryChanged.connect(self._update_title)
 
         self.frames = 0
+        #: Panels added later redraw from the frame timer too: ``fn(frame_number)``, each
+        #: checking its own visibility (see on_frame).
+        self.frame_listeners: list = []
         self.frame_timer = QTimer(self)
         self.frame_timer.setTimerType(Qt.PreciseTimer)
         self.frame_timer.timeout.connect(self.on_frame)
@@ -152,10 +155,15 @@ class MainWindow(QMainWindow):
     def on_frame(self) -> None:
         """30 Hz: sample the telemetry and redraw what changed (pull, never push)."""
         self.model.sample()
-        if self.frames % 2 == 0:
+        # A panel that cannot be seen (closed, or a tab behind another) is not redrawn.
+        if self.frames % 2 == 0 and self.skeleton.isVisible():
             self.skeleton.refresh()  # 15 per second: half the feed's rate is smooth enough for a pose
-        self.plots.refresh()
-        self.training.refresh()
+        if self.plots.isVisible():
+            self.plots.refresh()
+        if self.training.isVisible():
+            self.training.refresh()
+        for refresh in self.frame_listeners:
+            refresh(self.frames)
         self.frames += 1
         engine = self.model.engine
         if engine is not None and self.frames % 10 == 0:

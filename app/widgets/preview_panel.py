@@ -37,6 +37,10 @@ class PreviewPanel(QWidget):
 
     def refresh(self) -> None:
         host = self._model.host
+        # Paced to what is visible: the host's render thread renders only while this panel shows.
+        host.render_wanted = self.isVisible()
+        if not host.render_wanted:
+            return
         if host.render_error:
             self.image_label.setText(host.render_error)
             return

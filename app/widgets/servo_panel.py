@@ -122,6 +122,8 @@ class ServoPanel(QWidget):
         return None
 
     def refresh(self) -> None:
+        if not self.isVisible():   # a closed or tabbed-away panel costs nothing
+            return
         m = self._model
         port = m.host.port if m.engine is not None else None
         if m.connecting:
