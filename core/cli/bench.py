@@ -16,6 +16,7 @@ TOPICS: dict[str, tuple[str, str]] = {
     "capture": ("core.capture.bench", "skeleton -> angles throughput (batch) and live per-frame latency"),
     "playback": ("core.upg.bench", "on-line UPG tick cost and batch rollout throughput"),
     "learn": ("core.optim.bench", "learners on the MSR clips: the paper's Table 1"),
+    "continue": ("core.optim.bench_continue", "learn the first half of each clip, play on, judge the rest"),
     "library": ("core.io.library.bench", "library save/load cost and file size"),
     "bus": ("core.io.dynamixel.bench", "servo bus latency, loop jitter, emergency-stop latency, preview fps"),
     "mirror": ("core.sources.bench", "live imitation latency and sustained input rate"),

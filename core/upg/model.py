@@ -16,6 +16,13 @@ Schedules are piecewise constant: value ``k`` becomes the target at
 output move smoothly between targets. Everything is numbers and lists, so a
 motion round-trips through JSON exactly (floats are written with ``repr``
 precision by :mod:`json`).
+
+**Sections** (schema 2): a motion records its *loop*, the steady rhythmic
+section ``[loop_start, loop_end)`` where goals are held and the oscillators run
+at a constant amplitude; before it lies the *intro* (rest, raise), after it the
+*outro* (lower). A loop that lasts to the end of the demonstration (``loop_end``
+None) has no outro. A purely discrete motion has no loop (``loop_start`` None).
+Motions of schema 1 (dense goal grids, no sections) load as motions without a loop.
 """
 
 from __future__ import annotations
@@ -26,7 +33,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Older schemas :meth:`LearnedMotion.from_dict` still reads (and upgrades in memory).
+READABLE_SCHEMAS = (1, 2)
 
 
 def _arr(value, name: str, ndim: int) -> np.ndarray:
@@ -157,6 +166,20 @@ class JointModel:
     rhythmic: RhythmicPart
 
 
+@dataclass(frozen=True)
+class Section:
+    """One span of a motion: ``intro``, ``loop`` or ``outro``, ``[start, end)`` seconds of motion time."""
+
+    name: str
+    start: float
+    end: float
+
+    @property
+    def rhythmic(self) -> bool:
+        """The loop is the section the oscillators hold."""
+        return self.name == "loop"
+
+
 @dataclass
 class LearnedMotion:
     """A whole-robot learned motion.
@@ -173,6 +196,10 @@ class LearnedMotion:
         Integration step (s) the model was trained and evaluated with.
     meta : dict
         JSON-safe: robot profile, optimiser and settings, seed, metrics, source.
+    loop_start : float or None
+        Start (s) of the loop section; None: no loop (a purely discrete motion).
+    loop_end : float or None
+        End (s) of the loop; None with a ``loop_start``: the loop lasts to the end (no outro).
     """
 
     joints: tuple[JointModel, ...]
@@ -180,6 +207,8 @@ class LearnedMotion:
     duration: float
     dt: float = 0.005
     meta: dict = field(default_factory=dict)
+    loop_start: float | None = None
+    loop_end: float | None = None
 
     def __post_init__(self) -> None:
         self.joints = tuple(self.joints)
@@ -190,6 +219,45 @@ class LearnedMotion:
             raise ValueError("field 'omega' must be positive")
         if not (self.duration > 0 and self.dt > 0):
             raise ValueError("fields 'duration' and 'dt' must be positive")
+        self._check_sections()
+
+    def _check_sections(self) -> None:
+        ls, le = self.loop_start, self.loop_end
+        if ls is None:
+            if le is not None:
+                raise ValueError("field 'sections': an outro needs a loop before it")
+            return
+        if not (math.isfinite(ls) and 0.0 <= ls < self.duration):
+            raise ValueError(f"field 'sections': loop start {ls!r} must lie in [0, duration {self.duration!r})")
+        if le is not None and not (math.isfinite(le) and ls < le < self.duration):
+            raise ValueError(f"field 'sections': loop end {le!r} must lie between the loop start {ls!r} "
+                             f"and the duration {self.duration!r}")
+
+    @property
+    def has_loop(self) -> bool:
+        """The motion has a steady rhythmic section to hold (sustain)."""
+        return self.loop_start is not None
+
+    @property
+    def sections(self) -> tuple[Section, ...]:
+        """``intro`` (if the loop starts after 0), ``loop``, ``outro`` (if the loop ends before the end).
+
+        A motion without a loop is one ``intro`` spanning it all.
+        """
+        if self.loop_start is None:
+            return (Section("intro", 0.0, float(self.duration)),)
+        end = float(self.duration if self.loop_end is None else self.loop_end)
+        out = []
+        if self.loop_start > 0:
+            out.append(Section("intro", 0.0, float(self.loop_start)))
+        out.append(Section("loop", float(self.loop_start), end))
+        if self.loop_end is not None:
+            out.append(Section("outro", end, float(self.duration)))
+        return tuple(out)
+
+    def section(self, name: str) -> Section | None:
+        """The section called ``name``, or None."""
+        return next((s for s in self.sections if s.name == name), None)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -209,6 +277,7 @@ class LearnedMotion:
             "omega": float(self.omega),
             "duration": float(self.duration),
             "dt": float(self.dt),
+            "sections": [{"name": sec.name, "start": sec.start, "end": sec.end} for sec in self.sections],
             "meta": self.meta,
             "joints": [
                 {
@@ -239,8 +308,9 @@ class LearnedMotion:
         if not isinstance(data, dict):
             raise ValueError("motion must be a JSON object")
         version = data.get("schema_version")
-        if version != SCHEMA_VERSION:
-            raise ValueError(f"unsupported motion schema_version {version!r} (this version reads {SCHEMA_VERSION})")
+        if isinstance(version, bool) or version not in READABLE_SCHEMAS:
+            raise ValueError(f"unsupported motion schema_version {version!r} (this version reads "
+                             f"{', '.join(map(str, READABLE_SCHEMAS))})")
         joints_raw = data.get("joints")
         if not isinstance(joints_raw, list):
             raise ValueError("field 'joints' must be a list")
@@ -273,9 +343,13 @@ class LearnedMotion:
         meta = data.get("meta", {})
         if not isinstance(meta, dict):
             raise ValueError("field 'meta' must be an object")
+        duration = _num(data, "duration", "motion", True)
+        # schema 1 had no sections: such a motion has no loop (its dense goals follow the wave)
+        loop_start, loop_end = _parse_sections(data.get("sections"), duration) if version >= 2 else (None, None)
         return cls(
             joints=tuple(joints), omega=_num(data, "omega", "motion", True),
-            duration=_num(data, "duration", "motion", True), dt=_num(data, "dt", "motion", True), meta=meta,
+            duration=duration, dt=_num(data, "dt", "motion", True), meta=meta,
+            loop_start=loop_start, loop_end=loop_end,
         )
 
     def to_json(self) -> str:
@@ -288,3 +362,31 @@ class LearnedMotion:
         except json.JSONDecodeError as exc:
             raise ValueError(f"not JSON: {exc}") from None
         return cls.from_dict(data)
+
+
+def _parse_sections(raw, duration: float) -> tuple[float | None, float | None]:
+    """``sections`` of a schema-2 motion -> ``(loop_start, loop_end)``; ValueError names the field."""
+    if not isinstance(raw, list) or not raw:
+        raise ValueError("field 'sections' must be a non-empty list of {name, start, end} objects")
+    spans = []
+    for i, sec in enumerate(raw):
+        where = f"sections[{i}]"
+        if not isinstance(sec, dict) or sec.get("name") not in ("intro", "loop", "outro"):
+            raise ValueError(f"{where}: must be an object whose 'name' is intro, loop or outro")
+        spans.append((sec["name"], _num(sec, "start", where), _num(sec, "end", where)))
+    names = [n for n, _, _ in spans]
+    if names not in (["intro"], ["loop"], ["intro", "loop"], ["loop", "outro"], ["intro", "loop", "outro"]):
+        raise ValueError(f"field 'sections': expected intro, loop, outro in that order (each optional, a loop "
+                         f"for an outro), got {', '.join(names)}")
+    if spans[0][1] != 0.0 or abs(spans[-1][2] - duration) > 1e-9 * max(1.0, duration):
+        raise ValueError(f"field 'sections' must cover the motion from 0 to its duration {duration!r}")
+    for (n0, _, e0), (n1, s1, _) in zip(spans, spans[1:]):
+        if s1 != e0:
+            raise ValueError(f"field 'sections': {n1} must start where {n0} ends ({e0!r}), got {s1!r}")
+    for n, s0, e0 in spans:
+        if not e0 > s0:
+            raise ValueError(f"field 'sections': {n} must end after it starts, got [{s0!r}, {e0!r}]")
+    loop = next(((s0, e0) for n, s0, e0 in spans if n == "loop"), None)
+    if loop is None:
+        return None, None
+    return loop[0], (loop[1] if names[-1] == "outro" else None)

@@ -1,0 +1,390 @@
+"""The compact UPG network of a clip: find its structure, fit it, make the LearnedMotion.
+
+:func:`find_structure` is the one search every learner shares (clock, loop,
+goal-change times, stiffness; :mod:`core.optim.structure`). Inside a structure
+one joint's model is
+
+    y(t) = y0 * phi0(t) + sum_k goals_k * psi_k(t)
+           + env(t) * sum_h A_h cos(h omega t + phase_h)
+
+linear in ``(y0, goals, A_h cos phase_h, -A_h sin phase_h)``, so
+:func:`fit_joint` solves it exactly (with a tiny ridge) and
+:func:`build_compact_motion` turns the numbers into the model the player and
+the rollout run: goals at the change times, the oscillators' amplitude 0
+outside the loop and ``A_h`` inside it, integer frequency ratios ``h``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.optim.metrics import bandpass
+from core.optim.structure import (EFFECTIVE_SAMPLES_PER_S, GoalSearch, JointData, Structure, StructureSettings,
+                                  complex_envelope, goal_step_basis, harmonic_columns, information_criterion,
+                                  loop_envelope, loop_span, refine_frequency, select_goal_times, shared_frequency)
+from core.upg.model import DiscretePart, JointModel, LearnedMotion, RhythmicPart
+
+_RIDGE = 1e-6
+
+
+@dataclass
+class JointFit:
+    """One joint's numbers inside a structure (degrees, radians).
+
+    Attributes
+    ----------
+    name : str
+    y0 : float
+    goals : ndarray, shape (K,)
+    harmonics : ndarray of int, shape (M,)
+        Which harmonics of the clock it keeps (1-based).
+    amplitudes : ndarray, shape (M,)
+    phases : ndarray, shape (M,)
+    nrmse : float
+        NRMSE% of the fit on the joint's valid samples (the linear model is the rollout).
+    b : float
+        The joint's discrete stiffness (1/s).
+    """
+
+    name: str
+    y0: float
+    goals: np.ndarray
+    harmonics: np.ndarray
+    amplitudes: np.ndarray
+    phases: np.ndarray
+    nrmse: float = float("nan")
+    b: float = 20.0
+
+
+def structure_settings(settings) -> StructureSettings:
+    """The structure search settings carried by a learner's settings (same field names)."""
+    base = StructureSettings()
+    kw = {f: getattr(settings, f) for f in ("f_min_hz", "f_max_hz", "min_cycles", "envelope_level", "goal_step_s",
+                                            "max_goals") if hasattr(settings, f)}
+    kw["max_harmonics"] = int(getattr(settings, "max_oscillators", base.max_harmonics))
+    if getattr(settings, "b", 0.0) and settings.b > 0:
+        kw["stiffness_grid"] = (float(settings.b),)
+    return StructureSettings(**{**base.__dict__, **kw})
+
+
+def problem_joints(problem, min_range_deg: float) -> list[JointData]:
+    """The moving joints of a training problem as :class:`JointData` (same order as ``problem.joints``)."""
+    return [JointData(j.values, j.valid, max(j.range_deg, 1e-9), j.range_deg >= min_range_deg)
+            for j in problem.joints if j.range_deg > 1e-9]
+
+
+def find_structure(problem, settings) -> Structure:
+    """The compact structure of a training problem (see :mod:`core.optim.structure`).
+
+    1. Goals alone (greedy, information criterion) for each stiffness: the
+       discrete model and what it leaves.
+    2. The clock from what the goals leave (band-passed: the raise and the
+       lower are not waving), the loop from its envelope.
+    3. The loop's edges moved in quarter periods, the stiffness over its grid:
+       the goals are searched again with the rhythm in the design each time,
+       and the information criterion picks (or keeps the discrete model).
+
+    Parameters
+    ----------
+    problem : core.optim.data.Problem
+    settings : LearnerSettings
+        ``dt``, ``d``, ``a``, ``c``, ``min_range_deg``, ``max_oscillators`` and
+        the structure fields of :class:`~core.optim.structure.StructureSettings`.
+    """
+    s = structure_settings(settings)
+    t = problem.times
+    joints = problem_joints(problem, settings.min_range_deg)
+    duration = float(problem.duration)
+    if not joints:
+        return Structure(2 * np.pi, 0, None, None, np.zeros(1), s.stiffness_grid[0])
+    search = GoalSearch.of(joints, duration)
+    grid = np.arange(0.0, duration, s.goal_step_s)
+    bases = {b: goal_step_basis(t, grid, b, settings.d, settings.dt) for b in s.stiffness_grid}
+    criterion: dict = {}
+    # 1. goals alone
+    best = None
+    for b, basis in bases.items():
+        fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0]])
+        chosen, crit, _ = select_goal_times(search, fixed, basis, observable(grid, duration, b), s.max_goals)
+        criterion[f"discrete b={b:g}"] = crit
+        if best is None or crit < best[0]:
+            best = (crit, b, chosen, None, None, 2 * np.pi)
+    # 2. the clock and the loop from what the goals leave
+    f_lo = max(s.f_min_hz, s.min_cycles / duration)
+    f_hi = min(s.f_max_hz, 0.45 / float(np.median(np.diff(t))))
+    if t.size >= 8 and f_lo < f_hi:
+        s_band = StructureSettings(**{**s.__dict__, "f_min_hz": f_lo, "f_max_hz": f_hi})
+        residual = _residual(search, joints, bases[best[1]][:, best[2]], bases[best[1]][:, 0])
+        valid = np.column_stack([j.valid for j in joints if j.scored] or [j.valid for j in joints])
+        waves = bandpass(residual, t, valid, (f_lo, f_hi))
+        omega = shared_frequency(t, waves, s_band)
+        loop = loop_span(t, complex_envelope(t, waves, omega), omega, s)
+        if loop is not None:
+            in_loop = (t >= loop[0]) & (t <= (loop[1] if loop[1] is not None else t[-1]))
+            omega = refine_frequency(t, waves, omega, s.max_harmonics, in_loop.astype(float))
+            # 3. the loop's edges (at the stiffness of the goals-alone model), then the stiffness
+            b0 = best[1]
+            found = _search_loop(t, search, bases[b0], b0, grid, omega, loop, s, settings)
+            criterion[f"loop b={b0:g}"] = found[0]
+            if found[0] < best[0]:
+                best = (found[0], b0, found[1], found[2], found[3], omega)
+            for b, basis in bases.items():
+                if b == b0:
+                    continue
+                crit_b, chosen_b = _loop_criterion(t, search, basis, b, grid, omega, found[2], found[3], s, settings)
+                criterion[f"loop b={b:g}"] = crit_b
+                if crit_b < best[0]:
+                    best = (crit_b, b, chosen_b, found[2], found[3], omega)
+    crit, b, chosen, start, end, omega = best
+    criterion["chosen"] = crit
+    if start is None:
+        return Structure(omega if omega else 2 * np.pi, 0, None, None, grid[chosen], b, criterion)
+    return Structure(omega, s.max_harmonics, start, end, grid[chosen], b, criterion)
+
+
+def _residual(search: GoalSearch, joints, goal_cols: np.ndarray, first: np.ndarray) -> np.ndarray:
+    """What the given goal columns (and y0) leave of each scored joint, range-scaled, shape (n, J)."""
+    scored = [j for j in joints if j.scored] or joints
+    a = np.column_stack([1.0 - first, goal_cols])
+    out = np.zeros((a.shape[0], len(scored)))
+    for k, j in enumerate(scored):
+        v = j.valid
+        coef, *_ = np.linalg.lstsq(a[v], j.values[v] / j.scale, rcond=None)
+        out[:, k] = j.values / j.scale - a @ coef
+    return out
+
+
+def observable(grid: np.ndarray, t_end: float, b: float) -> np.ndarray:
+    """Candidate goal changes whose step response reaches half its height before the data ends, shape (C,).
+
+    A goal that takes over later is seen only at the foot of its response: its
+    value would be a wild extrapolation of the last few samples. The
+    critically damped response ``1 - (1 + x) e^-x`` (``x = b t / 2``) is half way at ``x = 1.678``.
+    """
+    return grid <= t_end - 2 * 1.678 / b
+
+
+def _loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, settings):
+    """Criterion and goals of one loop placement: (criterion, chosen candidate indices)."""
+    env = loop_envelope(t, start, end, settings.a, settings.c)
+    rhythm = harmonic_columns(t, env, omega, s.max_harmonics)
+    fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0], rhythm])
+    period = 2 * np.pi / omega
+    # no goal change inside the loop after its first period (a raise may end once the waving has begun)
+    allowed = observable(grid, t[-1], basis_b) & ~((grid > start + period) & (grid < (end if end is not None else np.inf)))
+    extra = search.n_joints * 2 * s.max_harmonics + 1 + (1 if end is None else 2)
+    chosen, crit, _ = select_goal_times(search, fixed, basis, allowed, s.max_goals, extra)
+    return crit, chosen
+
+
+def _search_loop(t, search, basis, basis_b, grid, omega, loop, s, settings):
+    """Coordinate search of the loop's edges in quarter periods around the envelope's: (crit, chosen, start, end).
+
+    The start moves from half a period earlier to a period later, a closed end a period either way;
+    an open end (the waving lasts to the end of the data) stays open.
+    """
+    period = 2 * np.pi / omega
+    t_end = float(t[-1])
+    start, end = loop
+    cache: dict = {}
+
+    def evaluate(a, e):
+        key = (round(a, 6), None if e is None else round(e, 6))
+        if key not in cache:
+            cache[key] = _loop_criterion(t, search, basis, basis_b, grid, omega, a, e, s, settings)
+        return cache[key]
+
+    def ends(a):
+        # an open loop stays open: the envelope says the waving lasts to the end of the data
+        if end is None:
+            return {None}
+        cands = set()
+        for k in range(-4, 5):
+            e = end + 0.25 * k * period
+            if e >= t_end - 0.5 * period:
+                cands.add(None)
+            elif a + s.min_cycles * period <= e:
+                cands.add(e)
+        return cands or {end}
+
+    def starts(e):
+        cands = set()
+        for k in range(-2, 5):
+            a = max(0.0, start + 0.25 * k * period)
+            a = 0.0 if a < 0.5 * period else a
+            if (e if e is not None else t_end) - a >= s.min_cycles * period:
+                cands.add(a)
+        return cands or {start}
+
+    best_start, best_end = start, end
+    for _ in range(2):
+        best_end = min(ends(best_start), key=lambda e: evaluate(best_start, e)[0])
+        best_start = min(starts(best_end), key=lambda a: evaluate(a, best_end)[0])
+    crit, chosen = evaluate(best_start, best_end)
+    return crit, chosen, best_start, best_end
+
+
+def goal_value_columns(steps: np.ndarray) -> np.ndarray:
+    """Step responses -> ``[y0 response, goal 0 .. goal K-1 responses]``, shape (n, K + 1).
+
+    Goal k is in force from its time to the next one: its column is its step
+    minus the next step (the last goal's is its step).
+    """
+    cols = steps.copy()
+    cols[:, :-1] -= steps[:, 1:]
+    return np.column_stack([1.0 - steps[:, 0], cols])
+
+
+def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, times: np.ndarray,
+              st: Structure, steps: dict, envelope: np.ndarray, prune: bool = True) -> JointFit:
+    """Least-squares numbers of one joint inside a structure.
+
+    The joint picks its own stiffness from ``steps`` (the criterion pays for
+    it); its initial value and goals are held within its samples' range
+    widened by a tenth on each side (a goal seen only briefly, or in a gap of
+    lost frames, is otherwise a wild extrapolation); harmonics the information
+    criterion does not pay for are dropped.
+
+    Parameters
+    ----------
+    values, valid : ndarray, shape (n,)
+    scale : float
+        The joint's range (deg): the fit is done on scaled data.
+    times : ndarray, shape (n,)
+    st : Structure
+    steps : dict of float to ndarray, shape (n, K) each
+        :func:`~core.optim.structure.goal_step_basis` at ``st.goal_times``, per stiffness.
+    envelope : ndarray, shape (n,)
+        :func:`~core.optim.structure.loop_envelope` of the structure.
+    prune : bool
+        Drop harmonics the criterion does not pay for.
+    """
+    v = valid
+    y = values[v] / scale
+    lo, hi = float(y.min()) - 0.1, float(y.max()) + 0.1
+    k = st.goal_times.size
+    n = int(v.sum())
+    n_eff = max(EFFECTIVE_SAMPLES_PER_S * float(times[-1] - times[0]), 2.0)
+    extra = 1 if len(steps) > 1 else 0      # a chosen stiffness is a fitted number
+    all_cols = harmonic_columns(times, envelope, st.omega, st.harmonics)[v] if st.harmonics else None
+
+    def solve(disc: np.ndarray, keep: list[int]):
+        rhythm = np.zeros((n, 0))
+        if keep:
+            sel = np.concatenate([[2 * (h - 1), 2 * (h - 1) + 1] for h in keep]).astype(int)
+            rhythm = all_cols[:, sel]
+        a = np.column_stack([disc, rhythm])
+        ata = a.T @ a + _RIDGE * n * np.eye(a.shape[1])
+        coef = np.linalg.solve(ata, a.T @ y)
+        if np.any(coef[:k + 1] < lo) or np.any(coef[:k + 1] > hi):
+            coef = _bounded(a, y, k + 1, lo, hi)
+        r = y - a @ coef
+        return coef, float(r @ r)
+
+    def crit(sse_, keep):
+        return information_criterion(sse_, n, n_eff, 1 + k + 2 * len(keep) + extra)
+
+    best = None
+    for b, st_b in steps.items():
+        disc = goal_value_columns(st_b)[v]
+        harmonics = list(range(1, st.harmonics + 1))
+        coef, sse = solve(disc, harmonics)
+        current = crit(sse, harmonics)
+        if prune:
+            for h in sorted(harmonics, reverse=True):
+                trial = [x for x in harmonics if x != h]
+                c2, s2 = solve(disc, trial)
+                b2 = crit(s2, trial)
+                if b2 <= current:
+                    harmonics, coef, sse, current = trial, c2, s2, b2
+        if best is None or current < best[0]:
+            best = (current, b, harmonics, coef, sse)
+    _, b, harmonics, coef, sse = best
+    y0 = float(coef[0]) * scale
+    goals = coef[1:1 + k] * scale
+    rc = coef[1 + k:].reshape(-1, 2) * scale   # (M, [cos, sin])
+    amps = np.hypot(rc[:, 0], rc[:, 1])
+    # A cos(x + p) = A cos p cos x - A sin p sin x
+    phases = np.arctan2(-rc[:, 1], rc[:, 0])
+    return JointFit(name, y0, goals, np.asarray(harmonics, dtype=int), amps, phases,
+                    100.0 * float(np.sqrt(sse / max(n, 1))), float(b))
+
+
+def _bounded(a: np.ndarray, y: np.ndarray, n_bounded: int, lo: float, hi: float) -> np.ndarray:
+    """The tiny-ridge least squares with the first ``n_bounded`` coefficients in ``[lo, hi]`` (BVLS)."""
+    from scipy.optimize import lsq_linear
+
+    p = a.shape[1]
+    lower = np.full(p, -np.inf)
+    upper = np.full(p, np.inf)
+    lower[:n_bounded], upper[:n_bounded] = lo, hi
+    a_aug = np.vstack([a, np.sqrt(_RIDGE * a.shape[0]) * np.eye(p)])
+    y_aug = np.concatenate([y, np.zeros(p)])
+    return lsq_linear(a_aug, y_aug, bounds=(lower, upper), method="bvls").x
+
+
+def build_compact_motion(st: Structure, fits: list[JointFit], duration: float, settings,
+                         constant: list[tuple[str, float]] = ()) -> LearnedMotion:
+    """The LearnedMotion of a structure and its joints' numbers.
+
+    Parameters
+    ----------
+    st : Structure
+    fits : list of JointFit
+    duration : float
+    settings : LearnerSettings
+        ``dt``, ``d``, ``a``, ``c`` of the model.
+    constant : list of (name, degrees)
+        Joints that do not move: held at that value.
+    """
+    if st.has_loop:
+        amp_times = [0.0] if st.loop_start <= 0 else [0.0, st.loop_start]
+        if st.loop_end is not None:
+            amp_times.append(st.loop_end)
+        on = [0.0] * len(amp_times)
+        on[0 if st.loop_start <= 0 else 1] = 1.0
+    else:
+        amp_times, on = [0.0], [0.0]
+    amp_times_arr, on_arr = np.asarray(amp_times), np.asarray(on)
+    models = []
+    for f in fits:
+        keep = f.amplitudes > 1e-9
+        rhy = RhythmicPart(f.harmonics[keep].astype(float), _wrap(f.phases[keep]), amp_times_arr.copy(),
+                           f.amplitudes[keep, None] * on_arr[None, :], settings.a, settings.c)
+        disc = DiscretePart(f.y0, st.goal_times.copy(), f.goals.copy(), f.b, settings.d)
+        models.append(JointModel(f.name, disc, rhy))
+    for name, value in constant:
+        models.append(JointModel(name, DiscretePart(float(value), np.zeros(1), np.array([float(value)]), st.b,
+                                                     settings.d), RhythmicPart.empty()))
+    motion = LearnedMotion(tuple(models), st.omega, duration, settings.dt,
+                           loop_start=st.loop_start if st.has_loop else None,
+                           loop_end=st.loop_end if st.has_loop else None)
+    motion.meta["structure"] = {
+        "learned_times": True, "clock_hz": st.omega / (2 * np.pi), "harmonics": st.harmonics,
+        "goals": int(st.goal_times.size), "stiffness": st.b,
+        "criterion": {k: float(v) for k, v in st.criterion.items()},
+    }
+    return motion
+
+
+def _wrap(phase: np.ndarray) -> np.ndarray:
+    return (np.asarray(phase, dtype=np.float64) + np.pi) % (2 * np.pi) - np.pi
+
+
+def fit_all(problem, settings, st: Structure | None = None) -> tuple[Structure, list[JointFit], list]:
+    """Structure and least-squares joint fits of a problem: (structure, fits, constant joints)."""
+    st = find_structure(problem, settings) if st is None else st
+    times = problem.times
+    grid = structure_settings(settings).stiffness_grid
+    steps = {b: goal_step_basis(times, st.goal_times, b, settings.d, settings.dt) for b in grid}
+    env = loop_envelope(times, st.loop_start, st.loop_end, settings.a, settings.c) if st.has_loop \
+        else np.zeros_like(times)
+    fits, const = [], []
+    for j in problem.joints:
+        if j.range_deg <= 1e-9:
+            const.append((j.name, float(j.values[j.valid].mean())))
+            continue
+        fits.append(fit_joint(j.name, j.values, j.valid, j.range_deg, times, st, steps, env))
+    return st, fits, const
