@@ -27,6 +27,13 @@ from core.optim.structure import (EFFECTIVE_SAMPLES_PER_S, GoalSearch, JointData
 from core.upg.model import DiscretePart, JointModel, LearnedMotion, RhythmicPart
 
 _RIDGE = 1e-6
+#: Goals may lie this share of a joint's range beyond its samples' range (see :func:`fit_joint`).
+GOAL_MARGIN = 2.0
+#: The initial value and the last goal stay within this share of the range beyond the samples' range.
+END_MARGIN = 0.1
+OBSERVE_END = 1.0
+PER_JOINT_B = True
+SEARCH_HARMONICS = 1
 
 
 @dataclass
@@ -100,6 +107,7 @@ def find_structure(problem, settings) -> Structure:
     if not joints:
         return Structure(2 * np.pi, 0, None, None, np.zeros(1), s.stiffness_grid[0])
     search = GoalSearch.of(joints, duration)
+    seen = search.seen
     grid = np.arange(0.0, duration, s.goal_step_s)
     bases = {b: goal_step_basis(t, grid, b, settings.d, settings.dt) for b in s.stiffness_grid}
     criterion: dict = {}
@@ -107,7 +115,7 @@ def find_structure(problem, settings) -> Structure:
     best = None
     for b, basis in bases.items():
         fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0]])
-        chosen, crit, _ = select_goal_times(search, fixed, basis, observable(grid, duration, b), s.max_goals)
+        chosen, crit, _ = select_goal_times(search, fixed, basis, observable(grid, t, seen, b), s.max_goals)
         criterion[f"discrete b={b:g}"] = crit
         if best is None or crit < best[0]:
             best = (crit, b, chosen, None, None, 2 * np.pi)
@@ -156,25 +164,39 @@ def _residual(search: GoalSearch, joints, goal_cols: np.ndarray, first: np.ndarr
     return out
 
 
-def observable(grid: np.ndarray, t_end: float, b: float) -> np.ndarray:
-    """Candidate goal changes whose step response reaches half its height before the data ends, shape (C,).
+def observable(grid: np.ndarray, times: np.ndarray, seen: np.ndarray, b: float) -> np.ndarray:
+    """Candidate goal changes the data can tell the value of, shape (C,).
 
-    A goal that takes over later is seen only at the foot of its response: its
-    value would be a wild extrapolation of the last few samples. The
-    critically damped response ``1 - (1 + x) e^-x`` (``x = b t / 2``) is half way at ``x = 1.678``.
+    A step response ``1 - (1 + x) e^-x`` (``x = b t / 2``) is half way at
+    ``x = 1.678``: a change counts when its response reaches half its height
+    before the data ends and some sample is seen while it rises (not in a
+    gap of lost frames). Otherwise its goal would be a wild extrapolation.
+
+    Parameters
+    ----------
+    grid : ndarray, shape (C,)
+    times : ndarray, shape (n,)
+    seen : ndarray of bool, shape (n,)
+        Samples where some scored joint is valid.
+    b : float
     """
-    return grid <= t_end - 2 * 1.678 / b
+    half = 2 * 1.678 / b
+    ok = grid <= times[-1] - OBSERVE_END * half
+    t_seen = times[seen]
+    first = np.searchsorted(t_seen, grid, side="left")
+    after = np.where(first < t_seen.size, t_seen[np.minimum(first, t_seen.size - 1)], np.inf)
+    return ok & (after <= grid + half)
 
 
 def _loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, settings):
     """Criterion and goals of one loop placement: (criterion, chosen candidate indices)."""
     env = loop_envelope(t, start, end, settings.a, settings.c)
-    rhythm = harmonic_columns(t, env, omega, s.max_harmonics)
+    rhythm = harmonic_columns(t, env, omega, SEARCH_HARMONICS)
     fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0], rhythm])
     period = 2 * np.pi / omega
     # no goal change inside the loop after its first period (a raise may end once the waving has begun)
-    allowed = observable(grid, t[-1], basis_b) & ~((grid > start + period) & (grid < (end if end is not None else np.inf)))
-    extra = search.n_joints * 2 * s.max_harmonics + 1 + (1 if end is None else 2)
+    allowed = observable(grid, t, search.seen, basis_b) & ~((grid > start + period) & (grid < (end if end is not None else np.inf)))
+    extra = search.n_joints * 2 * SEARCH_HARMONICS + 1 + (1 if end is None else 2)
     chosen, crit, _ = select_goal_times(search, fixed, basis, allowed, s.max_goals, extra)
     return crit, chosen
 
@@ -242,10 +264,12 @@ def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, ti
     """Least-squares numbers of one joint inside a structure.
 
     The joint picks its own stiffness from ``steps`` (the criterion pays for
-    it); its initial value and goals are held within its samples' range
-    widened by a tenth on each side (a goal seen only briefly, or in a gap of
-    lost frames, is otherwise a wild extrapolation); harmonics the information
-    criterion does not pay for are dropped.
+    it); its goals are held within its samples' range widened by
+    :data:`GOAL_MARGIN` of it on each side (a goal may lie past the posture
+    it drives to, so that a critically damped system gets there in time, but
+    not by more), its initial value and last goal (the posture it ends in)
+    within :data:`END_MARGIN`; harmonics the information criterion does not
+    pay for are dropped.
 
     Parameters
     ----------
@@ -263,9 +287,13 @@ def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, ti
     """
     v = valid
     y = values[v] / scale
-    lo, hi = float(y.min()) - 0.1, float(y.max()) + 0.1
     k = st.goal_times.size
     n = int(v.sum())
+    # y0 and the last goal (the posture the motion ends in and holds) stay near postures the data shows;
+    # the other goals are aims a critically damped part drives towards, which may lie further out
+    lo = np.full(k + 1, float(y.min()) - GOAL_MARGIN)
+    hi = np.full(k + 1, float(y.max()) + GOAL_MARGIN)
+    lo[[0, -1]], hi[[0, -1]] = float(y.min()) - END_MARGIN, float(y.max()) + END_MARGIN
     n_eff = max(EFFECTIVE_SAMPLES_PER_S * float(times[-1] - times[0]), 2.0)
     extra = 1 if len(steps) > 1 else 0      # a chosen stiffness is a fitted number
     all_cols = harmonic_columns(times, envelope, st.omega, st.harmonics)[v] if st.harmonics else None
@@ -312,7 +340,7 @@ def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, ti
                     100.0 * float(np.sqrt(sse / max(n, 1))), float(b))
 
 
-def _bounded(a: np.ndarray, y: np.ndarray, n_bounded: int, lo: float, hi: float) -> np.ndarray:
+def _bounded(a: np.ndarray, y: np.ndarray, n_bounded: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """The tiny-ridge least squares with the first ``n_bounded`` coefficients in ``[lo, hi]`` (BVLS)."""
     from scipy.optimize import lsq_linear
 
@@ -378,6 +406,8 @@ def fit_all(problem, settings, st: Structure | None = None) -> tuple[Structure, 
     st = find_structure(problem, settings) if st is None else st
     times = problem.times
     grid = structure_settings(settings).stiffness_grid
+    if not PER_JOINT_B:
+        grid = (st.b,)
     steps = {b: goal_step_basis(times, st.goal_times, b, settings.d, settings.dt) for b in grid}
     env = loop_envelope(times, st.loop_start, st.loop_end, settings.a, settings.c) if st.has_loop \
         else np.zeros_like(times)

@@ -48,7 +48,7 @@ class FastSettings(LearnerSettings):
     min_cycles: float = 1.5
     envelope_level: float = 0.5
     goal_step_s: float = 1.0 / 15.0
-    max_goals: int = 12
+    max_goals: int = 16
     b: float = 0.0
     max_oscillators: int = 3
 

@@ -75,7 +75,7 @@ class StructureSettings:
     min_cycles: float = 1.5
     envelope_level: float = 0.5
     goal_step_s: float = 1.0 / 15.0
-    stiffness_grid: tuple = (8.0, 12.0, 20.0, 30.0)
+    stiffness_grid: tuple = (8.0, 14.0, 25.0, 45.0)
     max_goals: int = 12
 
 
@@ -364,12 +364,15 @@ class GoalSearch:
     n_eff : float
         Effective independent samples (:data:`EFFECTIVE_SAMPLES_PER_S` per second per joint).
     n_joints : int
+    seen : ndarray of bool, shape (n,)
+        Samples where some scored joint is valid.
     """
 
     groups: list
     n_samples: int
     n_eff: float
     n_joints: int
+    seen: np.ndarray
 
     @classmethod
     def of(cls, joints: list[JointData], duration: float) -> "GoalSearch":
@@ -379,7 +382,8 @@ class GoalSearch:
             by_mask.setdefault(j.valid.tobytes(), []).append(j)
         groups = [(g[0].valid, np.column_stack([j.values[g[0].valid] / j.scale for j in g])) for g in by_mask.values()]
         n = int(sum(y.size for _, y in groups))
-        return cls(groups, n, EFFECTIVE_SAMPLES_PER_S * duration * len(scored), len(scored))
+        seen = np.any(np.column_stack([j.valid for j in scored]), axis=1)
+        return cls(groups, n, EFFECTIVE_SAMPLES_PER_S * duration * len(scored), len(scored), seen)
 
 
 def select_goal_times(search: GoalSearch, fixed: np.ndarray, basis: np.ndarray, allowed: np.ndarray,
