@@ -59,7 +59,7 @@ def find_clips(paths: list[str]) -> list[Path]:
 def count_parameters(motion, name: str) -> int:
     """Numbers the joint model ``name`` holds that were fitted (metrics.md, "parameters per joint").
 
-    Initial value and goals always; goal and amplitude knot times when the
+    Initial value, goals and ramp lengths always; goal and amplitude knot times when the
     learner chose them (``meta["structure"]["learned_times"]``), not when they
     are a fixed grid; per oscillator its phase and its amplitude at each knot
     inside a rhythmic section (or at every knot, without sections), plus one
@@ -69,7 +69,7 @@ def count_parameters(motion, name: str) -> int:
     joint = motion.joint(name)
     disc, rhy = joint.discrete, joint.rhythmic
     learned_times = bool((motion.meta.get("structure") or {}).get("learned_times", False))
-    count = 1 + disc.goals.size
+    count = 1 + disc.goals.size + int(np.count_nonzero(disc.ramps))   # initial value, goals, ramp lengths
     times = set(disc.goal_times[1:].tolist())
     m = rhy.n_oscillators
     if m:

@@ -21,9 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.optim.metrics import bandpass
-from core.optim.structure import (EFFECTIVE_SAMPLES_PER_S, GoalSearch, JointData, Structure, StructureSettings,
-                                  complex_envelope, goal_step_basis, harmonic_columns, information_criterion,
-                                  loop_envelope, loop_span, refine_frequency, select_goal_times, shared_frequency)
+from core.optim.goals import (EFFECTIVE_SAMPLES_PER_S, GoalSearch, JointData, floor_squared, information_criterion,
+                              select_goal_times)
+from core.optim.structure import (Structure, StructureSettings, complex_envelope, goal_step_basis, harmonic_columns,
+                                  loop_envelope, loop_span, refine_frequency, shared_frequency, wave_fit_sse)
 from core.upg.model import DiscretePart, JointModel, LearnedMotion, RhythmicPart
 
 _RIDGE = 1e-6
@@ -85,13 +86,16 @@ def problem_joints(problem, min_range_deg: float) -> list[JointData]:
 def find_structure(problem, settings) -> Structure:
     """The compact structure of a training problem (see :mod:`core.optim.structure`).
 
-    1. Goals alone (greedy, information criterion) for each stiffness: the
-       discrete model and what it leaves.
-    2. The clock from what the goals leave (band-passed: the raise and the
-       lower are not waving), the loop from its envelope.
-    3. The loop's edges moved in quarter periods, the stiffness over its grid:
-       the goals are searched again with the rhythm in the design each time,
-       and the information criterion picks (or keeps the discrete model).
+    1. **Rhythm**: what a few goal steps leave of the joints (steps only: a
+       ramp could follow the wave itself), band-passed (the raise and lower
+       are not waving), gives the clock (:func:`shared_frequency`) and the loop
+       (the span its envelope stays high, :func:`loop_span`). A loop counts
+       when the clock's harmonics explain at least :data:`RHYTHM_SHARE` of
+       what the goals left inside it.
+    2. **Goals**: with a loop, its edges are moved in quarter periods and the
+       goals searched with the rhythm in the design (no change inside the
+       loop); without, the goals alone. Then the stiffness over its grid. The
+       information criterion picks; the winner's goal set is refined stepwise.
 
     Parameters
     ----------
@@ -107,49 +111,166 @@ def find_structure(problem, settings) -> Structure:
     if not joints:
         return Structure(2 * np.pi, 0, None, None, np.zeros(1), s.stiffness_grid[0])
     search = GoalSearch.of(joints, duration)
-    seen = search.seen
-    grid = np.arange(0.0, duration, s.goal_step_s)
-    bases = {b: goal_step_basis(t, grid, b, settings.d, settings.dt) for b in s.stiffness_grid}
+    grid = Candidates.of(duration, s)
+    bases = {b: goal_step_basis(t, grid.starts, b, settings.d, settings.dt, grid.lengths) for b in s.stiffness_grid}
+    b_mid = s.stiffness_grid[len(s.stiffness_grid) // 2]
     criterion: dict = {}
-    # 1. goals alone
-    best = None
-    for b, basis in bases.items():
+    omega, loop, rhythm = _find_rhythm(t, search, joints, grid, bases[b_mid], b_mid, duration, s)
+    criterion["rhythm_share"] = rhythm
+    if loop is not None:
+        crit, chosen, start, end = _search_loop(t, search, bases[b_mid], b_mid, grid, omega, loop, s, settings)
+        best = (crit, b_mid, chosen)
+        criterion[f"loop b={b_mid:g}"] = crit
+        for b, basis in bases.items():
+            if b != b_mid:
+                found = _loop_criterion(t, search, basis, b, grid, omega, start, end, s, settings)
+                criterion[f"loop b={b:g}"] = found[0]
+                best = min(best, (found[0], b, found[1]), key=lambda x: x[0])
+        crit, b, _ = best
+        crit, chosen = _loop_criterion(t, search, bases[b], b, grid, omega, start, end, s, settings, refine=True)
+    else:
+        start = end = None
+        best = None
+        for b, basis in bases.items():
+            fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0]])
+            found = select_goal_times(search, fixed, basis, observable(grid, t, search.seen, b), s.max_goals,
+                                      starts=grid.starts, ends=grid.ends)
+            criterion[f"discrete b={b:g}"] = found[1]
+            if best is None or found[1] < best[0]:
+                best = (found[1], b)
+        b = best[1]
+        basis = bases[b]
         fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0]])
-        chosen, crit, _ = select_goal_times(search, fixed, basis, observable(grid, t, seen, b), s.max_goals)
-        criterion[f"discrete b={b:g}"] = crit
-        if best is None or crit < best[0]:
-            best = (crit, b, chosen, None, None, 2 * np.pi)
-    # 2. the clock and the loop from what the goals leave
-    f_lo = max(s.f_min_hz, s.min_cycles / duration)
-    f_hi = min(s.f_max_hz, 0.45 / float(np.median(np.diff(t))))
-    if t.size >= 8 and f_lo < f_hi:
-        s_band = StructureSettings(**{**s.__dict__, "f_min_hz": f_lo, "f_max_hz": f_hi})
-        residual = _residual(search, joints, bases[best[1]][:, best[2]], bases[best[1]][:, 0])
-        valid = np.column_stack([j.valid for j in joints if j.scored] or [j.valid for j in joints])
-        waves = bandpass(residual, t, valid, (f_lo, f_hi))
-        omega = shared_frequency(t, waves, s_band)
-        loop = loop_span(t, complex_envelope(t, waves, omega), omega, s)
-        if loop is not None:
-            in_loop = (t >= loop[0]) & (t <= (loop[1] if loop[1] is not None else t[-1]))
-            omega = refine_frequency(t, waves, omega, s.max_harmonics, in_loop.astype(float))
-            # 3. the loop's edges (at the stiffness of the goals-alone model), then the stiffness
-            b0 = best[1]
-            found = _search_loop(t, search, bases[b0], b0, grid, omega, loop, s, settings)
-            criterion[f"loop b={b0:g}"] = found[0]
-            if found[0] < best[0]:
-                best = (found[0], b0, found[1], found[2], found[3], omega)
-            for b, basis in bases.items():
-                if b == b0:
-                    continue
-                crit_b, chosen_b = _loop_criterion(t, search, basis, b, grid, omega, found[2], found[3], s, settings)
-                criterion[f"loop b={b:g}"] = crit_b
-                if crit_b < best[0]:
-                    best = (crit_b, b, chosen_b, found[2], found[3], omega)
-    crit, b, chosen, start, end, omega = best
+        chosen, crit, _ = select_goal_times(search, fixed, basis, observable(grid, t, search.seen, b), s.max_goals,
+                                            starts=grid.starts, ends=grid.ends, refine=True)
+    times, ramps, crit = _nudge(t, search, grid.starts[chosen], grid.lengths[chosen], b, omega, start, end, s,
+                                settings)
     criterion["chosen"] = crit
     if start is None:
-        return Structure(omega if omega else 2 * np.pi, 0, None, None, grid[chosen], b, criterion)
-    return Structure(omega, s.max_harmonics, start, end, grid[chosen], b, criterion)
+        return Structure(omega, 0, None, None, times, b, criterion, ramps)
+    return Structure(omega, s.max_harmonics, start, end, times, b, criterion, ramps)
+
+
+def _nudge(t, search, times, ramps, b, omega, start, end, s, settings):
+    """Move each chosen change's time and ramp off the candidate grid, then drop changes, while the criterion falls.
+
+    The candidate grid is coarse in ramp length (a finer one would cost every
+    search); a reach between two grid lengths otherwise buys a second change.
+    Returns ``(times, ramps, criterion)`` sorted by time.
+    """
+    from core.optim.goals import _Design
+
+    period = 2 * np.pi / omega
+    fixed = [np.ones(t.size)]
+    extra = 0
+    if start is not None:
+        env = loop_envelope(t, start, end, settings.a, settings.c)
+        fixed.append(harmonic_columns(t, env, omega, SEARCH_HARMONICS))
+        extra = search.n_joints * 2 * SEARCH_HARMONICS + 1 + (1 if end is None else 2)
+    times, ramps = list(map(float, times)), list(map(float, ramps))
+
+    def evaluate(ts, rs):
+        cols = goal_step_basis(t, np.asarray(ts), b, settings.d, settings.dt, np.asarray(rs))
+        design = np.column_stack([1.0 - cols[:, 0]] + [np.atleast_2d(f.T).T for f in fixed[1:]] + [cols])
+        d = _Design(search, design, cols[:, :1])
+        params = search.n_joints * len(ts) + extra + sum(1 + (r > 0) for r in rs[1:])
+        return search.criterion(d.sse(), params)
+
+    def valid(ts, rs):
+        order = np.argsort(ts)
+        ts_, rs_ = np.asarray(ts)[order], np.asarray(rs)[order]
+        if ts_[0] != 0.0 or rs_[0] != 0.0 or np.any(np.diff(ts_) <= 0):
+            return False
+        if np.any(ts_[:-1] + rs_[:-1] > ts_[1:] + 1e-9) or ts_[-1] + rs_[-1] > t[-1]:
+            return False
+        if start is not None:
+            inside = (ts_ + rs_ > start + period) & (ts_ < (end if end is not None else np.inf))
+            if inside.any():
+                return False
+        return True
+
+    best = evaluate(times, ramps)
+    step = s.goal_step_s
+    for _ in range(3):
+        moved = False
+        for k in range(1, len(times)):
+            for dt_ in (-step, 0.0, step):
+                for dr in (-0.15, -0.075, 0.0, 0.075, 0.15):
+                    if dt_ == 0.0 and dr == 0.0:
+                        continue
+                    ts, rs = times.copy(), ramps.copy()
+                    ts[k], rs[k] = ts[k] + dt_, max(0.0, rs[k] + dr)
+                    if not valid(ts, rs):
+                        continue
+                    crit = evaluate(ts, rs)
+                    if crit < best - 1e-9:
+                        times, ramps, best, moved = ts, rs, crit, True
+        for k in range(len(times) - 1, 0, -1):
+            ts, rs = times[:k] + times[k + 1:], ramps[:k] + ramps[k + 1:]
+            crit = evaluate(ts, rs)
+            if crit < best - 1e-9:
+                times, ramps, best, moved = ts, rs, crit, True
+        # a staircase of two changes that is one reach: one change ramping over both
+        k = 1
+        while k < len(times) - 1:
+            span = times[k + 1] + ramps[k + 1] - times[k]
+            options = []
+            for share in (0.5, 0.75, 1.0):
+                for shift in (0.0, 0.25 * span):
+                    ts = times[:k] + [times[k] + shift] + times[k + 2:]
+                    rs = ramps[:k] + [max(0.0, share * span - shift)] + ramps[k + 2:]
+                    if valid(ts, rs):
+                        options.append((evaluate(ts, rs), ts, rs))
+            if options:
+                crit, ts, rs = min(options, key=lambda o: o[0])
+                if crit < best - 1e-9:
+                    times, ramps, best, moved = ts, rs, crit, True
+                    continue
+            k += 1
+        if not moved:
+            break
+    order = np.argsort(times)
+    return np.asarray(times)[order], np.asarray(ramps)[order], best
+
+
+#: A loop counts when the clock's harmonics explain at least this share of the band-passed
+#: variance the goal steps leave inside it (a rhythm, not the ringing of a posture change).
+RHYTHM_SHARE = 0.5
+#: ... and when its RMS passes this many resolution floors on some joint (:func:`~core.optim.goals.floor_squared`).
+WAVE_VISIBLE = 2.0
+
+
+def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
+    """Step 1 of :func:`find_structure`: ``(omega, loop span or None, rhythm share inside it)``."""
+    f_lo = max(s.f_min_hz, s.min_cycles / duration)
+    f_hi = min(s.f_max_hz, 0.45 / float(np.median(np.diff(t))))
+    if t.size < 8 or f_lo >= f_hi:
+        return 2 * np.pi, None, float("nan")
+    s_band = StructureSettings(**{**s.__dict__, "f_min_hz": f_lo, "f_max_hz": f_hi})
+    steps_only = grid.lengths == 0
+    sub = Candidates(grid.starts[steps_only], grid.lengths[steps_only])
+    sub_basis = basis[:, steps_only]
+    fixed = np.column_stack([1.0 - sub_basis[:, 0], sub_basis[:, 0]])
+    plain, _, _ = select_goal_times(search, fixed, sub_basis, observable(sub, t, search.seen, b), s.max_goals,
+                                    first_minimum=True)
+    residual = _residual(search, joints, sub_basis[:, plain], sub_basis[:, 0])
+    valid = np.column_stack([j.valid for j in joints if j.scored] or [j.valid for j in joints])
+    waves = bandpass(residual, t, valid, (f_lo, f_hi))
+    omega = shared_frequency(t, waves, s_band)
+    loop = loop_span(t, complex_envelope(t, waves, omega), omega, s)
+    if loop is None:
+        return omega, None, float("nan")
+    inside = (t >= loop[0]) & (t <= (loop[1] if loop[1] is not None else t[-1]))
+    omega = refine_frequency(t, waves, omega, s.max_harmonics, inside.astype(float))
+    w = waves[inside]
+    total = float(np.sum((w - w.mean(axis=0)) ** 2))
+    explained = 1.0 - float(wave_fit_sse(t[inside], w, np.array([omega]), s.max_harmonics)[0]) / max(total, 1e-300)
+    # and it must be a motion the robot shows: the waving's RMS well above the resolution floor
+    scored = [j for j in joints if j.scored] or joints
+    rms = np.sqrt(np.mean((w - w.mean(axis=0)) ** 2, axis=0))          # range-scaled, per joint
+    floors = np.sqrt([floor_squared(j.scale) for j in scored])
+    visible = bool(np.any(rms >= WAVE_VISIBLE * floors))
+    return omega, (loop if explained >= RHYTHM_SHARE and visible else None), explained
 
 
 def _residual(search: GoalSearch, joints, goal_cols: np.ndarray, first: np.ndarray) -> np.ndarray:
@@ -164,40 +285,69 @@ def _residual(search: GoalSearch, joints, goal_cols: np.ndarray, first: np.ndarr
     return out
 
 
-def observable(grid: np.ndarray, times: np.ndarray, seen: np.ndarray, b: float) -> np.ndarray:
+@dataclass
+class Candidates:
+    """Candidate goal changes: a start time and a ramp length each (index 0 is the first goal, at 0).
+
+    Attributes
+    ----------
+    starts, lengths : ndarray, shape (C,)
+    """
+
+    starts: np.ndarray
+    lengths: np.ndarray
+
+    @property
+    def ends(self) -> np.ndarray:
+        return self.starts + self.lengths
+
+    @classmethod
+    def of(cls, duration: float, s: StructureSettings) -> "Candidates":
+        """Every grid time with every ramp length of ``s`` (the first goal: at 0, no ramp)."""
+        grid = np.arange(0.0, duration, s.goal_step_s)
+        ramps = np.asarray(s.ramp_grid, dtype=np.float64)
+        starts = np.repeat(grid[1:], ramps.size)
+        lengths = np.tile(ramps, grid.size - 1)
+        return cls(np.concatenate([[0.0], starts]), np.concatenate([[0.0], lengths]))
+
+
+def observable(cands: Candidates, times: np.ndarray, seen: np.ndarray, b: float) -> np.ndarray:
     """Candidate goal changes the data can tell the value of, shape (C,).
 
     A step response ``1 - (1 + x) e^-x`` (``x = b t / 2``) is half way at
-    ``x = 1.678``: a change counts when its response reaches half its height
-    before the data ends and some sample is seen while it rises (not in a
-    gap of lost frames). Otherwise its goal would be a wild extrapolation.
+    ``x = 1.678``: a change counts when its ramp has ended and its response
+    reached half its height before the data ends, and some sample is seen
+    while it rises (not only a gap of lost frames). Otherwise its goal would
+    be a wild extrapolation.
 
     Parameters
     ----------
-    grid : ndarray, shape (C,)
+    cands : Candidates
     times : ndarray, shape (n,)
     seen : ndarray of bool, shape (n,)
         Samples where some scored joint is valid.
     b : float
     """
     half = 2 * 1.678 / b
-    ok = grid <= times[-1] - OBSERVE_END * half
+    ok = cands.ends <= times[-1] - OBSERVE_END * half
     t_seen = times[seen]
-    first = np.searchsorted(t_seen, grid, side="left")
+    first = np.searchsorted(t_seen, cands.starts, side="left")
     after = np.where(first < t_seen.size, t_seen[np.minimum(first, t_seen.size - 1)], np.inf)
-    return ok & (after <= grid + half)
+    return ok & (after <= cands.ends + half)
 
 
-def _loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, settings):
+def _loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, settings, refine: bool = False):
     """Criterion and goals of one loop placement: (criterion, chosen candidate indices)."""
     env = loop_envelope(t, start, end, settings.a, settings.c)
     rhythm = harmonic_columns(t, env, omega, SEARCH_HARMONICS)
     fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0], rhythm])
     period = 2 * np.pi / omega
     # no goal change inside the loop after its first period (a raise may end once the waving has begun)
-    allowed = observable(grid, t, search.seen, basis_b) & ~((grid > start + period) & (grid < (end if end is not None else np.inf)))
+    inside = (grid.ends > start + period) & (grid.starts < (end if end is not None else np.inf))
+    allowed = observable(grid, t, search.seen, basis_b) & ~inside
     extra = search.n_joints * 2 * SEARCH_HARMONICS + 1 + (1 if end is None else 2)
-    chosen, crit, _ = select_goal_times(search, fixed, basis, allowed, s.max_goals, extra)
+    chosen, crit, _ = select_goal_times(search, fixed, basis, allowed, s.max_goals, extra,
+                                        starts=grid.starts, ends=grid.ends, refine=refine)
     return crit, chosen
 
 
@@ -294,7 +444,7 @@ def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, ti
     lo = np.full(k + 1, float(y.min()) - GOAL_MARGIN)
     hi = np.full(k + 1, float(y.max()) + GOAL_MARGIN)
     lo[[0, -1]], hi[[0, -1]] = float(y.min()) - END_MARGIN, float(y.max()) + END_MARGIN
-    n_eff = max(EFFECTIVE_SAMPLES_PER_S * float(times[-1] - times[0]), 2.0)
+    n_eff = max(min(float(n), EFFECTIVE_SAMPLES_PER_S * float(times[-1] - times[0])), 2.0)
     extra = 1 if len(steps) > 1 else 0      # a chosen stiffness is a fitted number
     all_cols = harmonic_columns(times, envelope, st.omega, st.harmonics)[v] if st.harmonics else None
 
@@ -312,7 +462,7 @@ def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, ti
         return coef, float(r @ r)
 
     def crit(sse_, keep):
-        return information_criterion(sse_, n, n_eff, 1 + k + 2 * len(keep) + extra)
+        return information_criterion(sse_, n, n_eff, 1 + k + 2 * len(keep) + extra, floor_squared(scale))
 
     best = None
     for b, st_b in steps.items():
@@ -381,7 +531,7 @@ def build_compact_motion(st: Structure, fits: list[JointFit], duration: float, s
         keep = f.amplitudes > 1e-9
         rhy = RhythmicPart(f.harmonics[keep].astype(float), _wrap(f.phases[keep]), amp_times_arr.copy(),
                            f.amplitudes[keep, None] * on_arr[None, :], settings.a, settings.c)
-        disc = DiscretePart(f.y0, st.goal_times.copy(), f.goals.copy(), f.b, settings.d)
+        disc = DiscretePart(f.y0, st.goal_times.copy(), f.goals.copy(), f.b, settings.d, st.ramps.copy())
         models.append(JointModel(f.name, disc, rhy))
     for name, value in constant:
         models.append(JointModel(name, DiscretePart(float(value), np.zeros(1), np.array([float(value)]), st.b,
@@ -408,7 +558,7 @@ def fit_all(problem, settings, st: Structure | None = None) -> tuple[Structure, 
     grid = structure_settings(settings).stiffness_grid
     if not PER_JOINT_B:
         grid = (st.b,)
-    steps = {b: goal_step_basis(times, st.goal_times, b, settings.d, settings.dt) for b in grid}
+    steps = {b: goal_step_basis(times, st.goal_times, b, settings.d, settings.dt, st.ramps) for b in grid}
     env = loop_envelope(times, st.loop_start, st.loop_end, settings.a, settings.c) if st.has_loop \
         else np.zeros_like(times)
     fits, const = [], []

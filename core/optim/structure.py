@@ -16,7 +16,7 @@ trap"):
   ends while still waving. A clip without a steady rhythm has no loop;
 * **goals at change points**: the discrete part's goal changes only where the
   posture changes, at times chosen from the data by greedy selection with a
-  Bayesian information criterion (:func:`select_goal_times`), never inside
+  Bayesian information criterion (:mod:`core.optim.goals`), never inside
   the loop, so it cannot follow the wave.
 
 All times shared by the joints of a motion (a raise moves the whole arm).
@@ -37,13 +37,6 @@ import numpy as np
 from core.optim.metrics import bandpass
 from core.upg.hopf import radius_step_response
 
-#: Effective independent samples per second of a joint's residual (a signal band-limited
-#: to 5 Hz, the band human motion capture keeps, has 10 per second): the information
-#: criterion counts these, not frames, so the same motion gives the same structure at
-#: 15, 30 or 120 fps.
-EFFECTIVE_SAMPLES_PER_S = 10.0
-
-
 @dataclass
 class StructureSettings:
     """How the structure is searched (shared by every learner).
@@ -62,6 +55,8 @@ class StructureSettings:
         The loop is where the waving's envelope stays above this share of its robust peak.
     goal_step_s : float
         Spacing of the candidate goal-change times.
+    ramp_grid : tuple of float
+        Ramp lengths (s) a goal change may have (0: a step).
     stiffness_grid : tuple of float
         Discrete-part stiffnesses b (1/s) tried; the information criterion picks one.
     max_goals : int
@@ -75,6 +70,7 @@ class StructureSettings:
     min_cycles: float = 1.5
     envelope_level: float = 0.5
     goal_step_s: float = 1.0 / 15.0
+    ramp_grid: tuple = (0.0, 0.3, 0.6, 1.0)
     stiffness_grid: tuple = (8.0, 14.0, 25.0, 45.0)
     max_goals: int = 12
 
@@ -99,6 +95,8 @@ class Structure:
         Discrete stiffness (1/s).
     criterion : dict
         How it was chosen (information criterion values, envelope, ...), for ``meta``.
+    ramps : ndarray, shape (K,)
+        Seconds each goal change ramps over (0: a step).
     """
 
     omega: float
@@ -108,6 +106,11 @@ class Structure:
     goal_times: np.ndarray
     b: float
     criterion: dict = field(default_factory=dict)
+    ramps: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.ramps is None:
+            self.ramps = np.zeros_like(np.asarray(self.goal_times, dtype=np.float64))
 
     @property
     def has_loop(self) -> bool:
@@ -117,30 +120,60 @@ class Structure:
 # --- linear bases ---------------------------------------------------------------------------------
 
 
-def goal_step_basis(times: np.ndarray, step_times: np.ndarray, b: float, d: float, dt: float) -> np.ndarray:
-    """Discrete-part responses to unit goal steps, shape (n, C).
+def goal_step_basis(times: np.ndarray, step_times: np.ndarray, b: float, d: float, dt: float,
+                    ramps: np.ndarray | None = None) -> np.ndarray:
+    """Discrete-part responses to unit goal changes, shape (n, C).
 
     Column ``c`` is the rollout (from y0 = 0, at rest, soft start from t = 0) of
-    a goal that is 0 before ``step_times[c]`` and 1 from then on;
-    ``step_times[0]`` must be 0 (that column is the response to a goal from the
-    start; ``1 - column 0`` is the response to the initial value y0).
+    a goal that is 0 before ``step_times[c]`` and reaches 1 linearly over
+    ``ramps[c]`` seconds (0: at once); ``step_times[0]`` must be 0 with no ramp
+    (that column is the response to a goal from the start; ``1 - column 0`` is
+    the response to the initial value y0). The candidates are independent of
+    each other (their ramps may overlap).
     """
-    from core.upg.rollout import discrete_batch
+    from core.upg import kernels
+    from core.upg.rollout import _transition_table, step_grid, _MERGE_TOL
 
     times = np.asarray(times, dtype=np.float64)
-    out = np.empty((times.size, step_times.size))
-    # Once the soft start has saturated (1 - h < 1e-9), a step's response is the critically damped
-    # closed form 1 - (1 + x) e^-x, x = b (t - t_step) / 2, exactly what the rollout's exact steps
-    # give; only the earlier steps need a rollout.
-    late = step_times >= np.log(1e9) / d
-    x = 0.5 * b * np.maximum(times[:, None] - step_times[None, late], 0.0)
-    out[:, late] = 1.0 - (1.0 + x) * np.exp(-x)
+    starts = np.asarray(step_times, dtype=np.float64)
+    lengths = np.zeros_like(starts) if ramps is None else np.asarray(ramps, dtype=np.float64)
+    out = np.empty((times.size, starts.size))
+    # Once the soft start has saturated (1 - h < 1e-9) the responses have closed forms, exactly what
+    # the rollout's exact steps give: a step 1 - (1 + x) e^-x (x = b (t - t_step) / 2), a ramp of
+    # length T the difference of its integral Psi at t and t - T, over T. Only earlier changes need a rollout.
+    late = starts >= np.log(1e9) / d
+    a = 0.5 * b
+    lag = times[:, None] - starts[None, late]
+    length = lengths[late]
+    step = 1.0 - (1.0 + a * np.maximum(lag, 0.0)) * np.exp(-a * np.maximum(lag, 0.0))
+
+    def integral(x):
+        x = np.maximum(x, 0.0)
+        return x - 2.0 * (1.0 - np.exp(-a * x)) / a + x * np.exp(-a * x)
+
+    safe = np.where(length > 0, length, 1.0)
+    ramp = (integral(lag) - integral(lag - length)) / safe
+    out[:, late] = np.where(length > 0, ramp, step)
     early = np.flatnonzero(~late)
     if early.size:
-        knots = step_times[early]
-        goals = np.triu(np.ones((early.size, early.size)))  # row p: 0 before knot p, 1 from knot p on
-        out[:, early] = discrete_batch(np.zeros(early.size), knots, goals, np.full(early.size, b),
-                                       np.full(early.size, d), times, dt).T
+        t0, t1 = starts[early], starts[early] + lengths[early]
+        t_end = float(times.max()) if times.size else 0.0
+        grid = step_grid(t_end, dt, np.concatenate([times, t0, t1]))
+        steps_ = np.diff(grid)
+        table, s_mean, _ = _transition_table(np.array([d]), np.array([b]), grid, steps_, with_s=True)
+        g0 = grid[:-1, None]
+        ramped = lengths[early] > 0
+        width = np.where(ramped, lengths[early], 1.0)
+        goal = np.where(ramped, np.clip((g0 - t0) / width, 0.0, 1.0), (g0 >= t0 - _MERGE_TOL).astype(float))
+        rate = np.where(ramped & (g0 >= t0 - _MERGE_TOL) & (g0 < t1 - _MERGE_TOL), 1.0 / width, 0.0)
+        m = early.size
+        full = tuple(np.ascontiguousarray(np.broadcast_to(f, (steps_.size, m))) for f in table)
+        ss = np.ascontiguousarray(np.broadcast_to(s_mean, (steps_.size, m)))
+        ys = np.empty((grid.size, m))
+        kernels.discrete_ramped_fast(np.zeros(m), np.ascontiguousarray(goal), np.ascontiguousarray(rate), steps_, ss,
+                                     np.full(m, float(b)), *full, ys)
+        idx = np.clip(np.searchsorted(grid, times - _MERGE_TOL, side="left"), 0, grid.size - 1)
+        out[:, early] = ys[idx]
     return out
 
 
@@ -328,132 +361,3 @@ def loop_span(times: np.ndarray, envelope: np.ndarray, omega: float,
     if end >= float(times[-1]) - 0.5 * period:
         return start, None
     return start, end
-
-
-# --- goals ----------------------------------------------------------------------------------------
-
-
-@dataclass
-class JointData:
-    """One joint as the structure search sees it (scaled by its range)."""
-
-    values: np.ndarray      # (n,) degrees
-    valid: np.ndarray       # (n,) bool
-    scale: float            # range (deg)
-    scored: bool
-
-
-def information_criterion(sse: float, n_samples: int, n_eff: float, params: int) -> float:
-    """Bayesian information criterion of a least-squares fit, counting effective samples.
-
-    ``n_eff log(sse / n_samples) + params log(n_eff)``: ``sse`` over ``n_samples``
-    range-scaled samples that hold ``n_eff`` independent ones.
-    """
-    return float(n_eff * np.log(max(sse, 1e-300) / max(n_samples, 1)) + params * np.log(max(n_eff, 2.0)))
-
-
-@dataclass
-class GoalSearch:
-    """The joints a goal search scores, grouped by valid mask (joints of a group share every design column).
-
-    Attributes
-    ----------
-    groups : list of (ndarray of bool (n,), ndarray (n_valid, G))
-        Valid mask and the range-scaled samples of the G joints that have it.
-    n_samples : int
-    n_eff : float
-        Effective independent samples (:data:`EFFECTIVE_SAMPLES_PER_S` per second per joint).
-    n_joints : int
-    seen : ndarray of bool, shape (n,)
-        Samples where some scored joint is valid.
-    """
-
-    groups: list
-    n_samples: int
-    n_eff: float
-    n_joints: int
-    seen: np.ndarray
-
-    @classmethod
-    def of(cls, joints: list[JointData], duration: float) -> "GoalSearch":
-        scored = [j for j in joints if j.scored] or joints
-        by_mask: dict[bytes, list[JointData]] = {}
-        for j in scored:
-            by_mask.setdefault(j.valid.tobytes(), []).append(j)
-        groups = [(g[0].valid, np.column_stack([j.values[g[0].valid] / j.scale for j in g])) for g in by_mask.values()]
-        n = int(sum(y.size for _, y in groups))
-        seen = np.any(np.column_stack([j.valid for j in scored]), axis=1)
-        return cls(groups, n, EFFECTIVE_SAMPLES_PER_S * duration * len(scored), len(scored), seen)
-
-
-def select_goal_times(search: GoalSearch, fixed: np.ndarray, basis: np.ndarray, allowed: np.ndarray,
-                      max_goals: int, extra_params: int = 0) -> tuple[list[int], float, float]:
-    """Greedy choice of goal-change times shared by the joints, stopped by the information criterion.
-
-    Orthogonal matching pursuit over the candidate step responses: each round
-    adds the candidate that removes the most (range-scaled) squared error of
-    all the scored joints together; a round is kept while the criterion falls
-    (each change costs one goal per joint and its time).
-
-    Parameters
-    ----------
-    search : GoalSearch
-    fixed : ndarray, shape (n, p)
-        Columns every model has (y0 response, first goal, rhythm).
-    basis : ndarray, shape (n, C)
-        Step responses at the candidate times (:func:`goal_step_basis`); column 0 is the first goal.
-    allowed : ndarray of bool, shape (C,)
-        Candidates that may be chosen (column 0 is always in, as part of ``fixed``).
-    max_goals : int
-    extra_params : int
-        Numbers of the model besides the goals (rhythm), for the criterion.
-
-    Returns
-    -------
-    chosen : list of int
-        Candidate indices, sorted, starting with 0.
-    criterion : float
-    sse : float
-    """
-    per_group = []
-    for valid, y in search.groups:
-        q, _ = np.linalg.qr(fixed[valid])
-        r = y - q @ (q.T @ y)
-        bas = basis[valid]
-        perp = bas - q @ (q.T @ bas)
-        # per candidate: squared norm of its orthogonalised column and its projections on the residuals
-        per_group.append([r, perp, np.einsum("ij,ij->j", perp, perp), perp.T @ r])
-    sse = float(sum(np.sum(g[0] * g[0]) for g in per_group))
-    params = search.n_joints + extra_params
-    crit = information_criterion(sse, search.n_samples, search.n_eff, params)
-    chosen = [0]
-    allowed = allowed.copy()
-    allowed[0] = False
-    while len(chosen) < max_goals and allowed.any():
-        gain = np.zeros(basis.shape[1])
-        for _, _, norm, proj in per_group:
-            ok = norm > 1e-12
-            gain[ok] += np.sum(proj[ok] ** 2, axis=1) / norm[ok]
-        gain[~allowed] = -np.inf
-        c = int(np.argmax(gain))
-        if not np.isfinite(gain[c]) or gain[c] <= 0:
-            break
-        new_sse = sse - float(gain[c])
-        new_crit = information_criterion(new_sse, search.n_samples, search.n_eff, params + search.n_joints + 1)
-        if new_crit >= crit:
-            break
-        for g in per_group:
-            r, perp, norm, proj = g
-            if norm[c] <= 1e-12:
-                continue
-            u = perp[:, c] / np.sqrt(norm[c])
-            ur, up = u @ r, u @ perp            # (G,), (C,)
-            g[0] = r - np.outer(u, ur)
-            g[1] = perp - np.outer(u, up)
-            g[2] = np.maximum(norm - up * up, 0.0)
-            g[3] = proj - np.outer(up, ur)
-        sse, crit = new_sse, new_crit
-        params += search.n_joints + 1
-        chosen.append(c)
-        allowed[c] = False
-    return sorted(chosen), crit, max(sse, 0.0)

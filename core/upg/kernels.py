@@ -49,6 +49,39 @@ def discrete_recurrence(y0, goal_per_step, f11, f12, f21, f22, ys):  # pragma: n
 discrete_recurrence_fast = _compile(discrete_recurrence)
 
 
+def discrete_ramped(y0, goal_start, rate, steps, s, b, f11, f12, f21, f22, ys):  # pragma: no cover - compiled
+    """The recurrence with a goal moving at ``rate`` over each step (arrays (n_steps, P), ``b`` (P,)).
+
+    Same arithmetic as :func:`core.upg.rollout._discrete_ramped_numpy`: the
+    lag behind a moving goal is the fixed point ``v* = rate / s``,
+    ``e* = -4 v* / b``; where ``s < 1e-4`` the goal runs ahead alone.
+    """
+    n_steps, n_pop = goal_start.shape
+    for p in range(n_pop):
+        y = y0[p]
+        v = 0.0
+        ys[0, p] = y
+        for n in range(n_steps):
+            g = goal_start[n, p]
+            r = rate[n, p]
+            e = y - g
+            if r != 0.0 and s[n, p] >= 1e-4:
+                vs = r / s[n, p]
+                es = -4.0 * vs / b[p]
+                de = e - es
+                dv = v - vs
+                e_new = es + f11[n, p] * de + f12[n, p] * dv
+                v = vs + f21[n, p] * de + f22[n, p] * dv
+            else:
+                e_new = f11[n, p] * e + f12[n, p] * v - r * steps[n]
+                v = f21[n, p] * e + f22[n, p] * v
+            y = g + r * steps[n] + e_new
+            ys[n + 1, p] = y
+
+
+discrete_ramped_fast = _compile(discrete_ramped)
+
+
 def rhythm_sum(base, jumps, response, angular, phase, times, uniform, out):  # pragma: no cover - compiled
     """``out[p, n] = sum_m r[p, m, n] cos(angular[p, m] times[n] + phase[p, m])``.
 

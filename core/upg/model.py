@@ -5,7 +5,11 @@ A :class:`LearnedMotion` is a network of unit pattern generators, one
 
 * a discrete, goal-directed part (``DiscretePart``): the offset trajectory,
   a critically damped system driven by a *schedule of goals* (the raise, hold
-  and lower of an arm are goal changes);
+  and lower of an arm are goal changes). Schema 2 lets a goal change *ramp*:
+  the goal moves linearly from the previous goal to the new one over
+  ``ramps[k]`` seconds (0: a step). Through the critically damped lag a ramp
+  gives the S-shaped, bell-velocity movement of a human reach (one goal per
+  raise instead of a staircase of steps);
 * a rhythmic part (``RhythmicPart``): M Hopf oscillators centred on the
   discrete output, each at ``freq_ratio[i]`` times the shared clock frequency
   ``omega`` and locked to the clock at phase offset ``phase[i]``, with an
@@ -84,6 +88,10 @@ class DiscretePart:
         Stiffness (1/s) of the critically damped system ``v' = -(b^2/4)(y-g) - b v``.
     d : float
         Rate (1/s) of the soft-start go signal ``h' = d (1 - h)``.
+    ramps : ndarray, shape (K,), optional
+        Seconds over which the goal moves linearly from the previous goal to
+        goal k, starting at ``goal_times[k]`` (0: at once); ``ramps[0] == 0``
+        and a ramp ends before the next goal time. Default: all steps.
     """
 
     y0: float
@@ -91,6 +99,7 @@ class DiscretePart:
     goals: np.ndarray
     b: float = 20.0
     d: float = 10.0
+    ramps: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.goal_times = _arr(self.goal_times, "goal_times", 1)
@@ -100,6 +109,32 @@ class DiscretePart:
             raise ValueError("fields 'goals' and 'goal_times' must have the same length")
         if not (self.b > 0 and self.d > 0):
             raise ValueError("fields 'b' and 'd' must be positive")
+        self.ramps = np.zeros_like(self.goal_times) if self.ramps is None else _arr(self.ramps, "ramps", 1)
+        if self.ramps.shape != self.goal_times.shape:
+            raise ValueError("field 'ramps' must have one entry per goal")
+        if np.any(self.ramps < 0) or self.ramps[0] != 0.0:
+            raise ValueError("field 'ramps' must be >= 0, and 0 for the first goal")
+        ends = self.goal_times + self.ramps
+        if np.any(ends[:-1] > self.goal_times[1:] + 1e-12):
+            k = int(np.flatnonzero(ends[:-1] > self.goal_times[1:] + 1e-12)[0])
+            raise ValueError(f"field 'ramps': the ramp to goal {k} ends at {ends[k]!r} s, after goal {k + 1} "
+                             f"takes over at {self.goal_times[k + 1]!r} s")
+
+    @property
+    def has_ramps(self) -> bool:
+        return bool(np.any(self.ramps > 0))
+
+    def goal_path(self) -> tuple[np.ndarray, np.ndarray]:
+        """The goal as a piecewise-linear path: knot times (s) and goal values there, shapes (P,).
+
+        Between knots the goal moves linearly; a step shows as two knots at the same time.
+        """
+        times, values = [0.0], [float(self.goals[0])]
+        for k in range(1, self.goals.size):
+            t0, t1 = float(self.goal_times[k]), float(self.goal_times[k] + self.ramps[k])
+            times += [t0, t1]
+            values += [float(self.goals[k - 1]), float(self.goals[k])]
+        return np.asarray(times), np.asarray(values)
 
 
 @dataclass
@@ -288,6 +323,7 @@ class LearnedMotion:
                         "goals": j.discrete.goals.tolist(),
                         "b": float(j.discrete.b),
                         "d": float(j.discrete.d),
+                        "ramps": j.discrete.ramps.tolist(),
                     },
                     "rhythmic": {
                         "freq_ratio": j.rhythmic.freq_ratio.tolist(),
@@ -327,6 +363,7 @@ class LearnedMotion:
                 disc = DiscretePart(
                     y0=_num(dd, "y0", where), goal_times=dd.get("goal_times"), goals=dd.get("goals"),
                     b=_num(dd, "b", where, True), d=_num(dd, "d", where, True),
+                    ramps=dd.get("ramps") if version >= 2 else None,
                 )
                 n_osc = len(rd.get("freq_ratio") or [])
                 n_knots = len(rd.get("amp_times") or [])

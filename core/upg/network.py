@@ -16,6 +16,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from core.upg.model import LearnedMotion
+from core.upg.rollout import goal_path_per_step
 
 # defaults for output joints the motion does not model (they hold their rest pose)
 REST_B = 20.0
@@ -42,6 +43,9 @@ class NetworkLayout:
     event_times : ndarray, shape (E,)
         Motion times of the schedule rows, ``event_times[0] == 0``.
     goal_table : ndarray, shape (E, J)
+        The goal at each event (a ramp's value when the event falls inside one).
+    rate_table : ndarray, shape (E, J)
+        The goal's rate (deg/s of motion time) from each event on: non-zero inside a ramp.
     amp_table : ndarray, shape (E, J, M)
     omega, duration : float
     """
@@ -57,6 +61,7 @@ class NetworkLayout:
     phase: np.ndarray
     event_times: np.ndarray
     goal_table: np.ndarray
+    rate_table: np.ndarray
     amp_table: np.ndarray
     omega: float
     duration: float
@@ -105,6 +110,7 @@ def build_layout(motion: LearnedMotion, joint_names: Sequence[str], rest: np.nda
     knots = [0.0]
     for joint in motion.joints:
         knots.extend(joint.discrete.goal_times.tolist())
+        knots.extend((joint.discrete.goal_times + joint.discrete.ramps)[joint.discrete.ramps > 0].tolist())
         knots.extend(joint.rhythmic.amp_times.tolist())
     event_times = np.unique(np.asarray(knots))
     event_times = event_times[event_times < motion.duration]
@@ -114,6 +120,7 @@ def build_layout(motion: LearnedMotion, joint_names: Sequence[str], rest: np.nda
     a, c = np.full((n_joints, 1), REST_A), np.full((n_joints, 1), REST_C)
     angular_freq, phase = np.zeros((n_joints, n_osc)), np.zeros((n_joints, n_osc))
     goal_table = np.repeat(rest[None, :], event_times.size, axis=0)
+    rate_table = np.zeros((event_times.size, n_joints))
     amp_table = np.zeros((event_times.size, n_joints, n_osc))
     for j, name in enumerate(names):
         joint = by_name.get(name)
@@ -126,8 +133,12 @@ def build_layout(motion: LearnedMotion, joint_names: Sequence[str], rest: np.nda
         m = rhy.n_oscillators
         angular_freq[j, :m] = rhy.freq_ratio * motion.omega
         phase[j, :m] = rhy.phase
-        goal_table[:, j] = disc.goals[np.searchsorted(disc.goal_times, event_times, side="right") - 1]
+        value, rate = goal_path_per_step(disc.goal_times, disc.goals[None, :], disc.ramps, event_times)
+        goal_table[:, j] = value[:, 0]
+        if rate is not None:
+            rate_table[:, j] = rate[:, 0]
         if m:
             amp_table[:, j, :m] = rhy.amplitudes[:, np.searchsorted(rhy.amp_times, event_times, side="right") - 1].T
-    return NetworkLayout(names, modelled, y0, b, d, a, c, angular_freq, phase, event_times, goal_table, amp_table,
+    return NetworkLayout(names, modelled, y0, b, d, a, c, angular_freq, phase, event_times, goal_table, rate_table,
+                         amp_table,
                          float(motion.omega), float(motion.duration))

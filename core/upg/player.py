@@ -20,9 +20,22 @@ How each modulation is kept from making the output jump (rates in 1/s):
   the old oscillators fade out (amplitude target 0) while the new ones fade in
   from radius 0.
 
-Clock and looping: the clock phase is ``omega * tau``. At the end of a looping
-motion ``tau`` wraps to 0 and the schedules restart; each oscillator keeps its
-phase, so the clock's restart shows up as a phase error that the coupling
+Clock and sections: the clock phase is ``omega * tau``. A motion with a loop
+section (:attr:`LearnedMotion.loop_start`, ``loop_end``) plays its intro, then
+its loop; while the loop is *held* (:meth:`MotionPlayer.hold_loop`, and always
+for ``loop=True``) the schedule stops at the loop's end, the goals hold and the
+oscillators run on at the loop's amplitude, a limit cycle, for as long as it
+is held. On release (:meth:`MotionPlayer.finish`) the player waits for the clock
+to come round to the phase it had at the loop's end (at most one period), moves
+motion time back by those whole periods (every oscillator runs at an integer
+harmonic of the clock, so no phase moves) and plays the outro as demonstrated.
+
+A looping motion without a loop section restarts at its end: the goals go back
+to the first ones with a stiffness lowered per joint so that the return's peak
+speed stays under ``max_speed_dps`` (a critically damped step of size D and
+stiffness b peaks at ``D b / (2 e)``), the schedule waits at its start until
+the return has settled, then replays. Oscillators keep their phase across any
+jump of motion time: the jump shows up as a phase error that the coupling
 (gain ``kappa``, default the joint's ``a``) removes smoothly. Without looping the
 motion *ends* at its duration: the last goal holds and the rhythm fades out.
 """
@@ -37,6 +50,8 @@ from core.upg.discrete import mean_h4, saturated_transition, transition
 from core.upg.hopf import TWO_PI, cascade_gain, wrap_angle
 from core.upg.model import LearnedMotion
 from core.upg.network import build_layout, rest_vector
+from core.upg.rollout import ramp_fixed_point
+from core.upg.sections import SectionClock, return_stiffness
 
 TEMPO_RATE = 4.0  # 1/s: a tempo change settles to 2% in about one second
 # soft start counted as finished once 1 - h^4 < 1e-12 (4 (1 - h) < 1e-12)
@@ -70,11 +85,15 @@ class MotionPlayer:
         Rest pose of the output joints (default 0).
     coupling : float, optional
         Phase-locking gain ``kappa`` (1/s); default each joint's radial gain ``a``.
+    max_speed_dps : float, sequence or mapping name -> deg/s, optional
+        Speed a looping motion's return to its start keeps under (the robot's
+        joint speed limits); default: no bound on the return.
     """
 
     def __init__(self, motion: LearnedMotion, joint_names: Sequence[str] | None = None, loop: bool = True,
                  rest: float | Sequence[float] | Mapping[str, float] | None = None,
-                 coupling: float | None = None) -> None:
+                 coupling: float | None = None,
+                 max_speed_dps: float | Sequence[float] | Mapping[str, float] | None = None) -> None:
         self._names = tuple(motion.joint_names if joint_names is None else joint_names)
         if len(set(self._names)) != len(self._names):
             raise ValueError("joint_names must be unique")
@@ -83,6 +102,10 @@ class MotionPlayer:
         self._rest = rest_vector(self._names, rest)
         self._loop = bool(loop)
         self._coupling = coupling
+        self._max_speed = None if max_speed_dps is None else rest_vector(self._names, max_speed_dps)
+        if self._max_speed is not None and not np.all(self._max_speed > 0):
+            raise ValueError("max_speed_dps must be positive")
+        self._sections = SectionClock(self._loop)
         self._start_motion = motion
         self.reset()
 
@@ -96,6 +119,8 @@ class MotionPlayer:
         n_joints = len(self._names)
         self._e = np.zeros(n_joints)
         self._goal = lay.y0.copy()  # so that y = y0 until the first goal is installed
+        self._rate = np.zeros(n_joints)
+        self._ramping = False
         self._v = np.zeros(n_joints)
         self._u = np.where(lay.modelled, 1.0, 0.0)  # 1 - h: soft start for modelled joints
         self._offset = np.zeros(n_joints)
@@ -110,8 +135,8 @@ class MotionPlayer:
         self._dr, self._drho = np.zeros(shape), np.zeros(shape)
         start = lay.amp_table[0]  # ... and on the limit cycle
         self._n_fading = 0
-        self._install(lay, 0, start, start)
         self._motion = self._start_motion
+        self._install(lay, 0, start, start)
 
     def _install(self, lay, n_osc_before: int, radius: np.ndarray, rho: np.ndarray) -> None:
         """Take ``lay``'s parameters and schedule (its oscillators are the last columns)."""
@@ -127,6 +152,8 @@ class MotionPlayer:
         self._cache.clear()
         self._tau = 0.0
         self._ended = False
+        self._b_motion = self._b
+        self._sections.install(self._motion)
         self._apply_event(0)
         self._dr = radius - self._amp_target
         self._drho = rho - self._amp_target
@@ -176,6 +203,39 @@ class MotionPlayer:
     def tempo(self) -> float:
         """Current (smoothed) tempo."""
         return self._tempo
+
+    # --- sections ------------------------------------------------------------
+    @property
+    def has_loop(self) -> bool:
+        """The motion being played has a loop section that can be held."""
+        return self._sections.loop_point is not None
+
+    @property
+    def holding(self) -> bool:
+        """The loop is being held (the schedule waits at the loop's end, the oscillators run on)."""
+        return self._sections.holding
+
+    @property
+    def section(self) -> str:
+        """``intro``, ``loop``, ``outro``, ``return`` (a looping motion going back to its start) or ``end``."""
+        return self._sections.section(self._tau, self._ended)
+
+    def hold_loop(self, on: bool = True) -> None:
+        """Hold the loop when it is reached (``on``), or let it go on into the outro (same as :meth:`finish`).
+
+        For ``loop=True`` the loop is always held until :meth:`finish`.
+        """
+        if on:
+            self._sections.request_hold(True)
+        else:
+            self.finish()
+
+    def finish(self) -> None:
+        """Stop holding or repeating: end the loop at its demonstrated phase, play the outro, end.
+
+        A motion without a loop plays to its end and ends (no more repeats).
+        """
+        self._sections.finish(self._tau, self._lay.omega)
 
     def set_tempo(self, k: float, smooth: bool = True) -> None:
         """Target tempo ``k > 0``, reached through a first-order filter of rate :data:`TEMPO_RATE`.
@@ -261,8 +321,8 @@ class MotionPlayer:
         self._amp_target = np.zeros_like(self._q)
         self._dr, self._drho = np.zeros_like(self._q), np.zeros_like(self._q)  # set by _install
         self._n_fading = keep.size
-        self._install(lay, keep.size, np.hstack([radius[:, keep], blank]), np.hstack([rho[:, keep], blank]))
         self._motion = motion
+        self._install(lay, keep.size, np.hstack([radius[:, keep], blank]), np.hstack([rho[:, keep], blank]))
 
     goto = set_motion
 
@@ -280,21 +340,15 @@ class MotionPlayer:
                 self._tempo = k1
         else:
             remaining = k0 * dt
-        events = self._events
         while remaining > 0.0:
-            if self._next_event < len(events):
-                boundary = events[self._next_event]
-            elif not self._ended:
-                boundary = self._lay.duration
-            else:
-                boundary = np.inf
+            boundary, kind = self._next_boundary()
             h = min(remaining, boundary - self._tau)
             if h > 0.0:
                 self._advance(h)
                 self._tau += h
                 remaining -= h
             if self._tau >= boundary - 1e-12:
-                self._cross(boundary)
+                self._cross(boundary, kind)
         if self._n_fading:
             self._drop_faded()
         return self.output()
@@ -325,15 +379,27 @@ class MotionPlayer:
     def _advance(self, h: float) -> None:
         """Integrate all joints and oscillators over ``h`` seconds of motion time (exact per step)."""
         f_sat, decay_c, decay_a, gain, decay_k, slowest_k = self._coefficients(h)
+        s_mean = 1.0
         if self._saturated:
             f11, f12, f21, f22 = f_sat
         else:
-            f11, f12, f21, f22 = transition(mean_h4(self._u, self._d, h), self._b, h)
+            s_mean = mean_h4(self._u, self._d, h)
+            f11, f12, f21, f22 = transition(s_mean, self._b, h)
             self._u = self._u * np.exp(-self._d * h)
             self._saturated = bool(self._u.max() < _U_SATURATED)
         e, v = self._e, self._v
-        self._e = f11 * e + f12 * v
-        self._v = f21 * e + f22 * v
+        if self._ramping:
+            # the goal moves linearly over the step: exact about the lag behind it (rollout.ramp_fixed_point)
+            rate = self._rate
+            e_star, v_star, exact = ramp_fixed_point(rate, np.broadcast_to(s_mean, rate.shape), self._b)
+            de, dv = e - e_star, v - v_star
+            self._e = np.where(exact, e_star + f11 * de + f12 * dv, f11 * e + f12 * v - rate * h)
+            self._v = np.where(exact, v_star + f21 * de + f22 * dv, f21 * e + f22 * v)
+            self._goal = self._goal + rate * h
+            self._goal_sched = self._goal_sched + rate * h
+        else:
+            self._e = f11 * e + f12 * v
+            self._v = f21 * e + f22 * v
         dr = self._dr
         dr *= decay_a
         dr += self._drho * gain
@@ -346,36 +412,76 @@ class MotionPlayer:
                 self._unlocked = False
 
     def _apply_event(self, index: int) -> None:
-        self._goal_sched = self._lay.goal_table[index]
+        self._goal_sched = self._lay.goal_table[index].copy()
         self._set_goal(self._goal_sched + self._offset)
+        self._rate = self._lay.rate_table[index]
+        self._ramping = bool(np.any(self._rate != 0.0))
         self._amp_sched[:, self._n_fading:] = self._lay.amp_table[index]
         self._set_amp_target(self._amp_scale * self._amp_sched)
 
-    def _cross(self, boundary: float) -> None:
-        """Reached a schedule knot or the end of the motion."""
-        if self._next_event < len(self._events) and boundary == self._events[self._next_event]:
+    def _next_boundary(self) -> tuple[float, str]:
+        events = self._events
+        nxt = events[self._next_event] if self._next_event < len(events) else np.inf
+        return self._sections.next_boundary(self._tau, nxt, self._lay.duration, self._ended)
+
+    def _cross(self, boundary: float, kind: str) -> None:
+        """Reached a schedule knot, the loop's hold point, the end of a hold, or the end of the motion."""
+        sec = self._sections
+        if kind == "event":
             self._tau = boundary
             self._apply_event(self._next_event)
             self._next_event += 1
+        elif kind == "hold":
+            self._tau = boundary
+            sec.enter_hold(boundary, self._lay.omega)
+        elif kind == "release":
+            if sec.release() == "loop":
+                # whole periods back: with integer harmonics no oscillator's phase moves
+                self._rebase(self._tau - sec.loop_point)
+                self._tau = sec.loop_point
+            else:  # the return to the start has settled: replay from the start
+                self._rebase(self._tau)
+                self._tau = 0.0
+                self._b = self._b_motion
+                self._cache.clear()
+        elif kind == "end":
+            self._tau = self._lay.duration
+            if sec.wants_restart():
+                self._restart()
+            else:
+                self._ended = True
+                self._amp_sched[:] = 0.0
+                self._set_amp_target(np.zeros_like(self._amp_sched))
+
+    def _rebase(self, delta: float) -> None:
+        """Motion time jumps back by ``delta``: every oscillator keeps its phase.
+
+        The motion's own oscillators see it as a phase error against the clock
+        (re-locked by the coupling; none for whole periods of integer
+        harmonics), fading ones fold it into their offset.
+        """
+        if delta == 0.0:
             return
-        duration = self._lay.duration
-        if self._loop:
-            # keep every oscillator's phase across the clock's restart: the motion's own
-            # oscillators see it as a phase error (re-locked by the coupling), faders re-base
-            jump = self._omega_col * duration
-            nf = self._n_fading
-            self._phase0[:, :nf] += jump[:, :nf]
-            delta = wrap_angle(2.0 * np.arctan(self._q[:, nf:]) + jump[:, nf:])
-            self._q[:, nf:] = _tan_half(delta)
-            self._relock()
-            self._tau = 0.0
-            self._apply_event(0)
-            self._next_event = 1
-        else:
-            self._tau = duration
-            self._ended = True
-            self._amp_sched[:] = 0.0
-            self._set_amp_target(np.zeros_like(self._amp_sched))
+        jump = self._omega_col * delta
+        nf = self._n_fading
+        self._phase0[:, :nf] += jump[:, :nf]
+        delta_phase = wrap_angle(2.0 * np.arctan(self._q[:, nf:]) + jump[:, nf:])
+        self._q[:, nf:] = _tan_half(delta_phase)
+        self._relock()
+
+    def _restart(self) -> None:
+        """A looping motion without a loop section goes back to its start within the speed limit."""
+        self._rebase(self._tau)
+        self._tau = 0.0
+        self._apply_event(0)
+        self._next_event = 1
+        settle = None
+        if self._max_speed is not None:
+            b, settle = return_stiffness(self._e, self._b_motion, self._max_speed)
+            if settle is not None:
+                self._b = b
+                self._cache.clear()
+        self._sections.restarted(settle)
 
     def _drop_faded(self) -> None:
         """Forget fading oscillators once they are all below the fade threshold."""

@@ -80,8 +80,11 @@ def step_grid(t_end: float, step: float, extra: np.ndarray) -> np.ndarray:
     return pts[keep]
 
 
-def _transition_table(d, b, grid, steps):
-    """Exact step maps for every step, shape (n_steps, P) each, or (n_steps, 1) when b and d are shared."""
+def _transition_table(d, b, grid, steps, with_s: bool = False):
+    """Exact step maps for every step, shape (n_steps, P) each, or (n_steps, 1) when b and d are shared.
+
+    With ``with_s`` also the frozen ``s = mean h^4`` per step and the stiffness row, for ramped goals.
+    """
     # soft start: u = 1 - h = exp(-d t) at each grid point, mean h^4 over each step
     d_col = _shared_or_row(d)
     b_col = _shared_or_row(b)
@@ -89,7 +92,69 @@ def _transition_table(d, b, grid, steps):
         d_col, b_col = d[None, :], b[None, :]
     u_start = np.exp(-grid[:-1, None] * d_col)
     s = mean_h4(u_start, d_col, steps[:, None])
-    return tuple(np.ascontiguousarray(f) for f in transition(s, b_col, steps[:, None]))
+    table = tuple(np.ascontiguousarray(f) for f in transition(s, b_col, steps[:, None]))
+    if with_s:
+        return table, np.ascontiguousarray(s), np.ascontiguousarray(np.broadcast_to(b_col[0], (b_col.shape[1],)))
+    return table
+
+
+def ramp_fixed_point(rate: np.ndarray, s: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The lag of the discrete part behind a goal moving at ``rate``: ``(e*, v*, exact)``.
+
+    With ``e = y - g`` and the goal moving at ``rate`` over a step of frozen
+    ``s = mean h^4``, ``e' = s v - rate`` and ``v' = -(b^2/4) e - b v``: the
+    fixed point is ``v* = rate / s``, ``e* = -4 v* / b``, and
+    ``(e - e*, v - v*)`` follows the homogeneous map exactly. Where ``s`` is
+    tiny (the first milliseconds of the soft start, ``exact`` False) the output
+    barely moves: the caller lets the goal run ahead without a fixed point.
+    """
+    exact = s >= 1e-4
+    inv_s = np.where(exact, 1.0 / np.where(exact, s, 1.0), 0.0)
+    v_star = rate * inv_s
+    return -4.0 * v_star / b, v_star, exact
+
+
+def _discrete_ramped_numpy(y0, goal_start, rate, steps, s, b, f11, f12, f21, f22) -> np.ndarray:
+    """Discrete recurrence with a linearly moving goal per step (numpy; see :func:`ramp_fixed_point`)."""
+    n_steps, n_pop = goal_start.shape
+    ys = np.empty((n_steps + 1, n_pop))
+    y = np.array(y0, dtype=np.float64)
+    v = np.zeros(n_pop)
+    ys[0] = y
+    for n in range(n_steps):
+        e = y - goal_start[n]
+        e_star, v_star, exact = ramp_fixed_point(rate[n], s[n], b)
+        de, dv = e - e_star, v - v_star
+        e_new = np.where(exact, e_star + f11[n] * de + f12[n] * dv, f11[n] * e + f12[n] * v - rate[n] * steps[n])
+        v = np.where(exact, v_star + f21[n] * de + f22[n] * dv, f21[n] * e + f22[n] * v)
+        y = goal_start[n] + rate[n] * steps[n] + e_new
+        ys[n + 1] = y
+    return ys
+
+
+def goal_path_per_step(goal_times: np.ndarray, goals: np.ndarray, ramps: np.ndarray | None,
+                       starts: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Goal at each step start and its rate over the step, shapes (n_steps, P) (rate None without ramps).
+
+    Parameters
+    ----------
+    goal_times : ndarray, shape (K,)
+    goals : ndarray, shape (P, K)
+    ramps : ndarray, shape (K,) or None
+    starts : ndarray, shape (n_steps,)
+        Step start times; every ramp end is a step boundary.
+    """
+    idx = np.searchsorted(goal_times, starts + _MERGE_TOL, side="right") - 1
+    current = goals[:, idx]
+    if ramps is None or not np.any(ramps > 0):
+        return np.ascontiguousarray(current.T), None
+    length = ramps[idx]
+    in_ramp = (length > 0) & (starts < goal_times[idx] + length - _MERGE_TOL)
+    prev = goals[:, np.maximum(idx - 1, 0)]
+    safe = np.where(in_ramp, length, 1.0)
+    slope = (current - prev) / safe
+    start_value = np.where(in_ramp, prev + slope * (starts - goal_times[idx]), current)
+    return np.ascontiguousarray(start_value.T), np.ascontiguousarray(np.where(in_ramp, slope, 0.0).T)
 
 
 def _discrete_numpy(y0, goal_index, goal_per_step, f11, f12, f21, f22) -> np.ndarray:
@@ -114,7 +179,8 @@ def _discrete_numpy(y0, goal_index, goal_per_step, f11, f12, f21, f22) -> np.nda
 
 
 def discrete_batch(y0: np.ndarray, goal_times: np.ndarray, goals: np.ndarray, b: np.ndarray, d: np.ndarray,
-                   sample_times: np.ndarray, step: float, use_numba: bool = True) -> np.ndarray:
+                   sample_times: np.ndarray, step: float, use_numba: bool = True,
+                   ramps: np.ndarray | None = None) -> np.ndarray:
     """Discrete-part outputs of P candidates at the sample times (motion time).
 
     Parameters
@@ -128,6 +194,10 @@ def discrete_batch(y0: np.ndarray, goal_times: np.ndarray, goals: np.ndarray, b:
         Nominal integration step (s of motion time).
     use_numba : bool
         Use the compiled loop of :mod:`core.upg.kernels` when numba is installed.
+    ramps : ndarray, shape (K,), optional
+        Ramp of each goal change (s, shared by the candidates; :class:`~core.upg.model.DiscretePart`).
+        Steps end on every ramp end; over a step the goal moves linearly and
+        the step is exact (:func:`ramp_fixed_point`).
 
     Returns
     -------
@@ -135,17 +205,31 @@ def discrete_batch(y0: np.ndarray, goal_times: np.ndarray, goals: np.ndarray, b:
     """
     n_pop = goals.shape[0]
     t_end = float(sample_times.max()) if sample_times.size else 0.0
-    grid = step_grid(t_end, step, np.concatenate([sample_times, goal_times]))
+    ramped = ramps is not None and bool(np.any(ramps > 0))
+    knots = np.concatenate([sample_times, goal_times] + ([goal_times + ramps] if ramped else []))
+    grid = step_grid(t_end, step, knots)
     steps = np.diff(grid)
     # the goal in force over each step (a goal time within the merge tolerance counts as reached)
     goal_index = np.searchsorted(goal_times, grid[:-1] + _MERGE_TOL, side="right") - 1
-    goal_per_step = np.ascontiguousarray(goals[:, goal_index].T)  # (n_steps, P)
-    table = _transition_table(d, b, grid, steps)
-    if kernels.HAVE_NUMBA and use_numba:
-        ys = np.empty((grid.size, n_pop))
-        kernels.discrete_recurrence_fast(y0, goal_per_step, *table, ys)
+    if ramped:
+        goal_start, rate = goal_path_per_step(goal_times, goals, ramps, grid[:-1])
+        table, s, b_row = _transition_table(d, b, grid, steps, with_s=True)
+        ss = np.ascontiguousarray(np.broadcast_to(s, (steps.size, n_pop)))
+        bb = np.ascontiguousarray(np.broadcast_to(b_row, (n_pop,)))
+        full = tuple(np.ascontiguousarray(np.broadcast_to(f, (steps.size, n_pop))) for f in table)
+        if kernels.HAVE_NUMBA and use_numba:
+            ys = np.empty((grid.size, n_pop))
+            kernels.discrete_ramped_fast(np.asarray(y0, np.float64), goal_start, rate, steps, ss, bb, *full, ys)
+        else:
+            ys = _discrete_ramped_numpy(y0, goal_start, rate, steps, ss, bb, *full)
     else:
-        ys = _discrete_numpy(y0, goal_index, goal_per_step, *table)
+        goal_per_step = np.ascontiguousarray(goals[:, goal_index].T)  # (n_steps, P)
+        table = _transition_table(d, b, grid, steps)
+        if kernels.HAVE_NUMBA and use_numba:
+            ys = np.empty((grid.size, n_pop))
+            kernels.discrete_recurrence_fast(y0, goal_per_step, *table, ys)
+        else:
+            ys = _discrete_numpy(y0, goal_index, goal_per_step, *table)
     # every sample time is (within the merge tolerance) a grid point
     idx = np.clip(np.searchsorted(grid, sample_times - _MERGE_TOL, side="left"), 0, grid.size - 1)
     return ys[idx].T
@@ -199,7 +283,8 @@ def rhythmic_batch(omega: np.ndarray, freq_ratio: np.ndarray, phase: np.ndarray,
 
 
 def rollout_joint_batch(y0, goal_times, goals, b, d, omega, freq_ratio, phase, amp_times, amplitudes,
-                        a, c, times, dt: float, tempo: float = 1.0, use_numba: bool = True) -> np.ndarray:
+                        a, c, times, dt: float, tempo: float = 1.0, use_numba: bool = True,
+                        ramps=None) -> np.ndarray:
     """Outputs (degrees) of P candidate single-joint UPG networks at the sample times.
 
     Parameters
@@ -228,6 +313,8 @@ def rollout_joint_batch(y0, goal_times, goals, b, d, omega, freq_ratio, phase, a
         Playback speed (> 0): the result equals the tempo-1 rollout at ``tempo * times``.
     use_numba : bool
         Use the compiled discrete-part loop when numba is installed (same arithmetic).
+    ramps : ndarray, shape (K,), optional
+        Ramp (s) of each goal change, shared by the candidates (default: steps).
 
     Returns
     -------
@@ -256,7 +343,10 @@ def rollout_joint_batch(y0, goal_times, goals, b, d, omega, freq_ratio, phase, a
     y0, b, d, omega, a, c = (_per_candidate(v, n_pop, n) for v, n in
                              ((y0, "y0"), (b, "b"), (d, "d"), (omega, "omega"), (a, "a"), (c, "c")))
     motion_times = tempo * times
-    offset = discrete_batch(y0, goal_times, goals, b, d, motion_times, tempo * dt, use_numba)
+    ramps = None if ramps is None else np.asarray(ramps, dtype=np.float64)
+    if ramps is not None and ramps.shape != goal_times.shape:
+        raise ValueError(f"'ramps' must have one entry per goal time ({goal_times.size}), got {ramps.shape}")
+    offset = discrete_batch(y0, goal_times, goals, b, d, motion_times, tempo * dt, use_numba, ramps)
     return offset + rhythmic_batch(omega, freq_ratio, phase, amp_times, amplitudes, a, c, motion_times, use_numba)
 
 
@@ -286,6 +376,6 @@ def rollout_motion(motion: LearnedMotion, times, dt: float | None = None, tempo:
         out[:, j] = rollout_joint_batch(
             disc.y0, disc.goal_times, disc.goals[None, :], disc.b, disc.d, motion.omega,
             rhy.freq_ratio[None, :], rhy.phase[None, :], rhy.amp_times, rhy.amplitudes[None, :, :],
-            rhy.a, rhy.c, times, step, tempo,
+            rhy.a, rhy.c, times, step, tempo, ramps=disc.ramps if disc.has_ramps else None,
         )[0]
     return out
