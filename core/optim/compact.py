@@ -112,7 +112,8 @@ def find_structure(problem, settings) -> Structure:
         return Structure(2 * np.pi, 0, None, None, np.zeros(1), s.stiffness_grid[0])
     search = GoalSearch.of(joints, duration)
     grid = Candidates.of(duration, s)
-    bases = {b: goal_step_basis(t, grid.starts, b, settings.d, settings.dt, grid.lengths) for b in s.stiffness_grid}
+    bases = {b: goal_step_basis(t, grid.starts, b, settings.d, settings.dt, grid.lengths, exact=False)
+             for b in s.stiffness_grid}
     b_mid = s.stiffness_grid[len(s.stiffness_grid) // 2]
     criterion: dict = {}
     omega, loop, rhythm = _find_rhythm(t, search, joints, grid, bases[b_mid], b_mid, duration, s)
@@ -169,8 +170,19 @@ def _nudge(t, search, times, ramps, b, omega, start, end, s, settings):
         extra = search.n_joints * 2 * SEARCH_HARMONICS + 1 + (1 if end is None else 2)
     times, ramps = list(map(float, times)), list(map(float, ramps))
 
+    cache: dict = {}
+
+    def columns(pairs) -> None:
+        """Step responses of the (time, ramp) pairs not computed yet, in one batch."""
+        missing = sorted({(round(a, 9), round(r, 9)) for a, r in pairs} - set(cache))
+        if missing:
+            cols = goal_step_basis(t, np.array([m[0] for m in missing]), b, settings.d, settings.dt,
+                                   np.array([m[1] for m in missing]), exact=False)
+            cache.update({m: cols[:, i] for i, m in enumerate(missing)})
+
     def evaluate(ts, rs):
-        cols = goal_step_basis(t, np.asarray(ts), b, settings.d, settings.dt, np.asarray(rs))
+        columns(zip(ts, rs))
+        cols = np.column_stack([cache[(round(a, 9), round(r, 9))] for a, r in zip(ts, rs)])
         design = np.column_stack([1.0 - cols[:, 0]] + [np.atleast_2d(f.T).T for f in fixed[1:]] + [cols])
         d = _Design(search, design, cols[:, :1])
         params = search.n_joints * len(ts) + extra + sum(1 + (r > 0) for r in rs[1:])
@@ -191,20 +203,23 @@ def _nudge(t, search, times, ramps, b, omega, start, end, s, settings):
 
     best = evaluate(times, ramps)
     step = s.goal_step_s
-    for _ in range(3):
+    for _ in range(2):
         moved = False
         for k in range(1, len(times)):
-            for dt_ in (-step, 0.0, step):
-                for dr in (-0.15, -0.075, 0.0, 0.075, 0.15):
+            options = []
+            for dt_ in (0.0,):
+                for dr in (-0.15, -0.075, 0.075, 0.15):
                     if dt_ == 0.0 and dr == 0.0:
                         continue
                     ts, rs = times.copy(), ramps.copy()
                     ts[k], rs[k] = ts[k] + dt_, max(0.0, rs[k] + dr)
-                    if not valid(ts, rs):
-                        continue
-                    crit = evaluate(ts, rs)
-                    if crit < best - 1e-9:
-                        times, ramps, best, moved = ts, rs, crit, True
+                    if valid(ts, rs):
+                        options.append((ts, rs))
+            columns((o[0][k], o[1][k]) for o in options)
+            for ts, rs in options:
+                crit = evaluate(ts, rs)
+                if crit < best - 1e-9:
+                    times, ramps, best, moved = ts, rs, crit, True
         for k in range(len(times) - 1, 0, -1):
             ts, rs = times[:k] + times[k + 1:], ramps[:k] + ramps[k + 1:]
             crit = evaluate(ts, rs)
@@ -373,7 +388,7 @@ def _search_loop(t, search, basis, basis_b, grid, omega, loop, s, settings):
         if end is None:
             return {None}
         cands = set()
-        for k in range(-4, 5):
+        for k in range(-4, 5, 2):
             e = end + 0.25 * k * period
             if e >= t_end - 0.5 * period:
                 cands.add(None)
@@ -383,7 +398,7 @@ def _search_loop(t, search, basis, basis_b, grid, omega, loop, s, settings):
 
     def starts(e):
         cands = set()
-        for k in range(-2, 5):
+        for k in (-1, 0, 1, 2):
             a = max(0.0, start + 0.25 * k * period)
             a = 0.0 if a < 0.5 * period else a
             if (e if e is not None else t_end) - a >= s.min_cycles * period:
@@ -391,9 +406,8 @@ def _search_loop(t, search, basis, basis_b, grid, omega, loop, s, settings):
         return cands or {start}
 
     best_start, best_end = start, end
-    for _ in range(2):
-        best_end = min(ends(best_start), key=lambda e: evaluate(best_start, e)[0])
-        best_start = min(starts(best_end), key=lambda a: evaluate(a, best_end)[0])
+    best_end = min(ends(best_start), key=lambda e: evaluate(best_start, e)[0])
+    best_start = min(starts(best_end), key=lambda a: evaluate(a, best_end)[0])
     crit, chosen = evaluate(best_start, best_end)
     return crit, chosen, best_start, best_end
 
@@ -464,22 +478,23 @@ def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, ti
     def crit(sse_, keep):
         return information_criterion(sse_, n, n_eff, 1 + k + 2 * len(keep) + extra, floor_squared(scale))
 
+    # the stiffness with every harmonic in, then the harmonics at that stiffness
+    harmonics = list(range(1, st.harmonics + 1))
     best = None
     for b, st_b in steps.items():
         disc = goal_value_columns(st_b)[v]
-        harmonics = list(range(1, st.harmonics + 1))
         coef, sse = solve(disc, harmonics)
-        current = crit(sse, harmonics)
-        if prune:
-            for h in sorted(harmonics, reverse=True):
-                trial = [x for x in harmonics if x != h]
-                c2, s2 = solve(disc, trial)
-                b2 = crit(s2, trial)
-                if b2 <= current:
-                    harmonics, coef, sse, current = trial, c2, s2, b2
-        if best is None or current < best[0]:
-            best = (current, b, harmonics, coef, sse)
-    _, b, harmonics, coef, sse = best
+        if best is None or sse < best[3]:
+            best = (b, disc, coef, sse)
+    b, disc, coef, sse = best
+    current = crit(sse, harmonics)
+    if prune:
+        for h in sorted(harmonics, reverse=True):
+            trial = [x for x in harmonics if x != h]
+            c2, s2 = solve(disc, trial)
+            b2 = crit(s2, trial)
+            if b2 <= current:
+                harmonics, coef, sse, current = trial, c2, s2, b2
     y0 = float(coef[0]) * scale
     goals = coef[1:1 + k] * scale
     rc = coef[1 + k:].reshape(-1, 2) * scale   # (M, [cos, sin])

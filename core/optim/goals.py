@@ -36,6 +36,8 @@ EFFECTIVE_SAMPLES_PER_S = 10.0
 RESOLUTION_SHARE = 0.015
 #: ... and so is one closer than this many degrees RMS: an AX-12A resolves 0.29 degrees.
 RESOLUTION_DEG = 0.5
+#: The forward path stops after this many additions without a new best criterion.
+LOOKAHEAD = 4
 
 
 def floor_squared(range_deg: float) -> float:
@@ -226,6 +228,8 @@ def select_goal_times(search: GoalSearch, fixed: np.ndarray, basis: np.ndarray, 
         path.append((search.criterion(sse, params_of(order)), len(order)))
         if first_minimum and path[-1][0] >= path[-2][0]:
             break
+        if len(path) > LOOKAHEAD and min(path[-LOOKAHEAD:])[0] >= min(path[:-LOOKAHEAD])[0]:
+            break   # nothing better for a while: the best prefix lies behind
     best_crit, n_goals = min(path)
     members = order[:n_goals]
     # --- stepwise refinement: swap a member for the best candidate given the others, or drop it

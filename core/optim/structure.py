@@ -71,7 +71,7 @@ class StructureSettings:
     envelope_level: float = 0.5
     goal_step_s: float = 1.0 / 15.0
     ramp_grid: tuple = (0.0, 0.3, 0.6, 1.0)
-    stiffness_grid: tuple = (8.0, 14.0, 25.0, 45.0)
+    stiffness_grid: tuple = (8.0, 20.0, 45.0)
     max_goals: int = 12
 
 
@@ -121,7 +121,7 @@ class Structure:
 
 
 def goal_step_basis(times: np.ndarray, step_times: np.ndarray, b: float, d: float, dt: float,
-                    ramps: np.ndarray | None = None) -> np.ndarray:
+                    ramps: np.ndarray | None = None, exact: bool = True) -> np.ndarray:
     """Discrete-part responses to unit goal changes, shape (n, C).
 
     Column ``c`` is the rollout (from y0 = 0, at rest, soft start from t = 0) of
@@ -129,7 +129,9 @@ def goal_step_basis(times: np.ndarray, step_times: np.ndarray, b: float, d: floa
     ``ramps[c]`` seconds (0: at once); ``step_times[0]`` must be 0 with no ramp
     (that column is the response to a goal from the start; ``1 - column 0`` is
     the response to the initial value y0). The candidates are independent of
-    each other (their ramps may overlap).
+    each other (their ramps may overlap). ``exact=False`` leaves out the soft
+    start (closed forms throughout; the structure search's columns, ten times
+    cheaper, differ from the rollout only in the first second).
     """
     from core.upg import kernels
     from core.upg.rollout import _transition_table, step_grid, _MERGE_TOL
@@ -141,7 +143,7 @@ def goal_step_basis(times: np.ndarray, step_times: np.ndarray, b: float, d: floa
     # Once the soft start has saturated (1 - h < 1e-9) the responses have closed forms, exactly what
     # the rollout's exact steps give: a step 1 - (1 + x) e^-x (x = b (t - t_step) / 2), a ramp of
     # length T the difference of its integral Psi at t and t - T, over T. Only earlier changes need a rollout.
-    late = starts >= np.log(1e9) / d
+    late = (starts >= np.log(1e9) / d) | (not exact)
     a = 0.5 * b
     lag = times[:, None] - starts[None, late]
     length = lengths[late]
