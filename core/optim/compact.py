@@ -112,7 +112,7 @@ def find_structure(problem, settings) -> Structure:
         return Structure(2 * np.pi, 0, None, None, np.zeros(1), s.stiffness_grid[0])
     search = GoalSearch.of(joints, duration)
     grid = Candidates.of(duration, s)
-    bases = {b: goal_step_basis(t, grid.starts, b, settings.d, settings.dt, grid.lengths, exact=False)
+    bases = {b: goal_step_basis(t, grid.starts, b, settings.d, settings.dt, grid.lengths)
              for b in s.stiffness_grid}
     b_mid = s.stiffness_grid[len(s.stiffness_grid) // 2]
     criterion: dict = {}
@@ -157,6 +157,8 @@ def _nudge(t, search, times, ramps, b, omega, start, end, s, settings):
 
     The candidate grid is coarse in ramp length (a finer one would cost every
     search); a reach between two grid lengths otherwise buys a second change.
+    The columns here leave out the soft start (closed forms: cheap); the final
+    fit uses the exact ones.
     Returns ``(times, ramps, criterion)`` sorted by time.
     """
     from core.optim.goals import _Design
@@ -207,8 +209,8 @@ def _nudge(t, search, times, ramps, b, omega, start, end, s, settings):
         moved = False
         for k in range(1, len(times)):
             options = []
-            for dt_ in (0.0,):
-                for dr in (-0.15, -0.075, 0.075, 0.15):
+            for dt_ in (-step, 0.0, step):
+                for dr in (-0.1, 0.0, 0.1):
                     if dt_ == 0.0 and dr == 0.0:
                         continue
                     ts, rs = times.copy(), ramps.copy()

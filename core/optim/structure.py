@@ -169,11 +169,10 @@ def goal_step_basis(times: np.ndarray, step_times: np.ndarray, b: float, d: floa
         goal = np.where(ramped, np.clip((g0 - t0) / width, 0.0, 1.0), (g0 >= t0 - _MERGE_TOL).astype(float))
         rate = np.where(ramped & (g0 >= t0 - _MERGE_TOL) & (g0 < t1 - _MERGE_TOL), 1.0 / width, 0.0)
         m = early.size
-        full = tuple(np.ascontiguousarray(np.broadcast_to(f, (steps_.size, m))) for f in table)
-        ss = np.ascontiguousarray(np.broadcast_to(s_mean, (steps_.size, m)))
         ys = np.empty((grid.size, m))
-        kernels.discrete_ramped_fast(np.zeros(m), np.ascontiguousarray(goal), np.ascontiguousarray(rate), steps_, ss,
-                                     np.full(m, float(b)), *full, ys)
+        kernels.discrete_ramped_shared_fast(np.ascontiguousarray(goal), np.ascontiguousarray(rate), steps_,
+                                            np.ascontiguousarray(s_mean[:, 0]), float(b),
+                                            *(np.ascontiguousarray(f[:, 0]) for f in table), ys)
         idx = np.clip(np.searchsorted(grid, times - _MERGE_TOL, side="left"), 0, grid.size - 1)
         out[:, early] = ys[idx]
     return out

@@ -82,6 +82,34 @@ def discrete_ramped(y0, goal_start, rate, steps, s, b, f11, f12, f21, f22, ys): 
 discrete_ramped_fast = _compile(discrete_ramped)
 
 
+def discrete_ramped_shared(goal_start, rate, steps, s, b, f11, f12, f21, f22, ys):  # pragma: no cover - compiled
+    """:func:`discrete_ramped` from y0 = 0 for P goal paths sharing one stiffness: coefficients per step (n_steps,)."""
+    n_steps, n_pop = goal_start.shape
+    for p in range(n_pop):
+        y = 0.0
+        v = 0.0
+        ys[0, p] = y
+        for n in range(n_steps):
+            g = goal_start[n, p]
+            r = rate[n, p]
+            e = y - g
+            if r != 0.0 and s[n] >= 1e-4:
+                vs = r / s[n]
+                es = -4.0 * vs / b
+                de = e - es
+                dv = v - vs
+                e_new = es + f11[n] * de + f12[n] * dv
+                v = vs + f21[n] * de + f22[n] * dv
+            else:
+                e_new = f11[n] * e + f12[n] * v - r * steps[n]
+                v = f21[n] * e + f22[n] * v
+            y = g + r * steps[n] + e_new
+            ys[n + 1, p] = y
+
+
+discrete_ramped_shared_fast = _compile(discrete_ramped_shared)
+
+
 def rhythm_sum(base, jumps, response, angular, phase, times, uniform, out):  # pragma: no cover - compiled
     """``out[p, n] = sum_m r[p, m, n] cos(angular[p, m] times[n] + phase[p, m])``.
 
