@@ -7,27 +7,28 @@ import pytest
 
 from core.errors import CancelledError
 from core.optim.base import fit
-from core.optim.enac import ENACLearner, ENACSettings, enac_gradient
-from core.optim.metrics import score_motion
-from core.optim.parametrisation import Layout, knots
+from core.optim.compact_layout import CompactLayout
+from core.optim.enac import ENACSettings, _unit_output, enac_gradient
+from core.optim.metrics import rhythm_share, score_motion, oscillator_part
+from core.optim.structure import Structure
 from core.optim.synthetic import synthetic_motion, synthetic_trajectory
 from core.trajectory import JointTrajectory
 
-FAST_ENAC = {"iterations": 15, "max_units": 2}  # keeps this file well under a minute
+FAST_ENAC = {"iterations": 15, "max_oscillators": 2}  # keeps this file well under a minute
 
 
 def _unit_return(layout, times, target, theta):
-    out = ENACLearner._unit_rollout(layout, np.atleast_2d(theta), times)
+    out = _unit_output(layout, times, 1, np.atleast_2d(theta))
     return -100 * np.sqrt(np.mean((out - target[None, :]) ** 2, axis=1)) / np.ptp(target)
 
 
 def test_natural_gradient_matches_finite_difference_direction():
     times = np.arange(46) / 15.0
     s = ENACSettings()
-    layout = Layout(np.zeros(1), knots(3.0, 1.0), 1, s.b, s.d, s.a, s.c, s.dt)
-    truth = np.array([np.log(2 * np.pi), 0.3, 10.0, 12.0, 8.0])
-    target = ENACLearner._unit_rollout(layout, truth[None], times)[0]
-    theta0 = truth + np.array([0.05, 0.2, 2.0, -1.5, 1.0])
+    layout = CompactLayout(Structure(2 * np.pi, 1, 0.5, None, np.zeros(1), 20.0), s.d, s.a, s.c, s.dt)
+    truth = np.array([0.3, 12.0])
+    target = _unit_output(layout, times, 1, truth[None])[0]
+    theta0 = truth + np.array([0.2, -1.5])
     sigma = 1e-3
     eps = np.random.default_rng(0).normal(size=(400, theta0.size))
     returns = _unit_return(layout, times, target, theta0 + sigma * eps)
@@ -42,16 +43,18 @@ def test_natural_gradient_matches_finite_difference_direction():
     assert baseline == pytest.approx(_unit_return(layout, times, target, theta0)[0], abs=0.05)
 
 
-def test_reproduces_a_synthetic_motion_and_grows_the_network():
-    motion = synthetic_motion(1.0, 4.0, 15.0, knots(4.0, 0.5), knots(4.0, 1.0))
-    traj = synthetic_trajectory(motion)
-    learned = fit(traj, "enac", ENACSettings(goal_spacing_s=0.5, amp_spacing_s=1.0, **FAST_ENAC))
+def test_reproduces_a_synthetic_motion_and_puts_the_wave_in_its_units():
+    motion = synthetic_motion(1.0, 5.0, 15.0)
+    traj = synthetic_trajectory(motion, fps=30.0)
+    learned = fit(traj, "enac", ENACSettings(**FAST_ENAC))
     scores = score_motion(learned, traj)
-    assert all(sc.nrmse < 2.5 for sc in scores), [sc.nrmse for sc in scores]
+    assert all(sc.nrmse < 3.0 for sc in scores), [sc.nrmse for sc in scores]
     assert all(j.rhythmic.n_oscillators >= 1 for j in learned.joints)
-    # the oscillation is carried by units near the true 1 Hz on at least one joint
-    freqs = [r * learned.omega / (2 * np.pi) for j in learned.joints for r in j.rhythmic.freq_ratio]
-    assert min(abs(f - 1.0) for f in freqs) < 0.1
+    assert learned.omega / (2 * np.pi) == pytest.approx(1.0, rel=0.03)
+    osc = oscillator_part(learned, traj.times)
+    shares = [rhythm_share(traj.angles[:, k], osc[:, learned.joint_names.index(n)], traj.times)
+              for k, n in enumerate(traj.joints)]
+    assert min(shares) > 0.8, shares
     assert isinstance(learned.meta["coupling"], list)
 
 
@@ -68,7 +71,7 @@ def test_seeded_runs_are_identical_and_seeds_differ():
 
 
 def test_cancel_within_one_iteration():
-    traj = synthetic_trajectory(synthetic_motion(1.0, 3.0))
+    traj = synthetic_trajectory(synthetic_motion(1.0, 5.0), fps=30.0)
     seen = []
 
     def progress(info):
@@ -77,7 +80,7 @@ def test_cancel_within_one_iteration():
 
     with pytest.raises(CancelledError):
         fit(traj, "enac", ENACSettings(**FAST_ENAC), progress=progress)
-    assert seen == [0, 1, 2]
+    assert seen == [0, 1, 2]     # the offset's report, then one per eNAC iteration
 
 
 def test_flat_and_lossy_trajectories():

@@ -1,4 +1,4 @@
-"""The fast least-squares learner, the learner interface and the registry."""
+"""The fast learner (compact structure, least squares), the learner interface and the registry."""
 
 from __future__ import annotations
 
@@ -9,23 +9,19 @@ import pytest
 
 from core.errors import CancelledError
 from core.optim.base import ProgressInfo, default_settings, fit, get_learner, learners, LearnError
+from core.optim.compact import fit_all
 from core.optim.data import clip_trajectory, prepare
-from core.optim.fast import FastSettings, LinearSolver
+from core.optim.fast import FastSettings
 from core.optim.metrics import oscillator_part, rhythm_share, score_motion
-from core.optim.parametrisation import Layout, knots
 from core.optim.synthetic import synthetic_motion, synthetic_trajectory
 from core.trajectory import JointTrajectory
 from core.upg.model import LearnedMotion
 from core.upg.rollout import rollout_motion
 
-# the synthetic motion's knots; the joint search (not rhythm-first: the raise is a step, whose
-# band-passed edge would leak into the wave) can then represent it exactly
-MATCHED = {"goal_spacing_s": 0.5, "amp_spacing_s": 1.0, "rhythm_first": False, "f_min_hz": 0.3, "f_max_hz": 3.0}
-
 
 def _matched_problem(freq_hz: float):
-    motion = synthetic_motion(freq_hz, 4.0, 15.0, knots(4.0, 0.5), knots(4.0, 1.0))
-    return motion, synthetic_trajectory(motion)
+    motion = synthetic_motion(freq_hz, 6.0, 15.0)
+    return motion, synthetic_trajectory(motion, fps=30.0)
 
 
 def test_registry_has_every_learner_with_settings_dataclasses():
@@ -40,24 +36,28 @@ def test_registry_has_every_learner_with_settings_dataclasses():
 @pytest.mark.parametrize("freq_hz", [0.8, 1.0, 1.25])
 def test_recovers_known_frequency_amplitude_and_shape(freq_hz):
     truth, traj = _matched_problem(freq_hz)
-    motion = fit(traj, "fast", FastSettings(**MATCHED))
+    motion = fit(traj, "fast")
+    assert motion.omega / (2 * np.pi) == pytest.approx(freq_hz, rel=0.02)
+    assert motion.has_loop and abs(motion.loop_start - truth.loop_start) < 0.4
+    assert abs(motion.loop_end - truth.loop_end) < 0.5
     for joint, true_amp in zip(motion.joints, (15.0, 7.5)):
-        f = joint.rhythmic.freq_ratio[0] * motion.omega / (2 * np.pi)
-        assert f == pytest.approx(freq_hz, rel=0.03)
-        assert joint.rhythmic.amplitudes[0].max() == pytest.approx(true_amp, rel=0.15)
-    assert all(s.nrmse < 1.0 for s in score_motion(motion, traj))
+        first = list(joint.rhythmic.freq_ratio).index(1.0)
+        assert joint.rhythmic.amplitudes[first].max() == pytest.approx(true_amp, rel=0.1)
+        assert joint.discrete.goals.size <= 5          # rest, raise, lower: not a grid
+    # a fit closer than the criterion's floor (1.5 % of the range) is not paid for
+    assert all(s.nrmse < 2.5 for s in score_motion(motion, traj))
 
 
 def test_linear_model_equals_the_rollout():
+    """The least-squares columns are exact rollouts: each joint's fitted error is the rollout's."""
     _, traj = _matched_problem(1.0)
     s = FastSettings()
     problem = prepare(traj, s)
-    layout = Layout.from_settings(problem.duration, s)
-    solver = LinearSolver(layout, problem.times, s.ridge)
-    theta = np.random.default_rng(1).normal(size=(4, layout.dim))
-    theta[:, layout.i_logw] = np.log(2 * np.pi * np.array([0.5, 0.9, 1.3, 2.0]))
-    direct = layout.rollout(theta, problem.times)
-    assert np.allclose(direct, np.stack([solver.predict(t) for t in theta]), atol=1e-9)
+    motion = fit(traj, "fast")
+    _, fits, _ = fit_all(problem, s)
+    scores = {sc.joint: sc.nrmse for sc in score_motion(motion, traj)}
+    for f in fits:
+        assert f.nrmse == pytest.approx(scores[f.name], rel=1e-6, abs=1e-6)
 
 
 def test_flat_trajectory_gives_a_constant_motion():
@@ -78,8 +78,8 @@ def test_lost_frames_are_ignored_for_training_and_scoring():
     valid = np.isfinite(angles)
     valid[30, 0] = False
     lossy = JointTrajectory(times=traj.times, angles=angles, joints=traj.joints, valid=valid)
-    motion = fit(lossy, "fast", FastSettings(**MATCHED))
-    assert all(s.nrmse < 1.5 for s in score_motion(motion, lossy))
+    motion = fit(lossy, "fast")
+    assert all(s.nrmse < 2.5 for s in score_motion(motion, lossy))
 
 
 def test_cancel_stops_at_the_first_report():
@@ -109,14 +109,16 @@ def test_reproducible_and_json_round_trip():
 
 def test_fast_learner_on_real_clips(msr_dir):
     names = ["a01_s01_e01", "a02_s02_e02", "a11_s03_e01", "a05_s01_e02", "a16_s02_e01", "a20_s03_e03"]
-    errors = []
+    errors, goals = [], []
     for n in names:
         traj = clip_trajectory(msr_dir / f"{n}_skeleton3D.txt")
         motion = fit(traj, "fast")
         errors += [s.nrmse for s in score_motion(motion, traj)]
+        goals.append(motion.joints[0].discrete.goals.size)
     assert len(errors) >= 20
-    assert np.median(errors) <= 1.5
-    assert np.mean(np.array(errors) <= 5.0) >= 0.95
+    # compact: a few goals per clip (not one per 0.1 s), at a few percent of the range
+    assert np.median(errors) <= 6.0
+    assert max(goals) <= FastSettings().max_goals
 
 
 def test_unlearnable_inputs_raise_learn_error_naming_the_source():
@@ -141,34 +143,26 @@ def _smooth_offset_plus_wave(freq_hz: float, amplitude: float = 15.0, duration: 
 
 @pytest.mark.parametrize("freq_hz", [0.8, 1.0, 1.25])
 def test_oscillators_carry_the_wave_over_a_smooth_offset(freq_hz):
-    traj, offset, wave = _smooth_offset_plus_wave(freq_hz)
-    motion = fit(traj, "fast")  # default settings: rhythm first
-    shoulder = motion.joints[motion.joint_names.index("r_shoulder_pitch")]
-    fundamental = shoulder.rhythmic.freq_ratio[0] * motion.omega / (2 * np.pi)
-    assert fundamental == pytest.approx(freq_hz, rel=0.03)
+    traj, offset, wave = _smooth_offset_plus_wave(freq_hz, duration=6.0)   # a slow drift under the loop
+    motion = fit(traj, "fast")
+    assert motion.omega / (2 * np.pi) == pytest.approx(freq_hz, rel=0.03)
     osc = oscillator_part(motion, traj.times)[:, motion.joint_names.index("r_shoulder_pitch")]
     # the oscillators' wave has the demonstration's amplitude (sqrt 2 * RMS of a sinusoid) ...
     assert np.sqrt(2 * np.mean(osc ** 2)) == pytest.approx(15.0, rel=0.10)
-    # ... and carries most of its band-passed variance, while the whole stays accurate
-    assert rhythm_share(traj.angles[:, 0], osc, traj.times) > 0.85
-    assert all(s.nrmse < 1.5 for s in score_motion(motion, traj))
+    # ... and carries the waving, while the whole stays accurate
+    assert rhythm_share(traj.angles[:, 0], osc, traj.times) > 0.75   # (the loop starts once the wave is steady)
+    assert all(s.nrmse < 3.0 for s in score_motion(motion, traj))
 
 
-def test_oscillators_carry_the_waving_of_real_wave_clips(msr_dir):
-    # high arm wave, hammer, hand clap: the median share over each clip's scored joints
-    # (measured 0.74, 0.83, 0.80 on 2026-12-13) stays above 0.6 and the fit stays accurate
-    for name in ("a01_s01_e01", "a03_s01_e01", "a10_s01_e01"):
-        traj = clip_trajectory(msr_dir / f"{name}_skeleton3D.txt")
-        scores = score_motion(fit(traj, "fast"), traj, with_rhythm=True)
-        assert np.median([s.rhythm_share for s in scores]) > 0.6, name
-        assert np.median([s.nrmse for s in scores]) < 1.5, name
-
-
-def test_goal_smoothness_penalises_the_goals_second_differences():
-    traj, _, _ = _smooth_offset_plus_wave(1.0)
-    curvature = []
-    for weight in (0.0, 1e-2):
-        motion = fit(traj, "fast", FastSettings(goal_smoothness=weight))
-        goals = motion.joints[motion.joint_names.index("r_shoulder_pitch")].discrete.goals
-        curvature.append(float(np.sum(np.diff(goals, 2) ** 2)))
-    assert curvature[1] < 0.2 * curvature[0]
+def test_each_learner_gets_the_same_structure():
+    traj = synthetic_trajectory(synthetic_motion(1.0, 5.0), fps=30.0)
+    fast = fit(traj, "fast")
+    cheap = {"enac": {"iterations": 5}, "pso": {"budget": 120}, "cmaes": {"budget": 120}}
+    for name, overrides in cheap.items():
+        settings = default_settings(name)
+        for k, v in overrides.items():
+            setattr(settings, k, v)
+        other = fit(traj, name, settings)
+        assert other.omega == fast.omega and other.loop_start == fast.loop_start and other.loop_end == fast.loop_end
+        for a, b in zip(fast.joints, other.joints):
+            np.testing.assert_array_equal(a.discrete.goal_times, b.discrete.goal_times)

@@ -11,7 +11,6 @@ from core.optim.base import default_settings, fit
 from core.optim.cmaes import CMAES
 from core.optim.ica import ICA
 from core.optim.metrics import score_motion
-from core.optim.parametrisation import knots
 from core.optim.pso import PSO
 from core.optim.synthetic import synthetic_motion, synthetic_trajectory
 from core.trajectory import JointTrajectory
@@ -50,11 +49,12 @@ def test_minimiser_is_reproducible(cls):
 
 
 def _one_joint_problem():
-    """One joint, few knots: a motion the black-box learners can find within the budget."""
-    motion = synthetic_motion(1.0, 3.0, 15.0, knots(3.0, 1.0), knots(3.0, 3.0))
-    motion = type(motion)(motion.joints[:1], motion.omega, motion.duration, motion.dt)
-    settings = {"goal_spacing_s": 1.0, "amp_spacing_s": 3.0, "max_oscillators": 1, "budget": 1500}
-    return synthetic_trajectory(motion), settings
+    """One joint of the compact synthetic motion: within the budget the black-box learners find it."""
+    motion = synthetic_motion(1.0, 4.0, 15.0)
+    motion = type(motion)(motion.joints[:1], motion.omega, motion.duration, motion.dt,
+                          loop_start=motion.loop_start, loop_end=motion.loop_end)
+    settings = {"max_oscillators": 1, "budget": 1500}
+    return synthetic_trajectory(motion, fps=30.0), settings
 
 
 @pytest.mark.parametrize("name", LEARNERS)

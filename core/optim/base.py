@@ -81,25 +81,42 @@ class LearnerSettings:
         Discrete part stiffness and soft-start rate (1/s).
     a, c : float
         Hopf radial gain and amplitude-follow rate (1/s).
-    goal_spacing_s : float
-        Spacing (s) of the goal schedule knots (the offset trajectory's resolution).
-    amp_spacing_s : float
-        Spacing (s) of the amplitude schedule knots.
     max_oscillators : int
-        Most oscillators (harmonics) per joint.
+        Most oscillators per joint: harmonics 1..H of the motion's one clock.
     min_range_deg : float
-        Joints whose valid samples span less than this are held at their mean (metrics.md: 10).
+        Joints whose valid samples span less than this are not scored; they
+        still get the structure, and a joint that does not move at all is
+        held at its value (metrics.md: 10).
+    f_min_hz, f_max_hz : float
+        Band of the clock's search (Hz).
+    min_cycles : float
+        Shortest loop, in cycles of the clock.
+    envelope_level : float
+        The loop is where the waving's envelope stays above this share of its peak.
+    goal_step_s : float
+        Spacing (s) of the candidate goal-change times.
+    max_goals : int
+        Most goals per motion.
+    b : float
+        Discrete stiffness (1/s); 0 lets the information criterion pick it.
+
+    The structure (clock, loop, goal changes: :mod:`core.optim.compact`) is
+    the same for every learner; the learners differ in how they fit its numbers.
     """
 
     dt: float = 0.01
-    b: float = 20.0
+    b: float = 0.0
     d: float = 10.0
     a: float = 10.0
     c: float = 5.0
-    goal_spacing_s: float = 0.25
-    amp_spacing_s: float = 0.6
-    max_oscillators: int = 2
+    max_oscillators: int = 3
     min_range_deg: float = 10.0
+    f_min_hz: float = 0.4
+    f_max_hz: float = 4.0
+    min_cycles: float = 1.5
+    envelope_level: float = 0.5
+    goal_step_s: float = 1.0 / 15.0
+    max_goals: int = 16
 
 
 class Learner:

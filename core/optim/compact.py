@@ -198,7 +198,7 @@ def _nudge(t, search, times, ramps, b, omega, start, end, s, settings):
         if np.any(ts_[:-1] + rs_[:-1] > ts_[1:] + 1e-9) or ts_[-1] + rs_[-1] > t[-1]:
             return False
         if start is not None:
-            inside = (ts_ + rs_ > start + period) & (ts_ < (end if end is not None else np.inf))
+            inside = (ts_ + rs_ > start + period) & (ts_ < (end if end is not None else np.inf)) & (rs_ < period)
             if inside.any():
                 return False
         return True
@@ -264,7 +264,8 @@ def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
     if t.size < 8 or f_lo >= f_hi:
         return 2 * np.pi, None, float("nan")
     s_band = StructureSettings(**{**s.__dict__, "f_min_hz": f_lo, "f_max_hz": f_hi})
-    steps_only = grid.lengths == 0
+    # steps and slow drifts only: a ramp as short as a wave's half period could follow the wave itself
+    steps_only = (grid.lengths == 0) | (grid.lengths >= 1.0 / f_lo)
     sub = Candidates(grid.starts[steps_only], grid.lengths[steps_only])
     sub_basis = basis[:, steps_only]
     fixed = np.column_stack([1.0 - sub_basis[:, 0], sub_basis[:, 0]])
@@ -325,7 +326,13 @@ class Candidates:
         ramps = np.asarray(s.ramp_grid, dtype=np.float64)
         starts = np.repeat(grid[1:], ramps.size)
         lengths = np.tile(ramps, grid.size - 1)
-        return cls(np.concatenate([[0.0], starts]), np.concatenate([[0.0], lengths]))
+        # slow drifts of the posture (a ramp over seconds) need no fine start grid: every 0.2 s
+        slow = np.asarray(s.slow_ramp_grid, dtype=np.float64)
+        coarse = grid[1:][::max(1, int(round(0.2 / s.goal_step_s)))]
+        starts = np.concatenate([[0.0], starts, np.repeat(coarse, slow.size)])
+        lengths = np.concatenate([[0.0], lengths, np.tile(slow, coarse.size)])
+        order = np.lexsort((lengths, starts))
+        return cls(starts[order], lengths[order])
 
 
 def observable(cands: Candidates, times: np.ndarray, seen: np.ndarray, b: float) -> np.ndarray:
@@ -360,7 +367,9 @@ def _loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, setti
     fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0], rhythm])
     period = 2 * np.pi / omega
     # no goal change inside the loop after its first period (a raise may end once the waving has begun)
-    inside = (grid.ends > start + period) & (grid.starts < (end if end is not None else np.inf))
+    # inside the loop the goals hold, but for drifts slower than a period (posture, not rhythm)
+    inside = (grid.ends > start + period) & (grid.starts < (end if end is not None else np.inf)) \
+        & (grid.lengths < period)
     allowed = observable(grid, t, search.seen, basis_b) & ~inside
     extra = search.n_joints * 2 * SEARCH_HARMONICS + 1 + (1 if end is None else 2)
     chosen, crit, _ = select_goal_times(search, fixed, basis, allowed, s.max_goals, extra,

@@ -1,48 +1,48 @@
 """NLUPGNN: the paper's learner (its Algorithm 2) with episodic Natural Actor-Critic (its Algorithm 3).
 
-Per joint (all joints advance in lock-step so their episodes share one batched rollout):
+The structure is the one every learner shares (:func:`core.optim.compact.find_structure`:
+one clock for the body, the loop, the goal-change times and ramps). Inside it,
+per joint (all joints advance in lock-step so their episodes share one batched rollout):
 
-1. **Extract the offset.** Deviation from the paper, which removes a constant
-   offset: these clips are not stationary (rest, raise, wave, lower), so the
-   offset is the discrete part's goal schedule (knots ``offset_spacing_s``
-   apart), solved by linear least squares through the discrete system's
-   (exactly linear) response.
-2. **Train one UPG unit on the residual** with eNAC: a unit is one Hopf
-   oscillator ``(log omega, phase, amplitude schedule)``, started from the
-   residual's spectral peak. Each iteration draws ``episodes`` parameter sets
-   ``theta_e = theta + sigma * eps_e`` (Gaussian exploration in parameter
-   space, scaled coordinates), rolls them out, takes ``R_e = -NRMSE%`` and
-   ``psi_e = grad log pi = eps_e / sigma`` and solves the least-squares problem
+1. **Extract the offset.** The discrete part's goals (at the structure's few
+   change points) by linear least squares through its exactly linear
+   response. (The paper removes a constant offset; these clips rest, raise,
+   wave and lower, so the offset is a few goals.)
+2. **Train one UPG unit on the residual** with eNAC: a unit is the oscillator
+   at one harmonic of the clock, ``(phase, amplitude)`` inside the loop,
+   started from the residual's spectral line at that harmonic. Each iteration
+   draws ``episodes`` parameter sets ``theta_e = theta + sigma * eps_e``
+   (Gaussian exploration, scaled coordinates), rolls them out, takes
+   ``R_e = -NRMSE%`` and ``psi_e = grad log pi = eps_e / sigma`` and solves
    ``[w; J] = argmin ||[psi_e^T, 1] [w; J] - R_e||``; ``w`` is the natural
    gradient (for this policy the Fisher matrix is ``I / sigma^2``) and ``J``
-   the baseline. Update ``theta += alpha * w``, the step capped at
-   ``max_step`` (scaled units); the best parameter set seen is kept.
-3. **Subtract, train the next unit on what remains**; units are added while
-   one lowers the joint's error by at least ``min_gain`` (relative) and the
-   joint has fewer than ``max_units``: the network size is searched.
+   the baseline. ``theta += alpha * w``, the step capped at ``max_step``; the
+   best parameter set seen is kept.
+3. **Subtract, train the next unit on what remains**; a unit is kept if it
+   lowers the joint's error by at least ``min_gain`` (relative): the network
+   size is searched (harmonic 1, then 2, ... up to ``max_oscillators``).
 4. **Sum and test**: the offset goals are re-solved on what the units leave
    (one back-fitting pass), the whole network is rolled out and scored.
-5. **Coupling**: every oscillator is locked to the shared clock; its phase
-   relation to the clock is its ``phase`` field, and ``meta["coupling"]``
-   lists, for each pair of units of the same frequency ratio on different
-   joints, the phase offset ``theta_ij`` that the coupling terms hold.
+5. **Coupling**: every oscillator is locked to the shared clock at an integer
+   harmonic; ``meta["coupling"]`` lists, for each pair of units of the same
+   harmonic on different joints, the phase offset ``theta_ij`` the coupling terms hold.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from core.optim.base import Learner, LearnerSettings, register_learner
-from core.optim.linear import discrete_basis
-from core.optim.parametrisation import Layout, constant_joint, knots
-from core.upg.model import DiscretePart, JointModel, LearnedMotion, RhythmicPart
+from core.optim.compact import find_structure, goal_value_columns
+from core.optim.compact_layout import CompactLayout
+from core.optim.structure import goal_step_basis, loop_envelope
 
 
 @dataclass
 class ENACSettings(LearnerSettings):
-    """NLUPGNN / eNAC settings.
+    """NLUPGNN / eNAC settings (the structure fields come from :class:`LearnerSettings`).
 
     Attributes
     ----------
@@ -56,21 +56,10 @@ class ENACSettings(LearnerSettings):
         Learning rate on the natural gradient.
     max_step : float
         Cap on the update's norm (scaled units).
-    max_units : int
-        Most oscillator units per joint.
     min_gain : float
         Relative error reduction a unit must bring to be kept.
     ridge : float
         Ridge penalty of the offset least squares.
-    goal_spacing_s : float
-        Goal knots of the returned offset (back-fitted after the units).
-    offset_spacing_s : float
-        Goal knots of the offset extracted before the units, if larger than
-        ``goal_spacing_s`` (coarse: the waving stays in the residual the units
-        learn); 0 extracts it on the final knots.
-
-    ``max_oscillators`` (inherited) is not used: units have free frequencies
-    and their number is ``max_units``.
     """
 
     episodes: int = 16
@@ -78,11 +67,8 @@ class ENACSettings(LearnerSettings):
     sigma: float = 0.15
     alpha: float = 1.0
     max_step: float = 0.3
-    max_units: int = 3
     min_gain: float = 0.05
     ridge: float = 1e-4
-    goal_spacing_s: float = 0.2
-    offset_spacing_s: float = 0.0
 
 
 def enac_gradient(psi: np.ndarray, returns: np.ndarray) -> tuple[np.ndarray, float]:
@@ -141,73 +127,66 @@ class ENACLearner(Learner):
 
     def _fit(self, problem, reporter, rng):
         s: ENACSettings = self.settings
-        layout = replace(Layout.from_settings(problem.duration, s), n_osc=1)
+        st = find_structure(problem, s)
+        lay = CompactLayout(st, s.d, s.a, s.c, s.dt)
         times = problem.times
         moving = [j for j in problem.joints if j.range_deg > 1e-9]
-        const = [constant_joint(j.name, float(j.values[j.valid].mean()), layout)
-                 for j in problem.joints if j.range_deg <= 1e-9]
-        disc = discrete_basis(layout, times)
-        coarse = disc
-        if s.offset_spacing_s > s.goal_spacing_s:
-            # a coarser offset for the units to train against leaves the waving in the residual
-            coarse = discrete_basis(replace(layout, goal_times=knots(problem.duration, s.offset_spacing_s)), times)
-        offsets = [self._offset(coarse, j.values, j.valid, j.range_deg) for j in moving]
-        units: list[list[np.ndarray]] = [[] for _ in moving]  # per joint: theta of each unit
-        residual = [j.values - coarse @ c for j, c in zip(moving, offsets)]
+        const = [(j.name, float(j.values[j.valid].mean())) for j in problem.joints if j.range_deg <= 1e-9]
+        if not moving:
+            return lay.motion([], np.zeros((0, lay.dim)), problem.duration, s, const)
+        disc = goal_value_columns(goal_step_basis(times, st.goal_times, st.b, s.d, s.dt, st.ramps))
+        env = loop_envelope(times, st.loop_start, st.loop_end, s.a, s.c) if st.has_loop else np.zeros_like(times)
+        offsets = [self._offset(disc, j.values, j.valid, j.range_deg) for j in moving]
+        residual = [j.values - disc @ c for j, c in zip(moving, offsets)]
         err = np.array([_nrmse(r, j) for r, j in zip(residual, moving)])
-        active = [k for k in range(len(moving)) if err[k] > 0]
-        for unit in range(s.max_units):
+        reporter(float(np.mean(err)), {}, {}, stage="offset")   # a cancel stops before any unit is trained
+        units = [np.zeros((lay.n_osc, 2)) for _ in moving]      # per joint: (phase, amplitude) per harmonic
+        active = list(range(len(moving))) if st.has_loop else []
+        for h in range(1, lay.n_osc + 1):
             if not active:
                 break
-            found = self._train_units(layout, times, [residual[k] for k in active],
-                                      [moving[k] for k in active], rng, reporter, unit)
-            still = []
-            for k, theta in zip(active, found):
-                out = self._unit_rollout(layout, theta[None], times)[0]
+            found = self._train_units(lay, times, env, h, [residual[k] for k in active],
+                                      [moving[k] for k in active], rng, reporter)
+            for k, unit in zip(active, found):
+                out = _unit_output(lay, times, h, unit[None])[0]
                 new_err = _nrmse(residual[k] - out, moving[k])
                 if new_err <= (1.0 - s.min_gain) * err[k]:
-                    units[k].append(theta)
+                    units[k][h - 1] = unit
                     residual[k] = residual[k] - out
                     err[k] = new_err
-                    still.append(k)
-            active = still
-        joints = []
+        thetas, losses = [], []
         for k, j in enumerate(moving):
-            osc = sum((self._unit_rollout(layout, u[None], times)[0] for u in units[k]), np.zeros_like(times))
-            offsets[k] = self._offset(disc, j.values - osc, j.valid, j.range_deg)  # back-fit the offset
-            joints.append((j.name, offsets[k], units[k]))
-        return self._motion(layout, joints, const, problem.duration)
+            osc = sum((_unit_output(lay, times, h + 1, units[k][h][None])[0] for h in range(lay.n_osc)),
+                      np.zeros_like(times))
+            coef = self._offset(disc, j.values - osc, j.valid, j.range_deg)  # back-fit the offset
+            theta = np.concatenate([coef, units[k][:, 0], units[k][:, 1]])
+            thetas.append(theta)
+            losses.append(_nrmse(j.values - disc @ coef - osc, j))
+        motion = lay.motion([j.name for j in moving], np.stack(thetas), problem.duration, s, const, losses)
+        motion.meta["coupling"] = _coupling(motion)
+        return motion
 
     def _offset(self, disc: np.ndarray, values: np.ndarray, valid: np.ndarray, scale: float) -> np.ndarray:
+        """``[y0, goals]`` (deg) by ridge least squares through the discrete part's linear response."""
         a = disc[valid]
         y = values[valid] / scale
         coef = np.linalg.solve(a.T @ a + self.settings.ridge * valid.sum() * np.eye(a.shape[1]), a.T @ y)
         return coef * scale
 
-    @staticmethod
-    def _unit_rollout(layout: Layout, theta: np.ndarray, times: np.ndarray) -> np.ndarray:
-        """Oscillator-only outputs of P units (discrete part held at 0), shape (P, n)."""
-        from core.upg.rollout import rollout_joint_batch
-
-        p = theta.shape[0]
-        return rollout_joint_batch(0.0, np.zeros(1), np.zeros((p, 1)), layout.b, layout.d, np.exp(theta[:, 0]),
-                                   np.ones((p, 1)), theta[:, 1:2], layout.amp_times,
-                                   np.abs(theta[:, None, 2:]), layout.a, layout.c, times, layout.dt)
-
-    def _train_units(self, layout: Layout, times: np.ndarray, residuals: list, joints: list,
-                     rng: np.random.Generator, reporter, unit: int) -> list[np.ndarray]:
-        """One eNAC search per joint for its next unit; returns each joint's best unit theta."""
+    def _train_units(self, lay: CompactLayout, times: np.ndarray, env: np.ndarray, h: int, residuals: list,
+                     joints: list, rng: np.random.Generator, reporter) -> list[np.ndarray]:
+        """One eNAC search per joint for its unit at harmonic ``h``; returns each joint's best (phase, amplitude)."""
         s: ENACSettings = self.settings
         searches, scales = [], []
         for r, j in zip(residuals, joints):
-            theta0 = _spectral_start(r, j.valid, layout, times)
-            scale = np.concatenate([[0.1, 1.0], np.full(layout.n_amp, 0.5 * j.range_deg)])
-            searches.append(UnitSearch(theta0 / scale, rng, s))
+            start = _spectral_start(r, j.valid, env, h * lay.structure.omega, times)
+            scale = np.array([1.0, 0.5 * j.range_deg])
+            searches.append(UnitSearch(start / scale, rng, s))
             scales.append(scale)
         for it in range(s.iterations):
             zs = [srch.ask() for srch in searches]
             theta = np.concatenate([z * sc for z, sc in zip(zs, scales)])
-            out = self._unit_rollout(layout, theta, times)
+            out = _unit_output(lay, times, h, theta)
             start = 0
             for srch, r, j in zip(searches, residuals, joints):
                 pred = out[start:start + s.episodes]
@@ -216,29 +195,21 @@ class ENACLearner(Learner):
                 srch.tell(-100 * np.sqrt(np.mean(e * e, axis=1)) / j.range_deg)
             best = [srch.best_z * sc for srch, sc in zip(searches, scales)]
             reporter(float(np.mean([-srch.best_r for srch in searches])),
-                     {j.name: [float(np.exp(b[0]) / (2 * np.pi))] for j, b in zip(joints, best)},
-                     {j.name: [float(np.abs(b[2:]).max())] for j, b in zip(joints, best)},
-                     stage=f"unit {unit + 1}", rollouts=(it + 1) * s.episodes)
+                     {j.name: [h * lay.structure.omega / (2 * np.pi)] for j in joints},
+                     {j.name: [float(abs(b[1]))] for j, b in zip(joints, best)},
+                     stage=f"unit {h}", rollouts=(it + 1) * s.episodes)
         return [srch.best_z * sc for srch, sc in zip(searches, scales)]
 
-    def _motion(self, layout: Layout, joints, const, duration: float) -> LearnedMotion:
-        omegas = [np.exp(u[0]) for _, _, us in joints for u in us]
-        amps = [np.abs(u[2:]).max() for _, _, us in joints for u in us]
-        omega_clock = float(omegas[int(np.argmax(amps))]) if omegas else 2 * np.pi
-        models = []
-        for name, coef, us in joints:
-            disc = DiscretePart(float(coef[0]), layout.goal_times.copy(), coef[1:].copy(), layout.b, layout.d)
-            if us:
-                u = np.stack(us)
-                rhy = RhythmicPart(np.exp(u[:, 0]) / omega_clock, (u[:, 1] + np.pi) % (2 * np.pi) - np.pi,
-                                   layout.amp_times.copy(), np.abs(u[:, 2:]), layout.a, layout.c)
-            else:
-                rhy = RhythmicPart(np.zeros(0), np.zeros(0), layout.amp_times.copy(),
-                                   np.zeros((0, layout.n_amp)), layout.a, layout.c)
-            models.append(JointModel(name, disc, rhy))
-        motion = LearnedMotion(tuple(models + list(const)), omega_clock, duration, layout.dt)
-        motion.meta["coupling"] = _coupling(models)
-        return motion
+
+def _unit_output(lay: CompactLayout, times: np.ndarray, h: int, units: np.ndarray) -> np.ndarray:
+    """Outputs of P units ``(phase, amplitude)`` at harmonic ``h`` (the rollout's closed form), shape (P, n)."""
+    from core.upg.rollout import rhythmic_batch
+
+    p = units.shape[0]
+    amp_times, on = lay.amp_schedule()
+    amps = np.abs(units[:, 1])[:, None, None] * on[None, None, :]
+    return rhythmic_batch(np.full(p, lay.structure.omega), np.full((p, 1), float(h)), units[:, :1].copy(),
+                          amp_times, np.ascontiguousarray(amps), np.full(p, lay.a), np.full(p, lay.c), times)
 
 
 def _nrmse(residual: np.ndarray, joint) -> float:
@@ -246,28 +217,31 @@ def _nrmse(residual: np.ndarray, joint) -> float:
     return float(100 * np.sqrt(np.mean(residual[v] ** 2)) / joint.range_deg)
 
 
-def _spectral_start(residual: np.ndarray, valid: np.ndarray, layout: Layout, times: np.ndarray) -> np.ndarray:
-    """Unit start ``[log omega, phase, amplitudes]`` from the residual's strongest frequency (0.3-3 Hz)."""
+def _spectral_start(residual: np.ndarray, valid: np.ndarray, env: np.ndarray, omega: float,
+                    times: np.ndarray) -> np.ndarray:
+    """A unit's start ``[phase, amplitude]``: the residual's spectral line at ``omega`` inside the loop.
+
+    ``r ~ A env cos(w t + phase)``: the envelope-weighted correlations with
+    ``cos`` and ``sin`` (a spectral estimate, not a least-squares fit: the eNAC
+    search does the fitting).
+    """
+    w = env[valid]
     t, r = times[valid], residual[valid]
-    freqs = np.geomspace(0.3, 3.0, 60)
-    arg = 2 * np.pi * freqs[:, None] * t[None, :]
-    cos_c = (np.cos(arg) * r).mean(axis=1)
-    sin_c = (np.sin(arg) * r).mean(axis=1)
-    k = int(np.argmax(cos_c ** 2 + sin_c ** 2))
-    amp = 2 * np.hypot(cos_c[k], sin_c[k])
-    # r ~ amp cos(w t + phase): cos coefficient amp/2 cos(phase), sin coefficient -amp/2 sin(phase)
-    phase = float(np.arctan2(-sin_c[k], cos_c[k]))
-    return np.concatenate([[np.log(2 * np.pi * freqs[k]), phase], np.full(layout.n_amp, amp)])
+    norm = max(float(np.sum(w * w)) / 2.0, 1e-12)
+    cos_c = float(np.sum(w * r * np.cos(omega * t))) / norm
+    sin_c = float(np.sum(w * r * np.sin(omega * t))) / norm
+    return np.array([np.arctan2(-sin_c, cos_c), np.hypot(cos_c, sin_c)])
 
 
-def _coupling(models: list[JointModel]) -> list[dict]:
-    """Phase offsets theta_ij between units of equal frequency ratio on different joints."""
+def _coupling(motion) -> list[dict]:
+    """Phase offsets theta_ij between units of the same harmonic on different joints."""
     out = []
-    units = [(m.name, float(r), float(p)) for m in models for r, p in zip(m.rhythmic.freq_ratio, m.rhythmic.phase)]
+    units = [(j.name, float(r), float(p)) for j in motion.joints
+             for r, p in zip(j.rhythmic.freq_ratio, j.rhythmic.phase)]
     for i in range(len(units)):
-        for j in range(i + 1, len(units)):
-            (ni, ri, pi), (nj, rj, pj) = units[i], units[j]
-            if ni != nj and abs(ri - rj) < 1e-2 * max(ri, rj):
-                out.append({"from": nj, "to": ni, "freq_ratio": ri,
-                            "theta": float((pi - pj + np.pi) % (2 * np.pi) - np.pi)})
+        for k in range(i + 1, len(units)):
+            (ni, ri, pi), (nk, rk, pk) = units[i], units[k]
+            if ni != nk and ri == rk:
+                out.append({"from": nk, "to": ni, "freq_ratio": ri,
+                            "theta": float((pi - pk + np.pi) % (2 * np.pi) - np.pi)})
     return out

@@ -25,32 +25,7 @@ from core.optim.compact import build_compact_motion, fit_all
 
 @dataclass
 class FastSettings(LearnerSettings):
-    """Fast learner settings: the structure fields are all it needs.
-
-    Attributes
-    ----------
-    f_min_hz, f_max_hz : float
-        Band of the clock's search (Hz).
-    min_cycles : float
-        Shortest loop, in cycles of the clock.
-    envelope_level : float
-        The loop is where the waving's envelope stays above this share of its peak.
-    goal_step_s : float
-        Spacing (s) of the candidate goal-change times.
-    max_goals : int
-        Most goals per motion.
-    b : float
-        Discrete stiffness (1/s); 0 lets the information criterion pick it.
-    """
-
-    f_min_hz: float = 0.4
-    f_max_hz: float = 4.0
-    min_cycles: float = 1.5
-    envelope_level: float = 0.5
-    goal_step_s: float = 1.0 / 15.0
-    max_goals: int = 16
-    b: float = 0.0
-    max_oscillators: int = 3
+    """Fast learner settings: the structure fields of :class:`LearnerSettings` are all it needs."""
 
 
 @register_learner

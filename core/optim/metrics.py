@@ -103,15 +103,51 @@ def _band_sos(fs: float, low: float, high: float) -> np.ndarray:
     return butter(2, [low, high], btype="band", fs=fs, output="sos")
 
 
+def waving(demo: np.ndarray, times: np.ndarray, valid: np.ndarray | None = None,
+           band_hz: tuple[float, float] = RHYTHM_BAND_HZ) -> np.ndarray:
+    """The waving of a demonstration: its posture removed, then band-passed; shape (n,).
+
+    The posture is the running median over one period of the demonstration's
+    dominant frequency in the band (a median keeps the steps of a raise and a
+    lower and removes an oscillation), so a raise does not ring through the
+    band-pass as if it were waving. Model-free: it does not depend on what a
+    learner did.
+    """
+    from scipy.ndimage import median_filter
+
+    demo = np.asarray(demo, dtype=np.float64)
+    valid = np.isfinite(demo) if valid is None else np.asarray(valid, bool) & np.isfinite(demo)
+    if valid.sum() < 8:
+        return np.zeros_like(demo)
+    filled = np.interp(times, times[valid], demo[valid])
+    band = bandpass(filled, times, None, band_hz)
+    fs = 1.0 / float(np.median(np.diff(times)))
+    spec = np.abs(np.fft.rfft(band * np.hanning(band.size), 8 * band.size))
+    freqs = np.fft.rfftfreq(8 * band.size, 1.0 / fs)
+    inside = (freqs >= band_hz[0]) & (freqs <= band_hz[1])
+    if not inside.any() or not np.any(spec[inside] > 0):
+        return band
+    f0 = float(freqs[inside][int(np.argmax(spec[inside]))])
+    width = max(3, int(round(fs / f0)) | 1)                       # one period, odd
+    posture = median_filter(filled, size=width, mode="nearest")
+    return bandpass(filled - posture, times, None, band_hz)
+
+
 def rhythm_share(demo: np.ndarray, oscillator_part: np.ndarray, times: np.ndarray,
                  valid: np.ndarray | None = None, band_hz: tuple[float, float] = RHYTHM_BAND_HZ) -> float:
-    """Share of the demonstration's band-passed variance that the oscillator part explains.
+    """Share of the demonstration's waving that the oscillator part carries.
 
-    ``1 - var(bp(demo) - osc) / var(bp(demo))`` over valid samples, with
-    ``bp`` the zero-phase band-pass of :func:`bandpass` and ``osc`` the
-    oscillators' contribution to the rollout (rollout minus the rollout with
-    every amplitude 0). 1: the oscillators carry all the waving; 0: none of
-    it (or as much wrong as right); negative: they add motion that is not there.
+    ``1 - var(wave - osc) / var(wave)`` over valid samples, with ``wave`` the
+    demonstration's :func:`waving` (posture removed by a running median over
+    one period, then band-passed) and ``osc`` the oscillators' contribution to
+    the rollout (rollout minus the rollout with every amplitude 0). 1: the
+    oscillators carry all the waving; 0: none of it (or as much wrong as
+    right); negative: they add motion that is not there.
+
+    (Until December 2026 ``wave`` was the band-passed demonstration itself; a
+    raise of 100 degrees rings through a 0.5-3 Hz band-pass with more energy
+    than a wave of 20, so that share judged the posture changes, which are the
+    goals' job, not the rhythm. :func:`rhythm_share_bandpassed` keeps that form.)
 
     Parameters
     ----------
@@ -122,8 +158,22 @@ def rhythm_share(demo: np.ndarray, oscillator_part: np.ndarray, times: np.ndarra
     Returns
     -------
     float
-        NaN when the band-passed demonstration has no variance.
+        NaN when the demonstration has no waving.
     """
+    demo = np.asarray(demo, dtype=np.float64)
+    valid = np.isfinite(demo) if valid is None else np.asarray(valid, bool) & np.isfinite(demo)
+    if valid.sum() < 2:
+        return float("nan")
+    wave = waving(demo, times, valid, band_hz)[valid]
+    total = float(np.var(wave))
+    if total <= 1e-12:
+        return float("nan")
+    return 1.0 - float(np.var(wave - np.asarray(oscillator_part, np.float64)[valid])) / total
+
+
+def rhythm_share_bandpassed(demo: np.ndarray, oscillator_part: np.ndarray, times: np.ndarray,
+                            valid: np.ndarray | None = None, band_hz: tuple[float, float] = RHYTHM_BAND_HZ) -> float:
+    """The earlier form of :func:`rhythm_share`: against the band-passed demonstration, posture changes included."""
     demo = np.asarray(demo, dtype=np.float64)
     valid = np.isfinite(demo) if valid is None else np.asarray(valid, bool) & np.isfinite(demo)
     wave = bandpass(demo, times, valid, band_hz)[valid]

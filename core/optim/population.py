@@ -1,10 +1,12 @@
 """Black-box population learners (PSO, ICA, ABC, CMA-ES) on the batched UPG rollout.
 
-Each joint's parameter vector (:class:`~core.optim.parametrisation.Layout`) is
-searched in the unit box ``[0, 1]^dim``, mapped linearly onto a box taken from
-the data: y0 and goals within the joint's range widened by 10 %, the
-fundamental within ``[f_min_hz, f_max_hz]`` (log scale), phases in
-``[-pi, pi]``, amplitudes in ``[0, 0.6 * range]``. Every optimiser follows one
+The structure (one clock, the loop, the goal-change times and ramps) is the
+one every learner shares (:func:`core.optim.compact.find_structure`). Each
+joint's numbers inside it (:class:`~core.optim.compact_layout.CompactLayout`:
+y0, goals, a phase and an amplitude per harmonic) are searched in the unit box
+``[0, 1]^dim``, mapped linearly onto a box taken from the data: y0 and goals
+within the joint's range widened by 10 %, phases in ``[-pi, pi]``,
+amplitudes in ``[0, 0.6 * range]``. Every optimiser follows one
 ask/tell protocol (:class:`AskTell`); per iteration the candidates of all
 joints are rolled out together in ONE call of
 :func:`core.upg.rollout.rollout_joint_batch`, and the cost of a candidate is
@@ -20,7 +22,8 @@ from typing import Protocol
 import numpy as np
 
 from core.optim.base import Learner, LearnerSettings
-from core.optim.parametrisation import Layout, build_motion, constant_joint, describe
+from core.optim.compact import find_structure
+from core.optim.compact_layout import CompactLayout
 
 
 class AskTell(Protocol):
@@ -47,30 +50,10 @@ class PopulationSettings(LearnerSettings):
         Rollouts per joint (the same for PSO, ICA, ABC and CMA-ES).
     population : int
         Candidates per iteration.
-    f_min_hz, f_max_hz : float
-        Search range of each joint's fundamental.
     """
 
     budget: int = 2000
     population: int = 30
-    f_min_hz: float = 0.3
-    f_max_hz: float = 3.0
-
-
-def joint_box(layout: Layout, values: np.ndarray, valid: np.ndarray, f_min_hz: float,
-              f_max_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """Search box (lo, hi), each shape (dim,), for one joint (see module docstring)."""
-    v = values[valid]
-    lo_v, hi_v = float(v.min()), float(v.max())
-    r = max(hi_v - lo_v, 1e-6)
-    lo = np.empty(layout.dim)
-    hi = np.empty(layout.dim)
-    lo[0], hi[0] = lo_v - 0.1 * r, hi_v + 0.1 * r
-    lo[layout.s_goals], hi[layout.s_goals] = lo_v - 0.1 * r, hi_v + 0.1 * r
-    lo[layout.i_logw], hi[layout.i_logw] = np.log(2 * np.pi * f_min_hz), np.log(2 * np.pi * f_max_hz)
-    lo[layout.s_phase], hi[layout.s_phase] = -np.pi, np.pi
-    lo[layout.s_amp], hi[layout.s_amp] = 0.0, 0.6 * r
-    return lo, hi
 
 
 class PopulationLearner(Learner):
@@ -83,22 +66,22 @@ class PopulationLearner(Learner):
 
     def _fit(self, problem, reporter, rng):
         s = self.settings
-        layout = Layout.from_settings(problem.duration, s)
+        st = find_structure(problem, s)
+        lay = CompactLayout(st, s.d, s.a, s.c, s.dt)
         moving = [j for j in problem.joints if j.range_deg > 1e-9]
-        const = [constant_joint(j.name, float(j.values[j.valid].mean()), layout)
-                 for j in problem.joints if j.range_deg <= 1e-9]
+        const = [(j.name, float(j.values[j.valid].mean())) for j in problem.joints if j.range_deg <= 1e-9]
         names = [j.name for j in moving]
         if not moving:
-            return build_motion(layout, [], np.zeros((0, layout.dim)), problem.duration, const)
-        boxes = [joint_box(layout, j.values, j.valid, s.f_min_hz, s.f_max_hz) for j in moving]
-        opts = [self.make_optimizer(layout.dim, rng) for _ in moving]
+            return lay.motion([], np.zeros((0, lay.dim)), problem.duration, s, const)
+        boxes = [lay.box(j.values, j.valid) for j in moving]
+        opts = [self.make_optimizer(lay.dim, rng) for _ in moving]
         used = 0
         while used < s.budget:
             asks = [o.ask() for o in opts]
             n_left = s.budget - used
             asks = [a[:n_left] for a in asks]
             x = np.concatenate([lo + a * (hi - lo) for a, (lo, hi) in zip(asks, boxes)])
-            out = layout.rollout(x, problem.times)
+            out = lay.rollout(x, problem.times)
             start = 0
             for o, a, j in zip(opts, asks, moving):
                 pred = out[start:start + len(a)]
@@ -107,7 +90,7 @@ class PopulationLearner(Learner):
                 o.tell(a, 100 * np.sqrt(np.mean(err * err, axis=1)) / j.range_deg)
             used += max(len(a) for a in asks)
             thetas = np.stack([lo + o.best[0] * (hi - lo) for o, (lo, hi) in zip(opts, boxes)])
-            reporter(float(np.mean([o.best[1] for o in opts])), *describe(layout, names, thetas),
+            reporter(float(np.mean([o.best[1] for o in opts])), *lay.describe(names, thetas),
                      stage=self.name, rollouts=used)
         thetas = np.stack([lo + o.best[0] * (hi - lo) for o, (lo, hi) in zip(opts, boxes)])
-        return build_motion(layout, names, thetas, problem.duration, const)
+        return lay.motion(names, thetas, problem.duration, s, const, [o.best[1] for o in opts])

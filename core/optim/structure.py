@@ -57,6 +57,8 @@ class StructureSettings:
         Spacing of the candidate goal-change times.
     ramp_grid : tuple of float
         Ramp lengths (s) a goal change may have (0: a step).
+    slow_ramp_grid : tuple of float
+        Longer ramps (slow drifts of the posture, allowed inside the loop), on a 0.2 s start grid.
     stiffness_grid : tuple of float
         Discrete-part stiffnesses b (1/s) tried; the information criterion picks one.
     max_goals : int
@@ -71,6 +73,7 @@ class StructureSettings:
     envelope_level: float = 0.5
     goal_step_s: float = 1.0 / 15.0
     ramp_grid: tuple = (0.0, 0.3, 0.6, 1.0)
+    slow_ramp_grid: tuple = (1.6, 2.5)
     stiffness_grid: tuple = (8.0, 20.0, 45.0)
     max_goals: int = 12
 

@@ -1,7 +1,7 @@
 """Synthetic demonstrations with known UPG parameters (for tests and for trying learners).
 
 :func:`synthetic_motion` is a two-joint motion shaped like the MSR clips: rest,
-raise, wave at ``freq_hz``, lower; :func:`synthetic_trajectory` rolls it out at
+raise, wave at ``freq_hz``, lower, in the compact structure every learner uses; :func:`synthetic_trajectory` rolls it out at
 a frame rate, so a learner's result can be compared with the true parameters.
 """
 
@@ -13,33 +13,28 @@ from core.trajectory import JointTrajectory
 from core.upg.model import DiscretePart, JointModel, LearnedMotion, RhythmicPart
 
 
-def synthetic_motion(freq_hz: float = 1.0, duration: float = 4.0, amplitude: float = 15.0,
-                     goal_times: np.ndarray | None = None, amp_times: np.ndarray | None = None) -> LearnedMotion:
-    """Two joints: ``r_shoulder_pitch`` raises 0 -> 80 deg, waves, lowers to 20; ``r_elbow`` follows.
+def synthetic_motion(freq_hz: float = 1.0, duration: float = 4.0, amplitude: float = 15.0) -> LearnedMotion:
+    """Two joints in the compact structure: ``r_shoulder_pitch`` raises 0 -> 80 deg, waves, lowers to 20.
 
-    Parameters
-    ----------
-    freq_hz : float
-        Wave frequency (both joints; the elbow at half amplitude, another phase).
-    duration : float
-        Seconds.
-    amplitude : float
-        Shoulder wave amplitude (degrees).
-    goal_times, amp_times : ndarray, optional
-        Schedule knots (default 0.5 s and 1.0 s apart); a learner whose layout
-        uses the same knots can represent the motion exactly.
+    The raise is a 0.5 s ramp from 0.3 s, the loop runs from 0.9 s to three
+    quarters of the duration at ``freq_hz`` (the shoulder at ``amplitude``
+    with a second harmonic at a quarter of it, the elbow at half, another
+    phase), then a 0.6 s ramp lowers the arm: a learner's result can be
+    compared with the true parameters.
     """
-    gt = np.arange(0.0, duration, 0.5) if goal_times is None else np.asarray(goal_times, float)
-    at = np.arange(0.0, duration, 1.0) if amp_times is None else np.asarray(amp_times, float)
-    raised = (gt > 0) & (gt < 0.75 * duration)
-    shoulder_goals = np.where(raised, 80.0, np.where(gt == 0, 0.0, 20.0))
-    elbow_goals = np.where(raised, 50.0, np.where(gt == 0, 10.0, 30.0))
-    on = np.where((at > 0) & (at < 0.75 * duration), 1.0, 0.2)
-    shoulder = JointModel("r_shoulder_pitch", DiscretePart(0.0, gt, shoulder_goals, 20.0, 10.0),
-                          RhythmicPart(np.array([1.0]), np.array([0.4]), at, amplitude * on[None, :], 10.0, 5.0))
-    elbow = JointModel("r_elbow", DiscretePart(10.0, gt, elbow_goals, 20.0, 10.0),
-                       RhythmicPart(np.array([1.0]), np.array([-1.2]), at, 0.5 * amplitude * on[None, :], 10.0, 5.0))
-    return LearnedMotion((shoulder, elbow), omega=2 * np.pi * freq_hz, duration=duration, dt=0.01)
+    end = 0.75 * duration
+    gt = np.array([0.0, 0.3, end])
+    ramps = np.array([0.0, 0.5, 0.6])
+    amp_times = np.array([0.0, 0.9, end])
+    on = np.array([0.0, 1.0, 0.0])
+    shoulder = JointModel("r_shoulder_pitch", DiscretePart(0.0, gt, np.array([0.0, 80.0, 20.0]), 20.0, 10.0, ramps),
+                          RhythmicPart(np.array([1.0, 2.0]), np.array([0.4, -1.0]), amp_times,
+                                       np.array([amplitude, 0.25 * amplitude])[:, None] * on[None, :], 10.0, 5.0))
+    elbow = JointModel("r_elbow", DiscretePart(10.0, gt, np.array([10.0, 50.0, 30.0]), 20.0, 10.0, ramps),
+                       RhythmicPart(np.array([1.0]), np.array([-1.2]), amp_times, 0.5 * amplitude * on[None, :],
+                                    10.0, 5.0))
+    return LearnedMotion((shoulder, elbow), omega=2 * np.pi * freq_hz, duration=duration, dt=0.01,
+                         loop_start=0.9, loop_end=end)
 
 
 def synthetic_trajectory(motion: LearnedMotion | None = None, fps: float = 15.0,
