@@ -37,6 +37,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.upg.limits import check_motion_bounds
+
 SCHEMA_VERSION = 2
 #: Older schemas :meth:`LearnedMotion.from_dict` still reads (and upgrades in memory).
 READABLE_SCHEMAS = (1, 2)
@@ -255,6 +257,7 @@ class LearnedMotion:
         if not (self.duration > 0 and self.dt > 0):
             raise ValueError("fields 'duration' and 'dt' must be positive")
         self._check_sections()
+        check_motion_bounds(self)  # bounds on the work playback does (core/upg/limits.py)
 
     def _check_sections(self) -> None:
         ls, le = self.loop_start, self.loop_end
