@@ -173,8 +173,7 @@ class TrainingMixin:
         """
         from core.optim.base import default_settings
 
-        settings = default_settings("fast")
-        settings.n_freq, settings.refine_iterations = 12, 1
+        settings = default_settings("fast")   # milliseconds: no smaller settings needed
         self.training_settings = settings
         profile = self.profile
         was_clean = not self.library.dirty and len(self.library) == 0

@@ -117,7 +117,7 @@ def test_train_and_compare_score_each_method():
     traj = robot_trajectory(motion, profile)
     assert traj.joints == profile.joint_names
     fast = default_settings("fast")
-    fast.n_freq, fast.refine_iterations = 8, 1
+    fast.goal_step_s = 0.1
     infos = []
     result = train(traj, "fast", fast, 0, lambda info: infos.append(info) or True, "bioloid")
     assert infos and result.scores

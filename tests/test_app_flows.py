@@ -76,8 +76,7 @@ def test_record_train_play_estop_rearm_save_reopen(qtbot, window, robot, tmp_pat
     # --- train with two optimisers, settings from the forms -----------------------------------
     opt = win.optimiser
     opt.set_method("fast")
-    opt.forms["fast"].set_field("n_freq", 8)
-    opt.forms["fast"].set_field("refine_iterations", 1)
+    opt.forms["fast"].set_field("max_goals", 8)
     with qtbot.waitSignal(model.trainingFinished, timeout=90000) as fast_done:
         qtbot.mouseClick(win.transport.train_button, Qt.LeftButton)
     qtbot.waitUntil(lambda: not model.is_training, timeout=10000)

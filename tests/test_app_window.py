@@ -65,7 +65,7 @@ def test_space_stops_unless_typing_and_stays_latched_until_rearm(qtbot, window):
     qtbot.keyClicks(edit, "a b")
     assert edit.text() == "a b" and not model.estop_latched   # Space typed into the field
     window.docks["optimiser"].raise_()
-    spin = window.optimiser.forms["fast"].editors["n_freq"]
+    spin = window.optimiser.forms["fast"].editors["max_goals"]
     spin.setFocus()
     qtbot.waitUntil(spin.hasFocus, timeout=2000)
     qtbot.keyClick(spin, Qt.Key_Space)
@@ -157,8 +157,7 @@ def test_comparison_fills_the_table_and_errors_reach_the_panel(qtbot, window):
         qtbot.mouseClick(opt.train_button, Qt.LeftButton)
     assert window.errors.list.count() == 1 and "select or record" in window.statusBar().currentMessage()
     model.add_motion(_demo_motion())
-    opt.forms["fast"].set_field("n_freq", 6)
-    opt.forms["fast"].set_field("refine_iterations", 1)
+    opt.forms["fast"].set_field("max_goals", 6)
     opt.forms["pso"].set_field("budget", 60)
     opt.forms["pso"].set_field("population", 10)
     opt.set_checked(["fast", "pso"])

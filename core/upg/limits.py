@@ -93,6 +93,11 @@ def _in_range(value: float, low: float, high: float, where: str, field: str, uni
         raise ValueError(f"{where}field {field!r} is {value!r}; it must be in [{low:g}, {high:g}] {unit}".rstrip())
 
 
+def check_duration(duration: float) -> None:
+    """The motion's duration within the limits (ValueError naming the field otherwise)."""
+    _in_range(float(duration), MIN_DURATION_S, MAX_DURATION_S, "", "duration", "s")
+
+
 def _check_schedule(times: np.ndarray, where: str, field: str) -> None:
     if times.size > MAX_KNOTS_PER_SCHEDULE:
         raise ValueError(f"{where}field {field!r} has {times.size} knots; at most {MAX_KNOTS_PER_SCHEDULE}")

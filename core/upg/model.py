@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.upg.limits import check_motion_bounds
+from core.upg.limits import check_duration, check_motion_bounds
 
 SCHEMA_VERSION = 2
 #: Older schemas :meth:`LearnedMotion.from_dict` still reads (and upgrades in memory).
@@ -366,7 +366,7 @@ class LearnedMotion:
                 disc = DiscretePart(
                     y0=_num(dd, "y0", where), goal_times=dd.get("goal_times"), goals=dd.get("goals"),
                     b=_num(dd, "b", where, True), d=_num(dd, "d", where, True),
-                    ramps=dd.get("ramps") if version >= 2 else None,
+                    ramps=_ramps_field(dd, where) if version >= 2 else None,
                 )
                 n_osc = len(rd.get("freq_ratio") or [])
                 n_knots = len(rd.get("amp_times") or [])
@@ -384,6 +384,7 @@ class LearnedMotion:
         if not isinstance(meta, dict):
             raise ValueError("field 'meta' must be an object")
         duration = _num(data, "duration", "motion", True)
+        check_duration(duration)   # before the sections are checked against it
         # schema 1 had no sections: such a motion has no loop (its dense goals follow the wave)
         loop_start, loop_end = _parse_sections(data.get("sections"), duration) if version >= 2 else (None, None)
         return cls(
@@ -430,3 +431,12 @@ def _parse_sections(raw, duration: float) -> tuple[float | None, float | None]:
     if loop is None:
         return None, None
     return loop[0], (loop[1] if names[-1] == "outro" else None)
+
+
+def _ramps_field(dd: dict, where: str):
+    """Schema 2's ``ramps`` list (required there: one entry per goal)."""
+    if "ramps" not in dd:
+        raise ValueError(f"{where}: missing field 'ramps'")
+    if not isinstance(dd["ramps"], list):
+        raise ValueError(f"{where}: field 'ramps' must be a list of seconds, got {dd['ramps']!r}")
+    return dd["ramps"]

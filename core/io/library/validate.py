@@ -27,7 +27,7 @@ _RECORDING_KEYS = {"frames", "joint_set", "source", "meta", "times", "positions"
 _TRAJECTORY_KEYS = {"frames", "joints", "source", "meta", "times", "angles", "valid", "repaired"}
 # Numeric leaves of LearnedMotion.to_dict(); from_dict would accept booleans there.
 _MODEL_NUMBERS = {"omega", "duration", "dt", "y0", "b", "d", "a", "c"}
-_MODEL_LISTS = {"goal_times", "goals", "freq_ratio", "phase", "amp_times", "amplitudes"}
+_MODEL_LISTS = {"goal_times", "goals", "ramps", "freq_ratio", "phase", "amp_times", "amplitudes"}
 
 
 class _Ctx:
