@@ -167,3 +167,51 @@ def test_hold_requested_during_the_outro_does_not_jump_back():
     out += list(play(player, 2.0))
     steps = np.abs(np.diff(np.array(out), axis=0))
     assert not player.holding and steps.max() < 5.0
+
+
+def test_the_engine_holds_and_finishes_a_loop_through_the_safety_layer():
+    from core.playback.engine import PlaybackEngine
+    from core.robot import load_profile
+    from tests.test_playback_sinks import RecordingSink
+
+    profile = load_profile("bioloid")
+    motion = fit(wave_demo(seconds=7.0, lower_at=5.0), "fast")
+    sink = RecordingSink("rec", len(profile.joints))
+    engine = PlaybackEngine(profile, [sink], rate_hz=100.0).start()
+    try:
+        engine.hold_loop(True).result(10)
+        engine.play(motion, loop=False).result(10)
+        assert engine.wait_until(lambda s: s.holding and s.section == "loop", 60.0)
+        n_before = len(sink.writes())
+        assert engine.wait_until(lambda s: len(sink.writes()) > n_before + 300, 60.0)   # 3 s more, still held
+        assert engine.state.holding and engine.state.mode == "play"
+        engine.finish().result(10)
+        assert engine.wait_until(lambda s: s.mode == "hold", 60.0)                     # played out, then holds
+    finally:
+        engine.shutdown()
+    writes = np.array(sink.writes())
+    k = profile.joint_names.index("r_shoulder_pitch")
+    final = motion.joint("r_shoulder_pitch").discrete.goals[-1]
+    assert abs(writes[-1, k] - final) < 1.0
+    steps = np.abs(np.diff(writes, axis=0))
+    assert np.all(steps <= profile.max_speed_dps / 100.0 + 1e-9)
+
+
+def test_play_sustain_holds_then_finishes_from_the_command_line(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    motion = fit(wave_demo(seconds=7.0, lower_at=5.0), "fast")
+    path = tmp_path / "wave.json"
+    path.write_text(motion.to_json())
+    repo = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, "-m", "core", "play", str(path), "--sink", "mujoco", "--sustain", "1.5",
+                        "--status-every", "0"], cwd=repo, capture_output=True, text=True, timeout=240,
+                       env={**__import__("os").environ, "MUJOCO_GL": "egl"})
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = r.stdout
+    assert out.index("holding the loop") < out.index("finishing into the outro")
+    bad = subprocess.run([sys.executable, "-m", "core", "play", str(path), "--sink", "mujoco", "--sustain", "1",
+                          "--once"], cwd=repo, capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--sustain" in bad.stderr

@@ -105,6 +105,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="play this long, then ease to rest (default: the motion's duration with --once, "
                         "else until Ctrl-C)")
     p.add_argument("--once", action="store_true", help="play the motion once instead of looping")
+    p.add_argument("--sustain", type=float, default=None, metavar="SECONDS",
+                   help="play the intro, hold the loop as a limit cycle for SECONDS (inf: until Ctrl-C or an "
+                        "emergency stop), then finish into the outro and ease to rest")
     p.add_argument("--amplitude", type=float, default=1.0, help="amplitude scale (default 1)")
     p.add_argument("--tempo", type=float, default=1.0, help="tempo scale (default 1)")
     p.add_argument("--offset", type=float, default=0.0, help="offset added to every goal, degrees (default 0)")
@@ -125,31 +128,68 @@ def run(args: argparse.Namespace) -> int:
     profile = load_profile(args.robot)
     motion = load_motion(args.motion, profile)
     sinks = [build_sink(spec, profile) for spec in args.sink]
+    if args.sustain is not None and (args.once or not args.sustain >= 0):
+        raise SinkSpecError("--sustain takes SECONDS >= 0 (or inf) and cannot be combined with --once")
+    if args.sustain is not None and not motion.has_loop:
+        print(f"note: {args.motion} has no loop section to sustain; it plays once", flush=True)
     engine = PlaybackEngine(profile, sinks, rate_hz=args.rate, estop_category=args.estop_category)
     seconds = args.seconds if args.seconds is not None else (motion.duration if args.once else None)
+    poll = None
+    if args.sustain is not None:
+        poll = SustainScript(engine, args.sustain)
     engine.start()
     try:
         for setter, value in ((engine.set_amplitude, args.amplitude), (engine.set_tempo, args.tempo),
                               (engine.set_offset, args.offset)):
             setter(value).result(5)
-        engine.play(motion, loop=not args.once, name=Path(args.motion).stem).result(5)
+        if args.sustain is not None:
+            engine.hold_loop(True).result(5)
+        engine.play(motion, loop=not args.once and args.sustain is None, name=Path(args.motion).stem).result(5)
         print(f"playing {args.motion} on {', '.join(s.name for s in sinks)} at {args.rate:g} Hz "
               f"(Ctrl-C: emergency stop)", flush=True)
     except BaseException:
         engine.shutdown()
         raise
-    state, interrupted = drive_engine(engine, seconds, args.status_every, lambda st: st.summary())
+    state, interrupted = drive_engine(engine, seconds, args.status_every, lambda st: st.summary(), poll=poll)
     _print_summary(engine, state)
     if interrupted:
         return 130
     return 1 if state.estop_latched or any(f.fatal for f in state.fault_log) else 0
 
 
+class SustainScript:
+    """``--sustain``: once the loop is held, keep it ``seconds``, then finish; done when the motion has ended.
+
+    Called with each engine state by :func:`drive_engine` (``poll``); returns True when done.
+    """
+
+    def __init__(self, engine, seconds: float) -> None:
+        self.engine = engine
+        self.seconds = float(seconds)
+        self.held_since: float | None = None
+        self.finishing = False
+
+    def __call__(self, state) -> bool:
+        now = time.monotonic()
+        if state.mode != "play":
+            return True                      # the motion has ended (or never had a loop to hold)
+        if not self.finishing and state.holding:
+            if self.held_since is None:
+                self.held_since = now
+                print(f"holding the loop (section {state.section}) for {self.seconds:g} s", flush=True)
+            if now - self.held_since >= self.seconds:
+                self.finishing = True
+                self.engine.finish().result(5)
+                print("finishing into the outro", flush=True)
+        return False
+
+
 def drive_engine(engine, seconds: float | None, status_every: float, status_line,
-                 before_rest=lambda: None) -> tuple:
+                 before_rest=lambda: None, poll=None) -> tuple:
     """Run a started engine until ``seconds`` pass (None: until Ctrl-C) or an e-stop latches.
 
-    Prints ``status_line(state)`` every ``status_every`` s (0: never). At the end
+    Prints ``status_line(state)`` every ``status_every`` s (0: never); ``poll(state)``
+    (optional) is called each time round and ends the run when it returns True. At the end
     ``before_rest()`` runs (e.g. stop feeding live targets), then the robot eases
     to rest; Ctrl-C is an emergency stop. A latched category-1 stop is given time
     to finish its hold before the sinks close; the engine is shut down.
@@ -166,6 +206,8 @@ def drive_engine(engine, seconds: float | None, status_every: float, status_line
         while seconds is None or time.monotonic() - start < seconds:
             state = engine.state
             if state.estop_latched:
+                break
+            if poll is not None and poll(state):
                 break
             now = time.monotonic()
             if now >= next_status:

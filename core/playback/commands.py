@@ -67,6 +67,19 @@ class EngineCommands:
         """Clear the e-stop if no fatal fault is active; the future raises RearmRefused otherwise."""
         return self._submit(self._do_rearm)
 
+    def hold_loop(self, on: bool = True) -> Future:
+        """Sustain: hold the playing motion's loop when it is reached (``on``), or let it finish.
+
+        The player keeps the loop as a limit cycle (goals held, oscillators at
+        the loop's amplitude) for as long as it is held (:class:`core.upg.player.MotionPlayer`).
+        The setting carries over to motions played later.
+        """
+        return self._submit(lambda: self._do_hold_loop(bool(on)))
+
+    def finish(self) -> Future:
+        """Let the playing motion finish: end the loop at its demonstrated phase, play the outro, then hold."""
+        return self._submit(self._do_finish)
+
     def set_amplitude(self, k: float) -> Future:
         return self._submit(lambda: self._modulate("amplitude", float(k)))
 
@@ -117,13 +130,29 @@ class EngineCommands:
             # Same kind of source: the player's own transition (a goal change of the
             # discrete part, oscillators fading over) carries the pose on without a jump.
             current.set_motion(motion)
+            if getattr(self, "_hold_loop", False) and hasattr(current, "hold_loop"):
+                current.hold_loop(True)
             self._source.name = label
             self._mode = Mode.PLAY
             return
         player = motion if hasattr(motion, "step") else self._player_factory(motion, self.profile, loop)
         self._apply_modulation(player)
+        if getattr(self, "_hold_loop", False) and hasattr(player, "hold_loop"):
+            player.hold_loop(True)
         self._loop_motion = loop
         self._switch(PlayerTargets(player, label), Mode.PLAY)
+
+    def _do_hold_loop(self, on: bool) -> None:
+        self._hold_loop = on
+        player = self._source.player if isinstance(self._source, PlayerTargets) else None
+        if player is not None and hasattr(player, "hold_loop"):
+            player.hold_loop(on)
+
+    def _do_finish(self) -> None:
+        self._hold_loop = False
+        player = self._source.player if isinstance(self._source, PlayerTargets) else None
+        if player is not None and hasattr(player, "finish"):
+            player.finish()
 
     def _do_mirror(self, live: LiveTargets) -> None:
         self._check_armed("mirror")

@@ -72,7 +72,8 @@ def default_player_factory(motion: Any, profile: RobotProfile, loop: bool) -> An
     except ImportError as exc:
         raise PlaybackError(f"cannot play a learned motion: core.upg.player is not available ({exc})") from None
     return MotionPlayer(motion, joint_names=profile.joint_names, loop=loop,
-                        rest=dict(zip(profile.joint_names, profile.rest_deg.tolist())))
+                        rest=dict(zip(profile.joint_names, profile.rest_deg.tolist())),
+                        max_speed_dps=profile.max_speed_dps)
 
 
 class PlaybackEngine(EngineCommands):
@@ -129,6 +130,7 @@ class PlaybackEngine(EngineCommands):
         self._source: TargetSource = HoldTargets(np.full(n, np.nan))
         self._blend: CriticallyDampedBlend | None = None
         self._loop_motion = True
+        self._hold_loop = False
         self._mirror_since = 0.0
         self._target_age: float | None = None
         self._desired = np.full(n, np.nan)
@@ -302,6 +304,8 @@ class PlaybackEngine(EngineCommands):
             commanded_deg=frozen_copy(sf.commanded), desired_deg=frozen_copy(self._desired),
             watchdog=sf.watchdog, target_age_s=self._target_age, blending=self._blend is not None,
             motion=src.name if isinstance(src, PlayerTargets) else None, loop=self._loop_motion,
+            section=getattr(player, "section", None) if player is not None else None,
+            holding=bool(getattr(player, "holding", False)) if player is not None else False,
             motion_time=float(mt) if isinstance(mt, (int, float)) and math.isfinite(mt) else None,
             amplitude=self._amplitude, tempo=self._tempo,
             offset_deg=self._offset if np.ndim(self._offset) == 0 else frozen_copy(self._offset),

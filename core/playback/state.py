@@ -61,6 +61,10 @@ class EngineState:
     loop : bool
     motion_time : float or None
         The player's own time (s), if it has one.
+    section : str or None
+        The playing motion's section: ``intro``, ``loop``, ``outro``, ``return`` or ``end``.
+    holding : bool
+        Its loop is being held (sustain).
     amplitude, tempo : float
     offset_deg : float or ndarray
     tick_stats : TickStats
@@ -88,6 +92,8 @@ class EngineState:
     motion: str | None
     loop: bool
     motion_time: float | None
+    section: str | None
+    holding: bool
     amplitude: float
     tempo: float
     offset_deg: float | np.ndarray
@@ -101,6 +107,8 @@ class EngineState:
         parts = [f"t={self.t:7.2f}s", f"mode={self.mode}"]
         if self.motion:
             parts.append(f"motion={self.motion}")
+            if self.section:
+                parts.append(f"section={self.section}{' (held)' if self.holding else ''}")
         parts.append(f"jitter p50/p99 {s.jitter_p50_ms:.2f}/{s.jitter_p99_ms:.2f} ms")
         parts.append(f"overruns {s.overruns}")
         if self.watchdog not in ("off", "ok"):
