@@ -42,7 +42,8 @@ PAPER = {"enac": ("NLUPGNN (paper)", 93.0, 4.4, 13.3 * 60), "ica": ("UPGNN + ICA
 
 def add_learn_bench_args(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``bench learn``."""
-    parser.add_argument("data_dir", metavar="DATA_DIR", help="folder of MSR Action3D *_skeleton3D.txt files")
+    parser.add_argument("data_dir", metavar="DATA_DIR", nargs="+",
+                        help="folders of MSR Action3D *_skeleton3D.txt and/or BVH files (searched recursively)")
     parser.add_argument("--optimizers", default=None, help="comma-separated learners (default: all)")
     parser.add_argument("--subjects", default=None, help="comma-separated subject numbers (default: all)")
     parser.add_argument("--actions", default=None, help="comma-separated action numbers (default: all)")
@@ -63,12 +64,16 @@ def _int_list(text: str | None, what: str) -> list[int] | None:
         raise LearnError(f"--{what} must be comma-separated integers, got {text!r}") from None
 
 
-def select_clips(data_dir: Path, subjects: list[int] | None, actions: list[int] | None) -> list[Path]:
-    """MSR clip files in ``data_dir`` filtered by subject and action, sorted."""
+def select_clips(data_dirs, subjects: list[int] | None, actions: list[int] | None) -> list[Path]:
+    """MSR clips (filtered by subject and action) and BVH clips (kept unless a filter is given) under the folders."""
+    from core.optim.bench_continue import find_clips
+
     out = []
-    for path in sorted(Path(data_dir).glob("*_skeleton3D.txt")):
+    for path in find_clips([str(d) for d in ([data_dirs] if isinstance(data_dirs, (str, Path)) else data_dirs)]):
         m = _NAME.search(path.name)
         if not m:
+            if subjects is None and actions is None:
+                out.append(path)
             continue
         a, s = int(m.group(1)), int(m.group(2))
         if (subjects is None or s in subjects) and (actions is None or a in actions):
@@ -91,20 +96,24 @@ def run_clip(path: str, optimizers: list[str], seed: int, robot: str) -> list[di
     from core.optim.data import clip_trajectory
     from core.optim.metrics import RHYTHMIC_ACTIONS, score_motion
 
+    from core.optim.bench_continue import count_parameters
+
     traj = clip_trajectory(path, robot)
     m = _NAME.search(Path(path).name)
-    action, subject, execution = (int(m.group(i)) for i in (1, 2, 3))
+    action, subject, execution = (int(m.group(i)) for i in (1, 2, 3)) if m else (None, None, None)
     rows = []
     for name in optimizers:
         t0, c0 = time.perf_counter(), time.process_time()
         motion = fit(traj, name, seed=seed)
         elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
         for sc in score_motion(motion, traj, with_rhythm=True):
+            k = traj.joints.index(sc.joint)
             rows.append({"method": name, "clip": Path(path).name, "action": action, "subject": subject,
                          "execution": execution, "joint": sc.joint, "nrmse": sc.nrmse, "range_deg": sc.range_deg,
                          "converged": sc.converged, "rhythm_share": _finite_or_none(sc.rhythm_share),
-                         "rhythmic_action": action in RHYTHMIC_ACTIONS, "train_time_s": elapsed,
-                         "train_cpu_s": cpu})
+                         "rhythmic_action": action in RHYTHMIC_ACTIONS if action is not None else True,
+                         "params": count_parameters(motion, sc.joint) if sc.joint in motion.joint_names else None,
+                         "samples": int(traj.valid[:, k].sum()), "train_time_s": elapsed, "train_cpu_s": cpu})
         if not any(r["method"] == name for r in rows):
             rows.append({"method": name, "clip": Path(path).name, "action": action, "subject": subject,
                          "execution": execution, "joint": None, "nrmse": None, "range_deg": None,
@@ -129,7 +138,11 @@ def table_rows(results: list[dict], optimizers: list[str]) -> list[dict]:
         cpu = [r["train_cpu_s"] for r in {r["clip"]: r for r in mine}.values()]
         shares = [r["rhythm_share"] for r in mine
                   if r["joint"] is not None and r.get("rhythmic_action") and r.get("rhythm_share") is not None]
+        params = [r["params"] for r in mine if r.get("params") is not None]
+        samples = [r["samples"] for r in mine if r.get("samples") is not None]
         out.append({"method": name, **summarize(errs, list(per_clip.values())), "n_clips": len(per_clip),
+                    "params_per_joint_median": float(np.median(params)) if params else float("nan"),
+                    "samples_per_joint_median": float(np.median(samples)) if samples else float("nan"),
                     "train_cpu_median_s": float(np.median(cpu)) if cpu else float("nan"),
                     "median_rhythm_share": float(np.median(shares)) if shares else float("nan"),
                     "n_rhythm_trajectories": len(shares)})
@@ -138,12 +151,15 @@ def table_rows(results: list[dict], optimizers: list[str]) -> list[dict]:
 
 def format_table(rows: list[dict], title: str) -> str:
     lines = [title, f"{'method':<26s} {'conv. rate %':>12s} {'mean err %':>10s} {'median err %':>12s} "
-             f"{'time median':>12s} {'time total':>11s} {'cpu median':>11s} {'trajs':>6s} {'rhythm share':>12s}"]
+             f"{'time median':>12s} {'time total':>11s} {'cpu median':>11s} {'trajs':>6s} {'rhythm share':>12s} "
+             f"{'params':>7s} {'samples':>7s}"]
     for r in rows:
         lines.append(f"{r['method']:<26s} {r['convergence_rate']:12.1f} {r['mean_nrmse']:10.2f} "
                      f"{r['median_nrmse']:12.2f} {_dur(r['train_time_median_s']):>12s} "
                      f"{_dur(r['train_time_total_s']):>11s} {_dur(r['train_cpu_median_s']):>11s} "
-                     f"{r['n_trajectories']:6d} {r['median_rhythm_share']:12.2f}")
+                     f"{r['n_trajectories']:6d} {r['median_rhythm_share']:12.2f} "
+                     f"{r.get('params_per_joint_median', float('nan')):7.1f} "
+                     f"{r.get('samples_per_joint_median', float('nan')):7.0f}")
     return "\n".join(lines)
 
 
@@ -171,14 +187,14 @@ def run_learn_bench(args: argparse.Namespace) -> int:
         get_learner(n)  # unknown names fail before any work
     subjects = _int_list(args.subjects, "subjects")
     actions = _int_list(args.actions, "actions")
-    clips = select_clips(Path(args.data_dir), subjects, actions)
+    clips = select_clips(args.data_dir, subjects, actions)
     if not clips:
-        print(f"error: no MSR clips (*_skeleton3D.txt) matched in {args.data_dir}")
+        print(f"error: no MSR (*_skeleton3D.txt) or BVH clips matched in {', '.join(args.data_dir)}")
         return 2
     settings = {n: asdict(get_learner(n).Settings()) for n in names}
-    subj = sorted({int(_NAME.search(c.name).group(2)) for c in clips})
-    acts = sorted({int(_NAME.search(c.name).group(1)) for c in clips})
-    print(f"dataset: {Path(args.data_dir).resolve()} ({len(clips)} clips)")
+    subj = sorted({int(_NAME.search(c.name).group(2)) for c in clips if _NAME.search(c.name)})
+    acts = sorted({int(_NAME.search(c.name).group(1)) for c in clips if _NAME.search(c.name)})
+    print(f"dataset: {', '.join(str(Path(d).resolve()) for d in args.data_dir)} ({len(clips)} clips)")
     print(f"subjects: {','.join(map(str, subj))}   actions: {','.join(map(str, acts))}   robot: {args.robot}   "
           f"seed: {args.seed}   jobs: {args.jobs}")
     for n in names:
@@ -202,7 +218,7 @@ def run_learn_bench(args: argparse.Namespace) -> int:
     print(f"scored joints (range >= 10 deg): {', '.join(joints)}")
     rows = table_rows(results, names)
     print(format_table(rows, "\nall selected clips:"))
-    held = [r for r in results if r["subject"] not in TUNED_SUBJECTS]
+    held = [r for r in results if r["subject"] is not None and r["subject"] not in TUNED_SUBJECTS]
     rows_held = table_rows(held, names) if held else []
     if held:
         print(format_table(rows_held, f"\nheld-out subjects (settings tuned on {TUNED_SUBJECTS}):"))
@@ -213,13 +229,15 @@ def run_learn_bench(args: argparse.Namespace) -> int:
             f"{p['method']}: {p['convergence_rate']:.0f} % / {p['mean_nrmse']} % / {p['train_time_total_s'] / 60:.1f} min"
             for p in paper))
     print("rhythm share: median over the scored joints of the rhythmic actions "
-          f"{','.join(f'a{a:02d}' for a in RHYTHMIC_ACTIONS)} of 1 - var(bp(demo) - oscillators) / var(bp(demo)), "
-          f"bp = zero-phase band-pass {RHYTHM_BAND_HZ[0]}-{RHYTHM_BAND_HZ[1]} Hz")
+          f"{','.join(f'a{a:02d}' for a in RHYTHMIC_ACTIONS)} (and of every BVH clip) of "
+          "1 - var(wave - oscillators) / var(wave), wave = the demonstration less its running median over one "
+          f"period, band-passed {RHYTHM_BAND_HZ[0]}-{RHYTHM_BAND_HZ[1]} Hz (zero phase)")
+    print("params: fitted numbers per joint model (metrics.md); samples: valid samples per joint")
     print(f"\nwall time {_dur(wall)} on {platform.machine()} ({args.jobs} jobs)")
     if args.json:
         from core.io.atomic import atomic_write_text
 
-        doc = {"dataset": str(Path(args.data_dir).resolve()), "subjects": subj, "actions": acts,
+        doc = {"dataset": [str(Path(d).resolve()) for d in args.data_dir], "subjects": subj, "actions": acts,
                "joints": joints, "robot": args.robot, "seed": args.seed, "settings": settings,
                "tuned_subjects": list(TUNED_SUBJECTS), "rows": rows, "rows_heldout": rows_held,
                "paper": paper, "wall_time_s": wall, "trajectories": results}
