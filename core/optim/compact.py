@@ -182,13 +182,29 @@ def _nudge(t, search, times, ramps, b, omega, start, end, s, settings):
                                    np.array([m[1] for m in missing]), exact=False)
             cache.update({m: cols[:, i] for i, m in enumerate(missing)})
 
-    def evaluate(ts, rs):
+    def design_of(ts, rs):
         columns(zip(ts, rs))
         cols = np.column_stack([cache[(round(a, 9), round(r, 9))] for a, r in zip(ts, rs)])
-        design = np.column_stack([1.0 - cols[:, 0]] + [np.atleast_2d(f.T).T for f in fixed[1:]] + [cols])
-        d = _Design(search, design, cols[:, :1])
-        params = search.n_joints * len(ts) + extra + sum(1 + (r > 0) for r in rs[1:])
-        return search.criterion(d.sse(), params)
+        return np.column_stack([1.0 - cols[:, 0]] + [np.atleast_2d(f.T).T for f in fixed[1:]] + [cols])
+
+    def params_of(rs):
+        return search.n_joints * len(rs) + extra + sum(1 + (r > 0) for r in rs[1:])
+
+    def with_one_more(ts, rs, pairs):
+        """Criteria of the set ``ts, rs`` and of it plus each of ``pairs``: one QR, exact one-column updates."""
+        columns(pairs)
+        cand = np.column_stack([cache[(round(a, 9), round(r, 9))] for a, r in pairs]) if pairs \
+            else np.zeros((t.size, 0))
+        d = _Design(search, design_of(ts, rs), cand if pairs else np.zeros((t.size, 1)))
+        sse = d.sse()
+        base = search.criterion(sse, params_of(rs))
+        out = []
+        for c, (_, r) in enumerate(pairs):
+            drop = []
+            for _, _, norm, proj in d.items:
+                drop.append(proj[c] ** 2 / norm[c] if norm[c] > 1e-12 else np.zeros(proj.shape[1]))
+            out.append(search.criterion(np.maximum(sse - np.concatenate(drop), 0.0), params_of(rs + [r])))
+        return base, out
 
     def valid(ts, rs):
         order = np.argsort(ts)
@@ -203,45 +219,46 @@ def _nudge(t, search, times, ramps, b, omega, start, end, s, settings):
                 return False
         return True
 
-    best = evaluate(times, ramps)
+    best, _ = with_one_more(times, ramps, [])
     step = s.goal_step_s
     for _ in range(2):
         moved = False
-        for k in range(1, len(times)):
-            options = []
+        k = 1
+        while k < len(times):
+            # member k moved in time and ramp, or dropped: all from one factorisation of the others
+            rest_t, rest_r = times[:k] + times[k + 1:], ramps[:k] + ramps[k + 1:]
+            pairs = []
             for dt_ in (-step, 0.0, step):
                 for dr in (-0.1, 0.0, 0.1):
                     if dt_ == 0.0 and dr == 0.0:
                         continue
-                    ts, rs = times.copy(), ramps.copy()
-                    ts[k], rs[k] = ts[k] + dt_, max(0.0, rs[k] + dr)
-                    if valid(ts, rs):
-                        options.append((ts, rs))
-            columns((o[0][k], o[1][k]) for o in options)
-            for ts, rs in options:
-                crit = evaluate(ts, rs)
-                if crit < best - 1e-9:
-                    times, ramps, best, moved = ts, rs, crit, True
-        for k in range(len(times) - 1, 0, -1):
-            ts, rs = times[:k] + times[k + 1:], ramps[:k] + ramps[k + 1:]
-            crit = evaluate(ts, rs)
+                    pair = (times[k] + dt_, max(0.0, ramps[k] + dr))
+                    if valid(rest_t + [pair[0]], rest_r + [pair[1]]):
+                        pairs.append(pair)
+            dropped, moves = with_one_more(rest_t, rest_r, pairs)
+            options = [(dropped, None)] + list(zip(moves, pairs))
+            crit, pair = min(options, key=lambda o: o[0])
             if crit < best - 1e-9:
-                times, ramps, best, moved = ts, rs, crit, True
+                best, moved = crit, True
+                if pair is None:
+                    times, ramps = rest_t, rest_r
+                    continue
+                times, ramps = rest_t[:k] + [pair[0]] + rest_t[k:], rest_r[:k] + [pair[1]] + rest_r[k:]
+            k += 1
         # a staircase of two changes that is one reach: one change ramping over both
         k = 1
         while k < len(times) - 1:
             span = times[k + 1] + ramps[k + 1] - times[k]
-            options = []
-            for share in (0.5, 0.75, 1.0):
-                for shift in (0.0, 0.25 * span):
-                    ts = times[:k] + [times[k] + shift] + times[k + 2:]
-                    rs = ramps[:k] + [max(0.0, share * span - shift)] + ramps[k + 2:]
-                    if valid(ts, rs):
-                        options.append((evaluate(ts, rs), ts, rs))
-            if options:
-                crit, ts, rs = min(options, key=lambda o: o[0])
-                if crit < best - 1e-9:
-                    times, ramps, best, moved = ts, rs, crit, True
+            rest_t, rest_r = times[:k] + times[k + 2:], ramps[:k] + ramps[k + 2:]
+            pairs = [(times[k] + shift, max(0.0, share * span - shift))
+                     for share in (0.5, 0.75, 1.0) for shift in (0.0, 0.25 * span)]
+            pairs = [p for p in pairs if valid(rest_t + [p[0]], rest_r + [p[1]])]
+            if pairs:
+                _, merged = with_one_more(rest_t, rest_r, pairs)
+                c = int(np.argmin(merged))
+                if merged[c] < best - 1e-9:
+                    best, moved = merged[c], True
+                    times, ramps = rest_t[:k] + [pairs[c][0]] + rest_t[k:], rest_r[:k] + [pairs[c][1]] + rest_r[k:]
                     continue
             k += 1
         if not moved:

@@ -144,9 +144,8 @@ class _Design:
         gain = None
         col = 0
         for _, _, norm, proj in self.items:
-            g = np.zeros(norm.size)
-            ok = norm > 1e-12
-            g[ok] = (proj[ok] ** 2 / norm[ok, None]) @ weight[col:col + proj.shape[1]]
+            g = (proj * proj) @ weight[col:col + proj.shape[1]] / np.maximum(norm, 1e-300)
+            g[norm <= 1e-12] = 0.0
             gain = g if gain is None else gain + g
             col += proj.shape[1]
         return gain
