@@ -94,7 +94,8 @@ def find_structure(problem, settings) -> Structure:
        what the goals left inside it.
     2. **Goals**: with a loop, its edges are moved in quarter periods and the
        goals searched with the rhythm in the design (no change inside the
-       loop); without, the goals alone. Then the stiffness over its grid. The
+       loop); without, the goals alone; at the middle stiffness of the grid
+       (each joint picks its own when its numbers are fitted). The
        information criterion picks; the winner's goal set is refined stepwise.
 
     Parameters
@@ -112,35 +113,18 @@ def find_structure(problem, settings) -> Structure:
         return Structure(2 * np.pi, 0, None, None, np.zeros(1), s.stiffness_grid[0])
     search = GoalSearch.of(joints, duration)
     grid = Candidates.of(duration, s)
-    bases = {b: goal_step_basis(t, grid.starts, b, settings.d, settings.dt, grid.lengths)
-             for b in s.stiffness_grid}
-    b_mid = s.stiffness_grid[len(s.stiffness_grid) // 2]
+    # the goals are searched at one stiffness (the middle of the grid); each joint picks its own
+    # stiffness from the whole grid when its numbers are fitted (fit_joint)
+    b = s.stiffness_grid[len(s.stiffness_grid) // 2]
+    basis = goal_step_basis(t, grid.starts, b, settings.d, settings.dt, grid.lengths)
     criterion: dict = {}
-    omega, loop, rhythm = _find_rhythm(t, search, joints, grid, bases[b_mid], b_mid, duration, s)
+    omega, loop, rhythm = _find_rhythm(t, search, joints, grid, basis, b, duration, s)
     criterion["rhythm_share"] = rhythm
     if loop is not None:
-        crit, chosen, start, end = _search_loop(t, search, bases[b_mid], b_mid, grid, omega, loop, s, settings)
-        best = (crit, b_mid, chosen)
-        criterion[f"loop b={b_mid:g}"] = crit
-        for b, basis in bases.items():
-            if b != b_mid:
-                found = _loop_criterion(t, search, basis, b, grid, omega, start, end, s, settings)
-                criterion[f"loop b={b:g}"] = found[0]
-                best = min(best, (found[0], b, found[1]), key=lambda x: x[0])
-        crit, b, _ = best
-        crit, chosen = _loop_criterion(t, search, bases[b], b, grid, omega, start, end, s, settings, refine=True)
+        crit, chosen, start, end = _search_loop(t, search, basis, b, grid, omega, loop, s, settings)
+        crit, chosen = _loop_criterion(t, search, basis, b, grid, omega, start, end, s, settings, refine=True)
     else:
         start = end = None
-        best = None
-        for b, basis in bases.items():
-            fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0]])
-            found = select_goal_times(search, fixed, basis, observable(grid, t, search.seen, b), s.max_goals,
-                                      starts=grid.starts, ends=grid.ends)
-            criterion[f"discrete b={b:g}"] = found[1]
-            if best is None or found[1] < best[0]:
-                best = (found[1], b)
-        b = best[1]
-        basis = bases[b]
         fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0]])
         chosen, crit, _ = select_goal_times(search, fixed, basis, observable(grid, t, search.seen, b), s.max_goals,
                                             starts=grid.starts, ends=grid.ends, refine=True)
@@ -201,7 +185,7 @@ def _nudge(t, search, times, ramps, b, omega, start, end, s, settings):
         out = []
         for c, (_, r) in enumerate(pairs):
             drop = []
-            for _, _, norm, proj in d.items:
+            for _, _, norm, proj, _ in d.items:
                 drop.append(proj[c] ** 2 / norm[c] if norm[c] > 1e-12 else np.zeros(proj.shape[1]))
             out.append(search.criterion(np.maximum(sse - np.concatenate(drop), 0.0), params_of(rs + [r])))
         return base, out

@@ -125,16 +125,26 @@ class GoalSearch:
 
 
 class _Design:
-    """Residuals and candidate columns orthogonalised against a set of columns, per valid-mask group."""
+    """Residuals and the candidates' projections, orthogonal to a set of columns, per valid-mask group.
+
+    Per group it keeps the orthonormal basis ``q`` of the columns in, the
+    residuals ``r``, and per candidate the squared norm of its part
+    orthogonal to ``q`` and that part's products with the residuals. Adding a
+    column updates them by one rank-one step: the candidates' orthogonal parts
+    themselves are never formed (``u . perp_c = u . basis_c`` as ``u`` is
+    orthogonal to ``q``).
+    """
 
     def __init__(self, search: GoalSearch, design: np.ndarray, basis: np.ndarray) -> None:
         self.search = search
         self.items = []
         for valid, y in search.groups:
             q, _ = np.linalg.qr(design[valid])
+            bas = np.ascontiguousarray(basis[valid])
             r = y - q @ (q.T @ y)
-            perp = basis[valid] - q @ (q.T @ basis[valid])
-            self.items.append([r, perp, np.einsum("ij,ij->j", perp, perp), perp.T @ r])
+            qb = q.T @ bas
+            norm = np.einsum("ij,ij->j", bas, bas) - np.einsum("ij,ij->j", qb, qb)
+            self.items.append([r, q, np.maximum(norm, 0.0), bas.T @ r, bas])
 
     def sse(self) -> np.ndarray:
         return np.concatenate([np.sum(it[0] * it[0], axis=0) for it in self.items])
@@ -143,7 +153,7 @@ class _Design:
         """First-order criterion gain of adding each candidate, shape (C,)."""
         gain = None
         col = 0
-        for _, _, norm, proj in self.items:
+        for _, _, norm, proj, _ in self.items:
             g = (proj * proj) @ weight[col:col + proj.shape[1]] / np.maximum(norm, 1e-300)
             g[norm <= 1e-12] = 0.0
             gain = g if gain is None else gain + g
@@ -152,13 +162,15 @@ class _Design:
 
     def add(self, c: int) -> None:
         for it in self.items:
-            r, perp, norm, proj = it
+            r, q, norm, proj, bas = it
             if norm[c] <= 1e-12:
                 continue
-            u = perp[:, c] / np.sqrt(norm[c])
-            ur, up = u @ r, u @ perp
+            v = bas[:, c] - q @ (q.T @ bas[:, c])
+            v -= q @ (q.T @ v)                   # once more: keeps q orthonormal in floating point
+            u = v / np.linalg.norm(v)
+            ur, up = u @ r, u @ bas              # (G,), (C,)
             it[0] = r - np.outer(u, ur)
-            it[1] = perp - np.outer(u, up)
+            it[1] = np.column_stack([q, u])
             it[2] = np.maximum(norm - up * up, 0.0)
             it[3] = proj - np.outer(up, ur)
 
