@@ -41,7 +41,7 @@ APP_DIR = Path(__file__).resolve().parent.parent / "app"
 def robot():
     from core.io.dynamixel.bench import EmulatorProcess
 
-    emu = EmulatorProcess(1, list(range(1, 19)), realtime=True)
+    emu = EmulatorProcess(1, list(range(1, 19)))
     yield emu
     emu.close()
 

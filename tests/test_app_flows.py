@@ -33,7 +33,7 @@ def robot():
     # In a child process, its thread in real-time priority where allowed: sharing this
     # process's GIL with the GUI, feed and engine, or starved by other load, it answered
     # the sink's start-up pings too late with both cores busy (real servos never do).
-    emu = EmulatorProcess(1, list(range(1, 19)), realtime=True)
+    emu = EmulatorProcess(1, list(range(1, 19)))
     yield emu
     emu.close()
 

@@ -569,7 +569,8 @@ def build_compact_motion(st: Structure, fits: list[JointFit], duration: float, s
     motion.meta["structure"] = {
         "learned_times": True, "clock_hz": st.omega / (2 * np.pi), "harmonics": st.harmonics,
         "goals": int(st.goal_times.size), "stiffness": st.b,
-        "criterion": {k: float(v) for k, v in st.criterion.items()},
+        # a criterion that could not be computed (NaN: too few samples for a rhythm share) is stored as null
+        "criterion": {k: (float(v) if np.isfinite(v) else None) for k, v in st.criterion.items()},
     }
     return motion
 
