@@ -127,9 +127,9 @@ def verify(args: argparse.Namespace, protocol: int, baudrate: int) -> int:
     try:
         while True:
             for sid in profile.servo_ids:
-                state = bus.read_register(sid, "torque_enable")
+                state = _read_torque(bus, sid)
                 if state is None:                       # a reply may have gone to another program: once more
-                    state = bus.read_register(sid, "torque_enable")
+                    state = _read_torque(bus, sid)
                 if state == 1:
                     seen_on.add(sid)
                     with contextlib.suppress(DynamixelError):
@@ -149,6 +149,25 @@ def verify(args: argparse.Namespace, protocol: int, baudrate: int) -> int:
     finally:
         bus.close()                 # broadcasts torque off once more on the way out: harmless
     return _report(last, seen_on, clean_passes >= 2)
+
+
+def _read_torque(bus, sid: int) -> int | None:
+    """One read-back of ``sid``'s torque; None when it did not come back.
+
+    A program still playing on the same port reads from it too and may take this
+    read's reply; pyserial reports that as a lost port ("readiness to read but
+    returned no data"). During the read-back it is a missed reply, tried again
+    until ``--verify-s`` is up (and reported as not verified if it never answers);
+    a port that really went away fails every write as well and ends in the report.
+    """
+    from core.io.dynamixel.status import DynamixelError
+
+    try:
+        return bus.read_register(sid, "torque_enable")
+    except DynamixelError as exc:
+        if getattr(exc, "kind", None) == "port_lost":
+            return None
+        raise
 
 
 def _report(last: dict[int, int | None], seen_on: set[int], confirmed: bool) -> int:
