@@ -9,7 +9,7 @@ import pytest
 
 from core.errors import CancelledError
 from core.optim.base import ProgressInfo, default_settings, fit, get_learner, learners, LearnError
-from core.optim.compact import fit_all
+from core.optim.compact_fit import fit_all
 from core.optim.data import clip_trajectory, prepare
 from core.optim.fast import FastSettings
 from core.optim.metrics import oscillator_part, rhythm_share, score_motion

@@ -1,15 +1,16 @@
-"""The compact UPG network of a clip: find its structure, fit it, make the LearnedMotion.
+"""The structure of a clip's compact UPG network: clock, loop, goal-change times, stiffness.
 
-:func:`find_structure` is the one search every learner shares (clock, loop,
-goal-change times, stiffness; :mod:`core.optim.structure`). Inside a structure
-one joint's model is
+:func:`find_structure` is the one search every learner shares
+(:mod:`core.optim.structure` holds its settings and bases);
+:mod:`core.optim.compact_fit` fits each joint's numbers inside it and makes the
+LearnedMotion. Inside a structure one joint's model is
 
     y(t) = y0 * phi0(t) + sum_k goals_k * psi_k(t)
            + env(t) * sum_h A_h cos(h omega t + phase_h)
 
 linear in ``(y0, goals, A_h cos phase_h, -A_h sin phase_h)``, so
-:func:`fit_joint` solves it exactly (with a tiny ridge) and
-:func:`build_compact_motion` turns the numbers into the model the player and
+:func:`~core.optim.compact_fit.fit_joint` solves it exactly (with a tiny ridge) and
+:func:`~core.optim.compact_fit.build_compact_motion` turns the numbers into the model the player and
 the rollout run: goals at the change times, the oscillators' amplitude 0
 outside the loop and ``A_h`` inside it, integer frequency ratios ``h``.
 """
@@ -21,49 +22,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.optim.metrics import bandpass
-from core.optim.goals import (EFFECTIVE_SAMPLES_PER_S, GoalSearch, JointData, floor_squared, information_criterion,
-                              select_goal_times)
+from core.optim.goals import GoalSearch, JointData, floor_squared, select_goal_times
 from core.optim.structure import (Structure, StructureSettings, complex_envelope, goal_step_basis, harmonic_columns,
                                   loop_envelope, loop_span, refine_frequency, shared_frequency, wave_fit_sse)
-from core.upg.model import DiscretePart, JointModel, LearnedMotion, RhythmicPart
 
-_RIDGE = 1e-6
-#: Goals may lie this share of a joint's range beyond its samples' range (see :func:`fit_joint`).
-GOAL_MARGIN = 2.0
-#: The initial value and the last goal stay within this share of the range beyond the samples' range.
-END_MARGIN = 0.1
 OBSERVE_END = 1.0
-PER_JOINT_B = True
 SEARCH_HARMONICS = 1
-
-
-@dataclass
-class JointFit:
-    """One joint's numbers inside a structure (degrees, radians).
-
-    Attributes
-    ----------
-    name : str
-    y0 : float
-    goals : ndarray, shape (K,)
-    harmonics : ndarray of int, shape (M,)
-        Which harmonics of the clock it keeps (1-based).
-    amplitudes : ndarray, shape (M,)
-    phases : ndarray, shape (M,)
-    nrmse : float
-        NRMSE% of the fit on the joint's valid samples (the linear model is the rollout).
-    b : float
-        The joint's discrete stiffness (1/s).
-    """
-
-    name: str
-    y0: float
-    goals: np.ndarray
-    harmonics: np.ndarray
-    amplitudes: np.ndarray
-    phases: np.ndarray
-    nrmse: float = float("nan")
-    b: float = 20.0
 
 
 def structure_settings(settings) -> StructureSettings:
@@ -422,177 +386,3 @@ def _search_loop(t, search, basis, basis_b, grid, omega, loop, s, settings):
     best_start = min(starts(best_end), key=lambda a: evaluate(a, best_end)[0])
     crit, chosen = evaluate(best_start, best_end)
     return crit, chosen, best_start, best_end
-
-
-def goal_value_columns(steps: np.ndarray) -> np.ndarray:
-    """Step responses -> ``[y0 response, goal 0 .. goal K-1 responses]``, shape (n, K + 1).
-
-    Goal k is in force from its time to the next one: its column is its step
-    minus the next step (the last goal's is its step).
-    """
-    cols = steps.copy()
-    cols[:, :-1] -= steps[:, 1:]
-    return np.column_stack([1.0 - steps[:, 0], cols])
-
-
-def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, times: np.ndarray,
-              st: Structure, steps: dict, envelope: np.ndarray, prune: bool = True) -> JointFit:
-    """Least-squares numbers of one joint inside a structure.
-
-    The joint picks its own stiffness from ``steps`` (the criterion pays for
-    it); its goals are held within its samples' range widened by
-    :data:`GOAL_MARGIN` of it on each side (a goal may lie past the posture
-    it drives to, so that a critically damped system gets there in time, but
-    not by more), its initial value and last goal (the posture it ends in)
-    within :data:`END_MARGIN`; harmonics the information criterion does not
-    pay for are dropped.
-
-    Parameters
-    ----------
-    values, valid : ndarray, shape (n,)
-    scale : float
-        The joint's range (deg): the fit is done on scaled data.
-    times : ndarray, shape (n,)
-    st : Structure
-    steps : dict of float to ndarray, shape (n, K) each
-        :func:`~core.optim.structure.goal_step_basis` at ``st.goal_times``, per stiffness.
-    envelope : ndarray, shape (n,)
-        :func:`~core.optim.structure.loop_envelope` of the structure.
-    prune : bool
-        Drop harmonics the criterion does not pay for.
-    """
-    v = valid
-    y = values[v] / scale
-    k = st.goal_times.size
-    n = int(v.sum())
-    # y0 and the last goal (the posture the motion ends in and holds) stay near postures the data shows;
-    # the other goals are aims a critically damped part drives towards, which may lie further out
-    lo = np.full(k + 1, float(y.min()) - GOAL_MARGIN)
-    hi = np.full(k + 1, float(y.max()) + GOAL_MARGIN)
-    lo[[0, -1]], hi[[0, -1]] = float(y.min()) - END_MARGIN, float(y.max()) + END_MARGIN
-    n_eff = max(min(float(n), EFFECTIVE_SAMPLES_PER_S * float(times[-1] - times[0])), 2.0)
-    extra = 1 if len(steps) > 1 else 0      # a chosen stiffness is a fitted number
-    all_cols = harmonic_columns(times, envelope, st.omega, st.harmonics)[v] if st.harmonics else None
-
-    def solve(disc: np.ndarray, keep: list[int]):
-        rhythm = np.zeros((n, 0))
-        if keep:
-            sel = np.concatenate([[2 * (h - 1), 2 * (h - 1) + 1] for h in keep]).astype(int)
-            rhythm = all_cols[:, sel]
-        a = np.column_stack([disc, rhythm])
-        ata = a.T @ a + _RIDGE * n * np.eye(a.shape[1])
-        coef = np.linalg.solve(ata, a.T @ y)
-        if np.any(coef[:k + 1] < lo) or np.any(coef[:k + 1] > hi):
-            coef = _bounded(a, y, k + 1, lo, hi)
-        r = y - a @ coef
-        return coef, float(r @ r)
-
-    def crit(sse_, keep):
-        return information_criterion(sse_, n, n_eff, 1 + k + 2 * len(keep) + extra, floor_squared(scale))
-
-    # the stiffness with every harmonic in, then the harmonics at that stiffness
-    harmonics = list(range(1, st.harmonics + 1))
-    best = None
-    for b, st_b in steps.items():
-        disc = goal_value_columns(st_b)[v]
-        coef, sse = solve(disc, harmonics)
-        if best is None or sse < best[3]:
-            best = (b, disc, coef, sse)
-    b, disc, coef, sse = best
-    current = crit(sse, harmonics)
-    if prune:
-        for h in sorted(harmonics, reverse=True):
-            trial = [x for x in harmonics if x != h]
-            c2, s2 = solve(disc, trial)
-            b2 = crit(s2, trial)
-            if b2 <= current:
-                harmonics, coef, sse, current = trial, c2, s2, b2
-    y0 = float(coef[0]) * scale
-    goals = coef[1:1 + k] * scale
-    rc = coef[1 + k:].reshape(-1, 2) * scale   # (M, [cos, sin])
-    amps = np.hypot(rc[:, 0], rc[:, 1])
-    # A cos(x + p) = A cos p cos x - A sin p sin x
-    phases = np.arctan2(-rc[:, 1], rc[:, 0])
-    return JointFit(name, y0, goals, np.asarray(harmonics, dtype=int), amps, phases,
-                    100.0 * float(np.sqrt(sse / max(n, 1))), float(b))
-
-
-def _bounded(a: np.ndarray, y: np.ndarray, n_bounded: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """The tiny-ridge least squares with the first ``n_bounded`` coefficients in ``[lo, hi]`` (BVLS)."""
-    from scipy.optimize import lsq_linear
-
-    p = a.shape[1]
-    lower = np.full(p, -np.inf)
-    upper = np.full(p, np.inf)
-    lower[:n_bounded], upper[:n_bounded] = lo, hi
-    a_aug = np.vstack([a, np.sqrt(_RIDGE * a.shape[0]) * np.eye(p)])
-    y_aug = np.concatenate([y, np.zeros(p)])
-    return lsq_linear(a_aug, y_aug, bounds=(lower, upper), method="bvls").x
-
-
-def build_compact_motion(st: Structure, fits: list[JointFit], duration: float, settings,
-                         constant: list[tuple[str, float]] = ()) -> LearnedMotion:
-    """The LearnedMotion of a structure and its joints' numbers.
-
-    Parameters
-    ----------
-    st : Structure
-    fits : list of JointFit
-    duration : float
-    settings : LearnerSettings
-        ``dt``, ``d``, ``a``, ``c`` of the model.
-    constant : list of (name, degrees)
-        Joints that do not move: held at that value.
-    """
-    if st.has_loop:
-        amp_times = [0.0] if st.loop_start <= 0 else [0.0, st.loop_start]
-        if st.loop_end is not None:
-            amp_times.append(st.loop_end)
-        on = [0.0] * len(amp_times)
-        on[0 if st.loop_start <= 0 else 1] = 1.0
-    else:
-        amp_times, on = [0.0], [0.0]
-    amp_times_arr, on_arr = np.asarray(amp_times), np.asarray(on)
-    models = []
-    for f in fits:
-        keep = f.amplitudes > 1e-9
-        rhy = RhythmicPart(f.harmonics[keep].astype(float), _wrap(f.phases[keep]), amp_times_arr.copy(),
-                           f.amplitudes[keep, None] * on_arr[None, :], settings.a, settings.c)
-        disc = DiscretePart(f.y0, st.goal_times.copy(), f.goals.copy(), f.b, settings.d, st.ramps.copy())
-        models.append(JointModel(f.name, disc, rhy))
-    for name, value in constant:
-        models.append(JointModel(name, DiscretePart(float(value), np.zeros(1), np.array([float(value)]), st.b,
-                                                     settings.d), RhythmicPart.empty()))
-    motion = LearnedMotion(tuple(models), st.omega, duration, settings.dt,
-                           loop_start=st.loop_start if st.has_loop else None,
-                           loop_end=st.loop_end if st.has_loop else None)
-    motion.meta["structure"] = {
-        "learned_times": True, "clock_hz": st.omega / (2 * np.pi), "harmonics": st.harmonics,
-        "goals": int(st.goal_times.size), "stiffness": st.b,
-        # a criterion that could not be computed (NaN: too few samples for a rhythm share) is stored as null
-        "criterion": {k: (float(v) if np.isfinite(v) else None) for k, v in st.criterion.items()},
-    }
-    return motion
-
-
-def _wrap(phase: np.ndarray) -> np.ndarray:
-    return (np.asarray(phase, dtype=np.float64) + np.pi) % (2 * np.pi) - np.pi
-
-
-def fit_all(problem, settings, st: Structure | None = None) -> tuple[Structure, list[JointFit], list]:
-    """Structure and least-squares joint fits of a problem: (structure, fits, constant joints)."""
-    st = find_structure(problem, settings) if st is None else st
-    times = problem.times
-    grid = structure_settings(settings).stiffness_grid
-    if not PER_JOINT_B:
-        grid = (st.b,)
-    steps = {b: goal_step_basis(times, st.goal_times, b, settings.d, settings.dt, st.ramps) for b in grid}
-    env = loop_envelope(times, st.loop_start, st.loop_end, settings.a, settings.c) if st.has_loop \
-        else np.zeros_like(times)
-    fits, const = [], []
-    for j in problem.joints:
-        if j.range_deg <= 1e-9:
-            const.append((j.name, float(j.values[j.valid].mean())))
-            continue
-        fits.append(fit_joint(j.name, j.values, j.valid, j.range_deg, times, st, steps, env))
-    return st, fits, const

@@ -9,7 +9,7 @@ oscillator ``h`` running at ``h + 1`` times the clock with amplitude
 ``|amplitude[h]|`` inside the loop and 0 outside it. Every candidate of a
 population (of every joint) is rolled out in one call of
 :func:`core.upg.rollout.rollout_joint_batch`, the same integration the player
-and the metrics use. The motion is built by :func:`~core.optim.compact.build_compact_motion`,
+and the metrics use. The motion is built by :func:`~core.optim.compact_fit.build_compact_motion`,
 as for the fast learner: every learner produces the same structure.
 """
 
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.optim.compact import JointFit, build_compact_motion
+from core.optim.compact_fit import JointFit, build_compact_motion
 from core.optim.structure import Structure
 from core.upg.model import LearnedMotion
 

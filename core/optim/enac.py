@@ -35,7 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.optim.base import Learner, LearnerSettings, register_learner
-from core.optim.compact import find_structure, goal_value_columns
+from core.optim.compact import find_structure
+from core.optim.compact_fit import goal_value_columns
 from core.optim.compact_layout import CompactLayout
 from core.optim.structure import goal_step_basis, loop_envelope
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.optim.base import Learner, LearnerSettings, register_learner
-from core.optim.compact import build_compact_motion, fit_all
+from core.optim.compact_fit import build_compact_motion, fit_all
 
 
 @dataclass

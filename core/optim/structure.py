@@ -34,7 +34,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.optim.metrics import bandpass
 from core.upg.hopf import radius_step_response
 
 @dataclass
