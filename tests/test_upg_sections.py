@@ -182,8 +182,10 @@ def test_the_engine_holds_and_finishes_a_loop_through_the_safety_layer():
         engine.hold_loop(True).result(10)
         engine.play(motion, loop=False).result(10)
         assert engine.wait_until(lambda s: s.holding and s.section == "loop", 60.0)
-        n_before = len(sink.writes())
-        assert engine.wait_until(lambda s: len(sink.writes()) > n_before + 300, 60.0)   # 3 s more, still held
+        t_held = engine.state.t
+        # 3 s more of engine time, still held (a latched stop ends the wait and says why)
+        assert engine.wait_until(lambda s: s.t > t_held + 3.0 or s.estop_latched, 120.0)
+        assert not engine.state.estop_latched, engine.state.estop_reason
         assert engine.state.holding and engine.state.mode == "play"
         engine.finish().result(10)
         assert engine.wait_until(lambda s: s.mode == "hold", 60.0)                     # played out, then holds
