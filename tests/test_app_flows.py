@@ -33,7 +33,7 @@ def robot():
     # In a child process, its thread in real-time priority where allowed: sharing this
     # process's GIL with the GUI, feed and engine, or starved by other load, it answered
     # the sink's start-up pings too late with both cores busy (real servos never do).
-    emu = EmulatorProcess(1, list(range(1, 19)), realtime=True)
+    emu = EmulatorProcess(1, list(range(1, 19)))
     yield emu
     emu.close()
 
@@ -93,8 +93,7 @@ def test_record_train_play_estop_rearm_save_reopen(qtbot, window, robot, tmp_pat
     # --- train with two optimisers, settings from the forms -----------------------------------
     opt = win.optimiser
     opt.set_method("fast")
-    opt.forms["fast"].set_field("n_freq", 8)
-    opt.forms["fast"].set_field("refine_iterations", 1)
+    opt.forms["fast"].set_field("max_goals", 8)
     with qtbot.waitSignal(model.trainingFinished, timeout=TRAIN_MS) as fast_done:
         qtbot.mouseClick(win.transport.train_button, Qt.LeftButton)
     qtbot.waitUntil(lambda: not model.is_training, timeout=WAIT_MS)

@@ -62,10 +62,12 @@ def await_engine(engine, future, what: str, timeout: float = ANSWER_S):
 
 
 def drive_engine(engine, seconds: float | None, status_every: float, status_line: Callable,
-                 before_rest: Callable[[], None] = lambda: None, shutdown_timeout: float = 2.0) -> EngineRunResult:
+                 before_rest: Callable[[], None] = lambda: None, shutdown_timeout: float = 2.0,
+                 poll: Callable | None = None) -> EngineRunResult:
     """Run a started engine until ``seconds`` pass (None: until Ctrl-C) or an e-stop latches.
 
-    Prints ``status_line(state)`` every ``status_every`` s (0: never). At the end
+    Prints ``status_line(state)`` every ``status_every`` s (0: never); ``poll(state)``
+    (optional) is called each time round and ends the run when it returns True. At the end
     ``before_rest()`` runs (e.g. stop feeding live targets), then the robot eases
     to rest; Ctrl-C (or SIGTERM) is an emergency stop. A latched category-1 stop
     is given time to finish its hold before the sinks close; the engine is shut
@@ -82,6 +84,8 @@ def drive_engine(engine, seconds: float | None, status_every: float, status_line
             while seconds is None or time.monotonic() - start < seconds:
                 state = engine.state
                 if state.estop_latched:
+                    break
+                if poll is not None and poll(state):
                     break
                 now = time.monotonic()
                 if now >= next_status:

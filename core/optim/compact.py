@@ -1,0 +1,388 @@
+"""The structure of a clip's compact UPG network: clock, loop, goal-change times, stiffness.
+
+:func:`find_structure` is the one search every learner shares
+(:mod:`core.optim.structure` holds its settings and bases);
+:mod:`core.optim.compact_fit` fits each joint's numbers inside it and makes the
+LearnedMotion. Inside a structure one joint's model is
+
+    y(t) = y0 * phi0(t) + sum_k goals_k * psi_k(t)
+           + env(t) * sum_h A_h cos(h omega t + phase_h)
+
+linear in ``(y0, goals, A_h cos phase_h, -A_h sin phase_h)``, so
+:func:`~core.optim.compact_fit.fit_joint` solves it exactly (with a tiny ridge) and
+:func:`~core.optim.compact_fit.build_compact_motion` turns the numbers into the model the player and
+the rollout run: goals at the change times, the oscillators' amplitude 0
+outside the loop and ``A_h`` inside it, integer frequency ratios ``h``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.optim.metrics import bandpass
+from core.optim.goals import GoalSearch, JointData, floor_squared, select_goal_times
+from core.optim.structure import (Structure, StructureSettings, complex_envelope, goal_step_basis, harmonic_columns,
+                                  loop_envelope, loop_span, refine_frequency, shared_frequency, wave_fit_sse)
+
+OBSERVE_END = 1.0
+SEARCH_HARMONICS = 1
+
+
+def structure_settings(settings) -> StructureSettings:
+    """The structure search settings carried by a learner's settings (same field names)."""
+    base = StructureSettings()
+    kw = {f: getattr(settings, f) for f in ("f_min_hz", "f_max_hz", "min_cycles", "envelope_level", "goal_step_s",
+                                            "max_goals") if hasattr(settings, f)}
+    kw["max_harmonics"] = int(getattr(settings, "max_oscillators", base.max_harmonics))
+    if getattr(settings, "b", 0.0) and settings.b > 0:
+        kw["stiffness_grid"] = (float(settings.b),)
+    return StructureSettings(**{**base.__dict__, **kw})
+
+
+def problem_joints(problem, min_range_deg: float) -> list[JointData]:
+    """The moving joints of a training problem as :class:`JointData` (same order as ``problem.joints``)."""
+    return [JointData(j.values, j.valid, max(j.range_deg, 1e-9), j.range_deg >= min_range_deg)
+            for j in problem.joints if j.range_deg > 1e-9]
+
+
+def find_structure(problem, settings) -> Structure:
+    """The compact structure of a training problem (see :mod:`core.optim.structure`).
+
+    1. **Rhythm**: what a few goal steps leave of the joints (steps only: a
+       ramp could follow the wave itself), band-passed (the raise and lower
+       are not waving), gives the clock (:func:`shared_frequency`) and the loop
+       (the span its envelope stays high, :func:`loop_span`). A loop counts
+       when the clock's harmonics explain at least :data:`RHYTHM_SHARE` of
+       what the goals left inside it.
+    2. **Goals**: with a loop, its edges are moved in quarter periods and the
+       goals searched with the rhythm in the design (no change inside the
+       loop); without, the goals alone; at the middle stiffness of the grid
+       (each joint picks its own when its numbers are fitted). The
+       information criterion picks; the winner's goal set is refined stepwise.
+
+    Parameters
+    ----------
+    problem : core.optim.data.Problem
+    settings : LearnerSettings
+        ``dt``, ``d``, ``a``, ``c``, ``min_range_deg``, ``max_oscillators`` and
+        the structure fields of :class:`~core.optim.structure.StructureSettings`.
+    """
+    s = structure_settings(settings)
+    t = problem.times
+    joints = problem_joints(problem, settings.min_range_deg)
+    duration = float(problem.duration)
+    if not joints:
+        return Structure(2 * np.pi, 0, None, None, np.zeros(1), s.stiffness_grid[0])
+    search = GoalSearch.of(joints, duration)
+    grid = Candidates.of(duration, s)
+    # the goals are searched at one stiffness (the middle of the grid); each joint picks its own
+    # stiffness from the whole grid when its numbers are fitted (fit_joint)
+    b = s.stiffness_grid[len(s.stiffness_grid) // 2]
+    basis = goal_step_basis(t, grid.starts, b, settings.d, settings.dt, grid.lengths)
+    criterion: dict = {}
+    omega, loop, rhythm = _find_rhythm(t, search, joints, grid, basis, b, duration, s)
+    criterion["rhythm_share"] = rhythm
+    if loop is not None:
+        crit, chosen, start, end = _search_loop(t, search, basis, b, grid, omega, loop, s, settings)
+        crit, chosen = _loop_criterion(t, search, basis, b, grid, omega, start, end, s, settings, refine=True)
+    else:
+        start = end = None
+        fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0]])
+        chosen, crit, _ = select_goal_times(search, fixed, basis, observable(grid, t, search.seen, b), s.max_goals,
+                                            starts=grid.starts, ends=grid.ends, refine=True)
+    times, ramps, crit = _nudge(t, search, grid.starts[chosen], grid.lengths[chosen], b, omega, start, end, s,
+                                settings)
+    criterion["chosen"] = crit
+    if start is None:
+        return Structure(omega, 0, None, None, times, b, criterion, ramps)
+    return Structure(omega, s.max_harmonics, start, end, times, b, criterion, ramps)
+
+
+def _nudge(t, search, times, ramps, b, omega, start, end, s, settings):
+    """Move each chosen change's time and ramp off the candidate grid, then drop changes, while the criterion falls.
+
+    The candidate grid is coarse in ramp length (a finer one would cost every
+    search); a reach between two grid lengths otherwise buys a second change.
+    The columns here leave out the soft start (closed forms: cheap); the final
+    fit uses the exact ones.
+    Returns ``(times, ramps, criterion)`` sorted by time.
+    """
+    from core.optim.goals import _Design
+
+    period = 2 * np.pi / omega
+    fixed = [np.ones(t.size)]
+    extra = 0
+    if start is not None:
+        env = loop_envelope(t, start, end, settings.a, settings.c)
+        fixed.append(harmonic_columns(t, env, omega, SEARCH_HARMONICS))
+        extra = search.n_joints * 2 * SEARCH_HARMONICS + 1 + (1 if end is None else 2)
+    times, ramps = list(map(float, times)), list(map(float, ramps))
+
+    cache: dict = {}
+
+    def columns(pairs) -> None:
+        """Step responses of the (time, ramp) pairs not computed yet, in one batch."""
+        missing = sorted({(round(a, 9), round(r, 9)) for a, r in pairs} - set(cache))
+        if missing:
+            cols = goal_step_basis(t, np.array([m[0] for m in missing]), b, settings.d, settings.dt,
+                                   np.array([m[1] for m in missing]), exact=False)
+            cache.update({m: cols[:, i] for i, m in enumerate(missing)})
+
+    def design_of(ts, rs):
+        columns(zip(ts, rs))
+        cols = np.column_stack([cache[(round(a, 9), round(r, 9))] for a, r in zip(ts, rs)])
+        return np.column_stack([1.0 - cols[:, 0]] + [np.atleast_2d(f.T).T for f in fixed[1:]] + [cols])
+
+    def params_of(rs):
+        return search.n_joints * len(rs) + extra + sum(1 + (r > 0) for r in rs[1:])
+
+    def with_one_more(ts, rs, pairs):
+        """Criteria of the set ``ts, rs`` and of it plus each of ``pairs``: one QR, exact one-column updates."""
+        columns(pairs)
+        cand = np.column_stack([cache[(round(a, 9), round(r, 9))] for a, r in pairs]) if pairs \
+            else np.zeros((t.size, 0))
+        d = _Design(search, design_of(ts, rs), cand if pairs else np.zeros((t.size, 1)))
+        sse = d.sse()
+        base = search.criterion(sse, params_of(rs))
+        out = []
+        for c, (_, r) in enumerate(pairs):
+            drop = []
+            for _, _, norm, proj, _ in d.items:
+                drop.append(proj[c] ** 2 / norm[c] if norm[c] > 1e-12 else np.zeros(proj.shape[1]))
+            out.append(search.criterion(np.maximum(sse - np.concatenate(drop), 0.0), params_of(rs + [r])))
+        return base, out
+
+    def valid(ts, rs):
+        order = np.argsort(ts)
+        ts_, rs_ = np.asarray(ts)[order], np.asarray(rs)[order]
+        if ts_[0] != 0.0 or rs_[0] != 0.0 or np.any(np.diff(ts_) <= 0):
+            return False
+        if np.any(ts_[:-1] + rs_[:-1] > ts_[1:] + 1e-9) or ts_[-1] + rs_[-1] > t[-1]:
+            return False
+        if start is not None:
+            inside = (ts_ + rs_ > start + period) & (ts_ < (end if end is not None else np.inf)) & (rs_ < period)
+            if inside.any():
+                return False
+        return True
+
+    best, _ = with_one_more(times, ramps, [])
+    step = s.goal_step_s
+    for _ in range(2):
+        moved = False
+        k = 1
+        while k < len(times):
+            # member k moved in time and ramp, or dropped: all from one factorisation of the others
+            rest_t, rest_r = times[:k] + times[k + 1:], ramps[:k] + ramps[k + 1:]
+            pairs = []
+            for dt_ in (-step, 0.0, step):
+                for dr in (-0.1, 0.0, 0.1):
+                    if dt_ == 0.0 and dr == 0.0:
+                        continue
+                    pair = (times[k] + dt_, max(0.0, ramps[k] + dr))
+                    if valid(rest_t + [pair[0]], rest_r + [pair[1]]):
+                        pairs.append(pair)
+            dropped, moves = with_one_more(rest_t, rest_r, pairs)
+            options = [(dropped, None)] + list(zip(moves, pairs))
+            crit, pair = min(options, key=lambda o: o[0])
+            if crit < best - 1e-9:
+                best, moved = crit, True
+                if pair is None:
+                    times, ramps = rest_t, rest_r
+                    continue
+                times, ramps = rest_t[:k] + [pair[0]] + rest_t[k:], rest_r[:k] + [pair[1]] + rest_r[k:]
+            k += 1
+        # a staircase of two changes that is one reach: one change ramping over both
+        k = 1
+        while k < len(times) - 1:
+            span = times[k + 1] + ramps[k + 1] - times[k]
+            rest_t, rest_r = times[:k] + times[k + 2:], ramps[:k] + ramps[k + 2:]
+            pairs = [(times[k] + shift, max(0.0, share * span - shift))
+                     for share in (0.5, 0.75, 1.0) for shift in (0.0, 0.25 * span)]
+            pairs = [p for p in pairs if valid(rest_t + [p[0]], rest_r + [p[1]])]
+            if pairs:
+                _, merged = with_one_more(rest_t, rest_r, pairs)
+                c = int(np.argmin(merged))
+                if merged[c] < best - 1e-9:
+                    best, moved = merged[c], True
+                    times, ramps = rest_t[:k] + [pairs[c][0]] + rest_t[k:], rest_r[:k] + [pairs[c][1]] + rest_r[k:]
+                    continue
+            k += 1
+        if not moved:
+            break
+    order = np.argsort(times)
+    return np.asarray(times)[order], np.asarray(ramps)[order], best
+
+
+#: A loop counts when the clock's harmonics explain at least this share of the band-passed
+#: variance the goal steps leave inside it (a rhythm, not the ringing of a posture change).
+RHYTHM_SHARE = 0.5
+#: ... and when its RMS passes this many resolution floors on some joint (:func:`~core.optim.goals.floor_squared`).
+WAVE_VISIBLE = 2.0
+
+
+def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
+    """Step 1 of :func:`find_structure`: ``(omega, loop span or None, rhythm share inside it)``."""
+    f_lo = max(s.f_min_hz, s.min_cycles / duration)
+    f_hi = min(s.f_max_hz, 0.45 / float(np.median(np.diff(t))))
+    if t.size < 8 or f_lo >= f_hi:
+        return 2 * np.pi, None, float("nan")
+    s_band = StructureSettings(**{**s.__dict__, "f_min_hz": f_lo, "f_max_hz": f_hi})
+    # steps and slow drifts only: a ramp as short as a wave's half period could follow the wave itself
+    steps_only = (grid.lengths == 0) | (grid.lengths >= 1.0 / f_lo)
+    sub = Candidates(grid.starts[steps_only], grid.lengths[steps_only])
+    sub_basis = basis[:, steps_only]
+    fixed = np.column_stack([1.0 - sub_basis[:, 0], sub_basis[:, 0]])
+    plain, _, _ = select_goal_times(search, fixed, sub_basis, observable(sub, t, search.seen, b), s.max_goals,
+                                    first_minimum=True)
+    residual = _residual(search, joints, sub_basis[:, plain], sub_basis[:, 0])
+    valid = np.column_stack([j.valid for j in joints if j.scored] or [j.valid for j in joints])
+    waves = bandpass(residual, t, valid, (f_lo, f_hi))
+    omega = shared_frequency(t, waves, s_band)
+    loop = loop_span(t, complex_envelope(t, waves, omega), omega, s)
+    if loop is None:
+        return omega, None, float("nan")
+    inside = (t >= loop[0]) & (t <= (loop[1] if loop[1] is not None else t[-1]))
+    omega = refine_frequency(t, waves, omega, s.max_harmonics, inside.astype(float))
+    w = waves[inside]
+    total = float(np.sum((w - w.mean(axis=0)) ** 2))
+    explained = 1.0 - float(wave_fit_sse(t[inside], w, np.array([omega]), s.max_harmonics)[0]) / max(total, 1e-300)
+    # and it must be a motion the robot shows: the waving's RMS well above the resolution floor
+    scored = [j for j in joints if j.scored] or joints
+    rms = np.sqrt(np.mean((w - w.mean(axis=0)) ** 2, axis=0))          # range-scaled, per joint
+    floors = np.sqrt([floor_squared(j.scale) for j in scored])
+    visible = bool(np.any(rms >= WAVE_VISIBLE * floors))
+    return omega, (loop if explained >= RHYTHM_SHARE and visible else None), explained
+
+
+def _residual(search: GoalSearch, joints, goal_cols: np.ndarray, first: np.ndarray) -> np.ndarray:
+    """What the given goal columns (and y0) leave of each scored joint, range-scaled, shape (n, J)."""
+    scored = [j for j in joints if j.scored] or joints
+    a = np.column_stack([1.0 - first, goal_cols])
+    out = np.zeros((a.shape[0], len(scored)))
+    for k, j in enumerate(scored):
+        v = j.valid
+        coef, *_ = np.linalg.lstsq(a[v], j.values[v] / j.scale, rcond=None)
+        out[:, k] = j.values / j.scale - a @ coef
+    return out
+
+
+@dataclass
+class Candidates:
+    """Candidate goal changes: a start time and a ramp length each (index 0 is the first goal, at 0).
+
+    Attributes
+    ----------
+    starts, lengths : ndarray, shape (C,)
+    """
+
+    starts: np.ndarray
+    lengths: np.ndarray
+
+    @property
+    def ends(self) -> np.ndarray:
+        return self.starts + self.lengths
+
+    @classmethod
+    def of(cls, duration: float, s: StructureSettings) -> "Candidates":
+        """Every grid time with every ramp length of ``s`` (the first goal: at 0, no ramp)."""
+        grid = np.arange(0.0, duration, s.goal_step_s)
+        ramps = np.asarray(s.ramp_grid, dtype=np.float64)
+        starts = np.repeat(grid[1:], ramps.size)
+        lengths = np.tile(ramps, grid.size - 1)
+        # slow drifts of the posture (a ramp over seconds) need no fine start grid: every 0.2 s
+        slow = np.asarray(s.slow_ramp_grid, dtype=np.float64)
+        coarse = grid[1:][::max(1, int(round(0.2 / s.goal_step_s)))]
+        starts = np.concatenate([[0.0], starts, np.repeat(coarse, slow.size)])
+        lengths = np.concatenate([[0.0], lengths, np.tile(slow, coarse.size)])
+        order = np.lexsort((lengths, starts))
+        return cls(starts[order], lengths[order])
+
+
+def observable(cands: Candidates, times: np.ndarray, seen: np.ndarray, b: float) -> np.ndarray:
+    """Candidate goal changes the data can tell the value of, shape (C,).
+
+    A step response ``1 - (1 + x) e^-x`` (``x = b t / 2``) is half way at
+    ``x = 1.678``: a change counts when its ramp has ended and its response
+    reached half its height before the data ends, and some sample is seen
+    while it rises (not only a gap of lost frames). Otherwise its goal would
+    be a wild extrapolation.
+
+    Parameters
+    ----------
+    cands : Candidates
+    times : ndarray, shape (n,)
+    seen : ndarray of bool, shape (n,)
+        Samples where some scored joint is valid.
+    b : float
+    """
+    half = 2 * 1.678 / b
+    ok = cands.ends <= times[-1] - OBSERVE_END * half
+    t_seen = times[seen]
+    first = np.searchsorted(t_seen, cands.starts, side="left")
+    after = np.where(first < t_seen.size, t_seen[np.minimum(first, t_seen.size - 1)], np.inf)
+    return ok & (after <= cands.ends + half)
+
+
+def _loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, settings, refine: bool = False):
+    """Criterion and goals of one loop placement: (criterion, chosen candidate indices)."""
+    env = loop_envelope(t, start, end, settings.a, settings.c)
+    rhythm = harmonic_columns(t, env, omega, SEARCH_HARMONICS)
+    fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0], rhythm])
+    period = 2 * np.pi / omega
+    # no goal change inside the loop after its first period (a raise may end once the waving has begun)
+    # inside the loop the goals hold, but for drifts slower than a period (posture, not rhythm)
+    inside = (grid.ends > start + period) & (grid.starts < (end if end is not None else np.inf)) \
+        & (grid.lengths < period)
+    allowed = observable(grid, t, search.seen, basis_b) & ~inside
+    extra = search.n_joints * 2 * SEARCH_HARMONICS + 1 + (1 if end is None else 2)
+    chosen, crit, _ = select_goal_times(search, fixed, basis, allowed, s.max_goals, extra,
+                                        starts=grid.starts, ends=grid.ends, refine=refine)
+    return crit, chosen
+
+
+def _search_loop(t, search, basis, basis_b, grid, omega, loop, s, settings):
+    """Coordinate search of the loop's edges in quarter periods around the envelope's: (crit, chosen, start, end).
+
+    The start moves from half a period earlier to a period later, a closed end a period either way;
+    an open end (the waving lasts to the end of the data) stays open.
+    """
+    period = 2 * np.pi / omega
+    t_end = float(t[-1])
+    start, end = loop
+    cache: dict = {}
+
+    def evaluate(a, e):
+        key = (round(a, 6), None if e is None else round(e, 6))
+        if key not in cache:
+            cache[key] = _loop_criterion(t, search, basis, basis_b, grid, omega, a, e, s, settings)
+        return cache[key]
+
+    def ends(a):
+        # an open loop stays open: the envelope says the waving lasts to the end of the data
+        if end is None:
+            return {None}
+        cands = set()
+        for k in range(-4, 5, 2):
+            e = end + 0.25 * k * period
+            if e >= t_end - 0.5 * period:
+                cands.add(None)
+            elif a + s.min_cycles * period <= e:
+                cands.add(e)
+        return cands or {end}
+
+    def starts(e):
+        cands = set()
+        for k in (-1, 0, 1, 2):
+            a = max(0.0, start + 0.25 * k * period)
+            a = 0.0 if a < 0.5 * period else a
+            if (e if e is not None else t_end) - a >= s.min_cycles * period:
+                cands.add(a)
+        return cands or {start}
+
+    best_start, best_end = start, end
+    best_end = min(ends(best_start), key=lambda e: evaluate(best_start, e)[0])
+    best_start = min(starts(best_end), key=lambda a: evaluate(a, best_end)[0])
+    crit, chosen = evaluate(best_start, best_end)
+    return crit, chosen, best_start, best_end
