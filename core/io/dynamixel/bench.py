@@ -185,7 +185,9 @@ def _first_after(times: np.ndarray, t: float, before: float = float("inf")) -> f
 def engine_run(emu, profile, args, realtime: bool) -> dict:
     """One engine (play's objects and settings), one motion: jitter, tick-to-bus, e-stops."""
     from core.cli.play import build_sink
+    from core.playback.commands import PlaybackError
     from core.playback.engine import PlaybackEngine
+    from core.playback.safety import EStopLatched
 
     sink = _WriteStamps(build_sink(f"dynamixel:{emu.device_path},protocol={args.protocol}", profile))
     table = sink.bus.table
@@ -199,6 +201,7 @@ def engine_run(emu, profile, args, realtime: bool) -> dict:
         out["realtime"] = engine.state.realtime
         engine.play(motion, loop=True).result(10)
         time.sleep(args.seconds)
+        out["latched_during_jitter_run"] = engine.state.estop_reason if engine.state.estop_latched else None
         stats = engine.final_stats()
         packets = emu.packets()
         goals = np.array(sorted(p.time for p in packets if _is_goal_sync_write(p, args.protocol, goal_addr)))
@@ -215,13 +218,23 @@ def engine_run(emu, profile, args, realtime: bool) -> dict:
             "faults": [str(f) for f in engine.state.fault_log],
         })
         # Emergency stops while the motion plays, called from this thread; every trial counts.
+        # A stop the product latched by itself (the engine watchdog's emergency path when the
+        # loop thread is starved, a lost status read...) is not a trial: it is counted with its
+        # reason, the engine is re-armed as an operator would, and the trial is tried again.
         rng = random.Random(15)
-        requests, engine_side = [], []
-        for _ in range(args.estop_trials):
-            if engine.state.estop_latched:
-                engine.rearm().result(10)
-            engine.play(motion, loop=True).result(10)
+        requests, engine_side, own_stops = [], [], []
+        while len(requests) < args.estop_trials and len(own_stops) < args.estop_trials:
+            try:
+                if engine.state.estop_latched:
+                    engine.rearm().result(10)
+                engine.play(motion, loop=True).result(10)
+            except (EStopLatched, PlaybackError):
+                own_stops.append(engine.state.estop_reason or "latched")
+                continue
             time.sleep(0.15 + 0.2 * rng.random())
+            if engine.state.estop_latched:
+                own_stops.append(engine.state.estop_reason or "latched")
+                continue
             t_req = time.monotonic()
             engine.emergency_stop("bench").result(10)
             requests.append(t_req)
@@ -237,6 +250,8 @@ def engine_run(emu, profile, args, realtime: bool) -> dict:
             else:
                 lat.append(t_off - r)
         out["estop_ms"] = _trio(lat) | {"trials": len(requests), "missed": missed}
+        out["stops_latched_by_the_product"] = len(own_stops)
+        out["stop_reasons_by_the_product"] = sorted(set(own_stops))[:5]
         out["estop_engine_ms"] = _trio([x for x in engine_side if x is not None])
         out["faults_during_estops"] = sorted({f.kind for f in engine.state.fault_log})
     finally:
@@ -342,6 +357,11 @@ def _print(f: dict) -> None:
         print(f"    e-stop -> last torque-off byte (category 0), {e['trials']} trials, {e['missed']} missed: "
               f"{trio(e)}; call -> torque_off() returned: {trio(r['estop_engine_ms'])}")
         print(f"    servos torqued off at the end: {r['servos_torque_off_after']} of {f['servos']}")
+        if r.get("latched_during_jitter_run") or r.get("stops_latched_by_the_product"):
+            print(f"    stops the product latched by itself: {r.get('stops_latched_by_the_product', 0)} between "
+                  f"trials (re-armed, not counted as trials), during the jitter run: "
+                  f"{r.get('latched_during_jitter_run') or 'none'}; reasons: "
+                  f"{'; '.join(r.get('stop_reasons_by_the_product', [])) or '-'}")
         if key == "with_realtime":
             print(f"    targets: jitter p99 <= {JITTER_TARGET_MS:g} ms: {ok(r['jitter_ms']['p99'] <= JITTER_TARGET_MS)}; "
                   f"e-stop max <= {ESTOP_TARGET_MS:g} ms over all trials: "
