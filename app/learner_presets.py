@@ -23,12 +23,12 @@ _POPULATION = ("pso", "ica", "abc", "cmaes")
 #: preset -> learner -> field -> value
 _CHANGES: dict[str, dict[str, dict[str, Any]]] = {
     "quick": {
-        "fast": {"n_freq": 12, "refine_iterations": 1},
+        "fast": {"goal_step_s": 2.0 / 15.0, "max_goals": 8},
         "enac": {"iterations": 15, "episodes": 10},
         **{n: {"budget": 500, "population": 20} for n in _POPULATION},
     },
     "accurate": {
-        "fast": {"n_freq": 48, "refine_iterations": 4},
+        "fast": {"goal_step_s": 1.0 / 30.0, "max_goals": 24, "max_oscillators": 4},
         "enac": {"iterations": 100, "episodes": 24},
         **{n: {"budget": 8000, "population": 40} for n in _POPULATION},
     },

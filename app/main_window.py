@@ -23,6 +23,7 @@ from app.widgets.optimiser_panel import OptimiserPanel
 from app.widgets.preview_panel import PreviewPanel
 from app.widgets.servo_panel import ServoPanel
 from app.widgets.skeleton_view import SkeletonPanel
+from app.widgets.timeline import TimelinePanel
 from app.widgets.training_panel import TrainingPanel
 from app.widgets.transport import TransportBar
 
@@ -79,6 +80,7 @@ class MainWindow(QMainWindow):
         self.library = LibraryPanel(model)
         self.transport = TransportBar(model, self.optimiser.train)
         self.errors = ErrorLogPanel(model)
+        self.timeline = TimelinePanel(model)
         self.docks: dict[str, QDockWidget] = {}
         # One line per panel: key, title, widget, area (default_layout() arranges the known ones).
         self._dock("skeleton", "Live skeleton", self.skeleton, Qt.LeftDockWidgetArea)
@@ -86,9 +88,10 @@ class MainWindow(QMainWindow):
         self._dock("optimiser", "Optimiser", _scrolled(self.optimiser), Qt.LeftDockWidgetArea)
         self._dock("preview", "MuJoCo preview", self.preview, Qt.RightDockWidgetArea)
         self._dock("servos", "Servos", self.servos, Qt.RightDockWidgetArea)
-        self._dock("transport", "Transport", self.transport, Qt.BottomDockWidgetArea)
+        self._dock("transport", "Transport", _scrolled(self.transport), Qt.BottomDockWidgetArea)
         self._dock("training", "Training", self.training, Qt.BottomDockWidgetArea)
         self._dock("errors", "Errors", self.errors, Qt.BottomDockWidgetArea)
+        self._dock("timeline", "Motion timeline", self.timeline, Qt.TopDockWidgetArea)
         self._menus()
 
         # Escape / Space and the STOP button over every dialog, menu and modal loop: an
@@ -106,7 +109,7 @@ class MainWindow(QMainWindow):
         self.frames = 0
         #: Panels added later redraw from the frame timer too: ``fn(frame_number)``, each
         #: checking its own visibility (see on_frame).
-        self.frame_listeners: list = []
+        self.frame_listeners: list = [self.timeline.refresh, self.transport.refresh]
         self.frame_timer = QTimer(self)
         self.frame_timer.setTimerType(Qt.PreciseTimer)
         self.frame_timer.timeout.connect(self.on_frame)
@@ -204,14 +207,15 @@ class MainWindow(QMainWindow):
         """The first-run arrangement (also *View > Reset layout*), sized for 1600x1000.
 
         The right column (preview over the servo table, which needs its 18 rows and
-        8 columns) runs the full height; the bottom area, under the skeleton and the
-        joint angles, holds the transport beside the training plots. Panels added
+        8 columns) runs the full height; the left column (skeleton, library) runs
+        down to the bottom area, which holds the transport beside the training
+        plots; the timeline is above the joint angles. Panels added
         by other features (a key not named here) keep where ``_dock`` put them.
         """
         d = self.docks
         self.setCorner(Qt.TopRightCorner, Qt.RightDockWidgetArea)
         self.setCorner(Qt.BottomRightCorner, Qt.RightDockWidgetArea)
-        self.setCorner(Qt.TopLeftCorner, Qt.TopDockWidgetArea)
+        self.setCorner(Qt.TopLeftCorner, Qt.LeftDockWidgetArea)
         self.setCorner(Qt.BottomLeftCorner, Qt.BottomDockWidgetArea)
         placed = {"skeleton": Qt.LeftDockWidgetArea, "library": Qt.LeftDockWidgetArea,
                   "optimiser": Qt.LeftDockWidgetArea, "preview": Qt.RightDockWidgetArea,
@@ -245,7 +249,7 @@ class MainWindow(QMainWindow):
         self.resizeDocks([d["transport"], d["training"]], [360, 700], Qt.Horizontal)
         self.resizeDocks([d["training"]], [self.training.preferred_height()], Qt.Vertical)
         if "timeline" in d:
-            self.resizeDocks([d["timeline"]], [200], Qt.Vertical)
+            self.resizeDocks([d["timeline"]], [290], Qt.Vertical)
 
     def showEvent(self, event) -> None:
         super().showEvent(event)

@@ -21,6 +21,7 @@ from app.model_library import LibraryMixin
 from app.model_training import TrainingMixin
 from app.telemetry import Telemetry
 from core.robot import RobotProfile, load_profile
+from core.upg.trims import apply_trims
 
 
 class AppModel(LibraryMixin, TrainingMixin, QObject):
@@ -240,8 +241,51 @@ class AppModel(LibraryMixin, TrainingMixin, QObject):
                 return
             self.report_error("play: the engine is not running (connect the preview or servos)")
             return
+        try:
+            model = apply_trims(motion.model, motion.trims)
+        except ValueError as exc:
+            self.report_error(f"play {motion.name}: {exc}")
+            return
         self.playing_name = motion.name
-        self._watch(engine.play(motion.model, loop=loop, name=motion.name), f"play {motion.name}")
+        self._watch(engine.play(model, loop=loop, name=motion.name), f"play {motion.name}")
+
+    def seek(self, t: float) -> None:
+        """Play the selected motion from motion time ``t`` (the timeline's click), looping as now.
+
+        The player is built and advanced to ``t`` here (its exact step); the engine
+        blends from the pose it commands now to the player's, as for any play.
+        """
+        motion = self.selected_motion()
+        engine = self.host.engine
+        if motion is None or motion.model is None:
+            self.report_error("seek: select a trained motion first")
+            return
+        if engine is None:
+            self.report_error("seek: the engine is not running (connect the preview or servos)")
+            return
+        from core.playback.engine import default_player_factory
+
+        loop = bool(engine.state.loop) if engine.state.mode == "play" else True
+        try:
+            player = default_player_factory(apply_trims(motion.model, motion.trims), self.profile, loop)
+            player.step(max(0.0, float(t)))
+        except Exception as exc:
+            self.report_error(f"seek {motion.name}: {exc}", repr(exc))
+            return
+        self.playing_name = motion.name
+        self._watch(engine.play(player, loop=loop, name=motion.name), f"seek {motion.name}")
+
+    def hold_loop(self, on: bool) -> None:
+        """Sustain: hold the playing motion's loop (``on``) or let it play on to its end."""
+        engine = self.host.engine
+        if engine is not None:
+            self._watch(engine.hold_loop(bool(on)), "hold loop")
+
+    def finish(self) -> None:
+        """End the held loop at its phase, play the outro, then hold the final pose."""
+        engine = self.host.engine
+        if engine is not None:
+            self._watch(engine.finish(), "finish")
 
     def blend_to_next(self) -> None:
         """Play the next trained motion after the one playing (smooth hand-over in the engine)."""

@@ -143,5 +143,33 @@ class LibraryMixin:
 
         self.run_worker(job, f"import {Path(str(path)).name}", self.add_motion)
 
+    def set_trim(self, joint: str, trim) -> bool:
+        """Set the selected motion's trim of ``joint`` (a :class:`core.upg.trims.JointTrim`).
+
+        Kept with the motion (saved in the library); a playing motion takes it the
+        next time it is played. False (and an error shown) if nothing is selected.
+        """
+        motion = self.selected_motion()
+        if motion is None:
+            self.report_error("trim: select a motion first")
+            return False
+        if trim.neutral:
+            motion.trims.pop(joint, None)
+        else:
+            motion.trims[joint] = trim
+        motion.touch()
+        self.library.mark_dirty()
+        self.libraryChanged.emit()
+        return True
+
+    def clear_trims(self) -> None:
+        motion = self.selected_motion()
+        if motion is None or not motion.trims:
+            return
+        motion.trims.clear()
+        motion.touch()
+        self.library.mark_dirty()
+        self.libraryChanged.emit()
+
     def take_name(self) -> str:
         return unique_name("take 1", self.library.names()) if "take 1" in self.library else "take 1"

@@ -64,7 +64,7 @@ class AnglePlotsPanel(QWidget):
             plot = pg.PlotWidget()
             plot.setLabel("left", "deg")
             plot.setMouseEnabled(False, False)
-            plot.setMinimumHeight(70)
+            plot.setMinimumHeight(60)
             # Fixed ranges: pyqtgraph rebuilds its axes whenever a range changes, and autoranging
             # a scrolling window changes it every frame (most of the painting cost).
             plot.disableAutoRange()

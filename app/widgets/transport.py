@@ -38,9 +38,18 @@ class TransportBar(QWidget):
         self.stop_button = QPushButton("Stop")
         self.blend_button = QPushButton("Blend to next")
         self.mirror_button = QPushButton("Mirror live")
+        # Sustain (issue 11): hold the motion's loop as long as the toggle is on; Finish ends
+        # the loop at its phase and plays the outro.
+        self.hold_button = QPushButton("Hold")
+        self.hold_button.setCheckable(True)
+        self.hold_button.setToolTip("hold the motion's loop (it keeps waving) until you release it or press Finish")
+        self.finish_button = QPushButton("Finish")
+        self.finish_button.setToolTip("leave the loop at its phase and play the outro, then hold the last pose")
+        self.section_label = QLabel("section: -")
         self.buttons = QGridLayout()
         for k, b in enumerate((self.record_button, self.train_button, self.mirror_button, self.play_once_button,
-                               self.loop_button, self.blend_button, self.stop_button)):
+                               self.loop_button, self.blend_button, self.stop_button, self.hold_button,
+                               self.finish_button)):
             b.setMinimumHeight(30)
             self.buttons.addWidget(b, k // 4, k % 4)
         grid = QGridLayout()
@@ -76,6 +85,7 @@ class TransportBar(QWidget):
         self.offsets_label.setWordWrap(True)
         layout = QVBoxLayout(self)
         layout.addLayout(self.buttons)
+        layout.addWidget(self.section_label)
         layout.addLayout(grid)
         layout.addWidget(self.offsets_label)
         layout.addStretch(1)
@@ -86,11 +96,35 @@ class TransportBar(QWidget):
         self.stop_button.clicked.connect(model.stop)
         self.blend_button.clicked.connect(model.blend_to_next)
         self.mirror_button.clicked.connect(model.mirror)
+        self.hold_button.toggled.connect(self._hold)
+        self.finish_button.clicked.connect(self._finish)
         self.offset_joint.currentIndexChanged.connect(self._joint_chosen)
         self.reset_offsets_button.clicked.connect(self.reset_offsets)
         model.recordingChanged.connect(self._recording_changed)
         model.engineChanged.connect(self._resend)
         self._show_offsets()
+
+    # --- sustain ------------------------------------------------------------------------
+    def _hold(self, on: bool) -> None:
+        self._model.hold_loop(on)
+
+    def _finish(self) -> None:
+        self.hold_button.blockSignals(True)
+        self.hold_button.setChecked(False)
+        self.hold_button.blockSignals(False)
+        self._model.finish()
+
+    def refresh(self, frame: int = 0) -> None:
+        """From the window's frame timer: the playing section (3 times a second)."""
+        if frame % 10 or not self.isVisible():
+            return
+        engine = self._model.engine
+        st = engine.state if engine is not None else None
+        section = getattr(st, "section", None) if st is not None and st.mode == "play" else None
+        held = bool(getattr(st, "holding", False)) if st is not None else False
+        text = f"section: {section}{' (held)' if held else ''}" if section else f"section: - ({st.mode if st else 'no engine'})"
+        if self.section_label.text() != text:
+            self.section_label.setText(text)
 
     # --- sliders -------------------------------------------------------------------------
     def _show(self, name: str, v: int) -> None:

@@ -98,6 +98,11 @@ def encode_motion(motion: Motion, mid: str, arrays: dict[str, np.ndarray]) -> di
         }
     if motion.model is not None:
         entry["model"] = json_safe(motion.model.to_dict(), f"{where}, field 'model'")
+    if motion.trims:
+        # Optional: absent when empty, so a motion without trims is stored exactly as before.
+        from core.upg.trims import trims_to_dict
+
+        entry["trims"] = json_safe(trims_to_dict(motion.trims), f"{where}, field 'trims'")
     return entry
 
 

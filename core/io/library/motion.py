@@ -76,6 +76,10 @@ class Motion:
         Joint-angle trajectories by label (``"human"``, ``"robot"`` ...).
     model : LearnedMotion or None
         The learned UPG network.
+    trims : dict of str to dict
+        Per-joint playback trims set in the control room's timeline (optional):
+        joint name -> ``{"offset_deg": float, "gain": float, "mute": bool}``
+        (:mod:`core.upg.trims`). Stored only when not empty.
     """
 
     name: str
@@ -91,6 +95,7 @@ class Motion:
     recording: SkeletonClip | None = None
     trajectories: dict[str, JointTrajectory] = field(default_factory=dict)
     model: LearnedMotion | None = None
+    trims: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.modified:

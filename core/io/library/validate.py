@@ -23,6 +23,8 @@ from core.upg.model import LearnedMotion
 _ID_RX = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 _MOTION_KEYS = {"id", "name", "tags", "notes", "created", "modified", "robot_profile", "optimiser",
                 "optimiser_settings", "seed", "metrics", "recording", "trajectories", "model"}
+#: Fields a motion entry may leave out (added without a schema change; absent means empty).
+_OPTIONAL_MOTION_KEYS = {"trims"}
 _RECORDING_KEYS = {"frames", "joint_set", "source", "meta", "times", "positions", "valid", "orientations"}
 _TRAJECTORY_KEYS = {"frames", "joints", "source", "meta", "times", "angles", "valid", "repaired"}
 # Numeric leaves of LearnedMotion.to_dict(); from_dict would accept booleans there.
@@ -101,7 +103,7 @@ def _decode_motion(ctx: _Ctx, raw: object, i: int, ids: set[str]) -> Motion:
     missing = sorted(_MOTION_KEYS - set(raw))
     if missing:
         raise ctx.fail(where, f"missing field {missing[0]!r}")
-    unknown = sorted(set(raw) - _MOTION_KEYS)
+    unknown = sorted(set(raw) - _MOTION_KEYS - _OPTIONAL_MOTION_KEYS)
     if unknown:
         raise ctx.fail(where, f"unknown field {unknown[0]!r}")
     mid = raw["id"]
@@ -136,12 +138,20 @@ def _decode_motion(ctx: _Ctx, raw: object, i: int, ids: set[str]) -> Motion:
     recording = None if raw["recording"] is None else _decode_recording(ctx, where, raw["recording"], mid)
     trajectories = _decode_trajectories(ctx, where, raw["trajectories"], mid)
     model = None if raw["model"] is None else _decode_model(ctx, where, raw["model"])
+    trims = {}
+    if "trims" in raw:
+        from core.upg.trims import trims_from_dict
+
+        try:
+            trims = trims_from_dict(raw["trims"])
+        except ValueError as exc:
+            raise ctx.fail(where, f"field 'trims': {exc}") from None
     return Motion(
         name=name, tags=list(tags), notes=raw["notes"], created=raw["created"], modified=raw["modified"],
         robot_profile=raw["robot_profile"], optimiser=raw["optimiser"],
         optimiser_settings=raw["optimiser_settings"], seed=seed,
         metrics={k: (None if v is None else float(v)) for k, v in metrics.items()},
-        recording=recording, trajectories=trajectories, model=model,
+        recording=recording, trajectories=trajectories, model=model, trims=trims,
     )
 
 

@@ -1,0 +1,160 @@
+"""The motion timeline (every joint, sections, the rollout past the demonstration, playhead,
+click to seek), per-joint trims saved with the motion and reloaded, and Hold / Finish."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pytestqt")
+
+from PySide6.QtCore import QPointF, QSettings, Qt  # noqa: E402
+
+from app.main_window import MainWindow  # noqa: E402
+from app.model import AppModel  # noqa: E402
+from app.widgets.timeline import CONTINUE_FACTOR  # noqa: E402
+from core.io.library import Library  # noqa: E402
+from core.io.library.codec import SCHEMA_VERSION  # noqa: E402
+from core.upg.rollout import rollout_motion  # noqa: E402
+from core.upg.trims import JointTrim, apply_trims, trims_from_dict  # noqa: E402
+
+WAIT_MS = 60000
+
+
+@pytest.fixture(scope="module")
+def demo_motion():
+    from app.training import train_demo
+    from core.optim.fast import FastSettings
+    from core.robot import load_profile
+
+    motion, _ = train_demo(load_profile("bioloid"), FastSettings(max_goals=4), 4.0, lambda info: True)
+    return motion
+
+
+@pytest.fixture
+def window(qtbot, tmp_path, demo_motion):
+    import copy
+
+    model = AppModel("bioloid", preview=False)
+    win = MainWindow(model, QSettings(str(tmp_path / "settings.ini"), QSettings.IniFormat))
+    win.show()
+    qtbot.waitExposed(win)
+    model.add_motion(copy.deepcopy(demo_motion))
+    yield win
+    win.shutdown()
+    win.close()
+
+
+def _lanes(curve) -> int:
+    """Series drawn by one NaN-separated item."""
+    x = curve.xData
+    return 0 if x is None or len(x) == 0 else int(np.sum(np.isnan(x)))
+
+
+def test_every_joint_sections_and_the_rollout_past_the_demonstration(window, demo_motion):
+    tl = window.timeline
+    model = demo_motion.model
+    assert tl.shown_motion == demo_motion.name
+    assert _lanes(tl.rollout_curve) == len(model.joints) == 18
+    assert _lanes(tl.demo_curve) == 18
+    x_roll, x_demo = tl.rollout_curve.xData, tl.demo_curve.xData
+    assert np.nanmax(x_roll) > 1.9 * model.duration         # goes on past the demonstration ...
+    assert np.nanmax(x_demo) <= model.duration + 1e-6        # ... which ends at its duration
+    assert tl.end_line.value() == pytest.approx(model.duration)
+    names = [item.toPlainText() for item in tl._regions if hasattr(item, "toPlainText")]
+    assert names == [s.name for s in model.sections] + ["continues"]
+    assert tl.plot.viewRange()[0][1] == pytest.approx(CONTINUE_FACTOR * model.duration)
+
+
+def test_playhead_follows_playback_and_a_click_seeks(qtbot, window, demo_motion):
+    win, model, tl = window, window.model, window.timeline
+    model.connect_servos(None)
+    qtbot.waitUntil(lambda: model.engine is not None and not model.connecting, timeout=WAIT_MS)
+    model.play_selected(loop=True)
+    qtbot.waitUntil(lambda: model.engine.state.mode == "play", timeout=WAIT_MS)
+    qtbot.waitUntil(lambda: tl.playhead.isVisible(), timeout=WAIT_MS)
+    assert 0.0 <= tl.playhead.value() <= CONTINUE_FACTOR * demo_motion.model.duration
+    # A click at t = 0.8 duration in the plot: the motion plays from there.
+    t = 0.8 * demo_motion.model.duration
+    vb = tl.plot.getPlotItem().vb
+    scene = vb.mapViewToScene(QPointF(t, 5.0))
+    view = tl.plot.mapFromScene(scene)
+    model.engine.stop().result(10)
+    qtbot.waitUntil(lambda: model.engine.state.mode != "play", timeout=WAIT_MS)
+    qtbot.mouseClick(tl.plot.viewport(), Qt.LeftButton, pos=view)
+    qtbot.waitUntil(lambda: model.engine.state.mode == "play", timeout=WAIT_MS)
+    st = model.engine.state
+    assert st.motion == demo_motion.name and st.motion_time >= t - 0.3
+
+
+def test_trims_from_the_timeline_are_saved_and_reloaded(qtbot, window, tmp_path):
+    win, model, tl = window, window.model, window.timeline
+    tl.trim_joint.setCurrentText("r_elbow")
+    tl.offset_spin.setValue(10.0)
+    tl.gain_spin.setValue(0.5)
+    tl.trim_joint.setCurrentText("l_elbow")
+    tl.mute_box.setChecked(True)
+    motion = model.selected_motion()
+    assert motion.trims == {"r_elbow": JointTrim(10.0, 0.5, False), "l_elbow": JointTrim(0.0, 1.0, True)}
+    assert model.dirty and _lanes(tl.rollout_curve) == 17          # the muted joint is not played
+    path = tmp_path / "trimmed.upglib"
+    assert model.save_library(path)
+    with zipfile.ZipFile(path) as z:
+        doc = json.loads(z.read("library.json"))
+    assert doc["schema_version"] == SCHEMA_VERSION       # an optional field: no schema change
+    assert doc["motions"][0]["trims"]["r_elbow"] == {"offset_deg": 10.0, "gain": 0.5, "mute": False}
+    again = Library.load(path)
+    assert again.get(motion.name).trims == motion.trims
+    model.new_library()
+    assert model.open_library(path)
+    tl.trim_joint.setCurrentText("r_elbow")
+    assert tl.offset_spin.value() == 10.0 and tl.gain_spin.value() == 0.5
+    qtbot.mouseClick(tl.reset_trims_button, Qt.LeftButton)
+    assert model.selected_motion().trims == {}
+
+
+def test_trims_shift_scale_and_mute_the_rollout(demo_motion):
+    model = demo_motion.model
+    trims = {"r_elbow": JointTrim(offset_deg=12.0), "r_shoulder_pitch": JointTrim(gain=0.0),
+             "l_elbow": JointTrim(mute=True)}
+    trimmed = apply_trims(model, trims)
+    t = np.arange(0.0, model.duration, 0.05)
+    a, b = rollout_motion(model, t), rollout_motion(trimmed, t)
+    names, tnames = list(model.joint_names), list(trimmed.joint_names)
+    k, tk = names.index("r_elbow"), tnames.index("r_elbow")
+    assert np.allclose(b[:, tk] - a[:, k], 12.0, atol=1e-6)            # the whole path moves
+    assert "l_elbow" not in tnames                                       # holds rest
+    osc = trimmed.joint("r_shoulder_pitch").rhythmic.amplitudes
+    assert np.all(osc == 0.0)                                            # no wave, posture kept
+    assert np.array_equal(trimmed.joint("r_shoulder_pitch").discrete.goals,
+                          model.joint("r_shoulder_pitch").discrete.goals)
+    assert apply_trims(model, {}) is model
+
+
+def test_bad_trims_in_a_file_name_the_joint_and_field():
+    with pytest.raises(ValueError, match="r_elbow.*gain"):
+        trims_from_dict({"r_elbow": {"offset_deg": 0.0, "gain": 99.0, "mute": False}})
+    with pytest.raises(ValueError, match="l_knee"):
+        trims_from_dict({"l_knee": {"offset": 1.0}})
+
+
+def test_hold_keeps_the_loop_and_finish_plays_the_outro(qtbot, window, demo_motion):
+    model, tr = window.model, window.transport
+    assert demo_motion.model.has_loop
+    model.connect_servos(None)
+    qtbot.waitUntil(lambda: model.engine is not None and not model.connecting, timeout=WAIT_MS)
+    model.play_selected(loop=False)
+    qtbot.mouseClick(tr.hold_button, Qt.LeftButton)
+    assert tr.hold_button.isChecked()
+    qtbot.waitUntil(lambda: model.engine.state.holding and model.engine.state.section == "loop", timeout=WAIT_MS)
+    loop_end = demo_motion.model.section("loop").end
+    # Held: still in the loop well after the demonstration's loop ended.
+    qtbot.waitUntil(lambda: (model.engine.state.motion_time or 0.0) > loop_end + 1.0, timeout=WAIT_MS)
+    assert model.engine.state.section == "loop"
+    qtbot.mouseClick(tr.finish_button, Qt.LeftButton)
+    assert not tr.hold_button.isChecked()
+    qtbot.waitUntil(lambda: model.engine.state.section in ("outro", "return", "end"), timeout=WAIT_MS)
+    assert not model.engine.state.holding
