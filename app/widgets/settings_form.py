@@ -28,6 +28,7 @@ class SettingsForm(QWidget):
         self._cls = type(settings)
         self.editors: dict[str, QWidget] = {}
         self.labels: dict[str, QLabel] = {}
+        self._exact: dict[str, float] = {}
         self.help = settings_help(settings)
         layout = QFormLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
@@ -65,6 +66,7 @@ class SettingsForm(QWidget):
             ed.setValue(int(value))
         elif isinstance(ed, QDoubleSpinBox):
             ed.setValue(float(value))
+            self._exact[name] = float(value)   # the box shows it rounded (e.g. 1/15)
         else:
             ed.setText(str(value))
 
@@ -78,7 +80,14 @@ class SettingsForm(QWidget):
         for name, ed in self.editors.items():
             if isinstance(ed, QCheckBox):
                 kwargs[name] = ed.isChecked()
-            elif isinstance(ed, (QSpinBox, QDoubleSpinBox)):
+            elif isinstance(ed, QDoubleSpinBox):
+                # What the box shows is the value rounded to its decimals: an untouched field
+                # gives back the exact value it was set to, not the rounding.
+                exact = self._exact.get(name)
+                shown = ed.value()
+                near = exact is not None and abs(shown - exact) <= 0.5 * 10.0 ** -ed.decimals() + 1e-15
+                kwargs[name] = exact if near else shown
+            elif isinstance(ed, QSpinBox):
                 kwargs[name] = ed.value()
             else:
                 kwargs[name] = ed.text()

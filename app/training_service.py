@@ -1,89 +1,73 @@
-"""The workers part of the app model: recording takes, training, comparisons, imports.
+"""The training service: training, comparison and the built-in demo motion, each a job in the
+warm training process (:class:`app.training_process.TrainingProcess`) driven by a worker thread.
 
-All long work runs in :class:`app.workers.Worker` threads; their errors go to
-the model's one error handler and their progress to ``trainingProgress``.
+It owns the running job and its outcome, emits the training signals the
+Training and Optimiser panels draw from, and writes results into the library
+document.
 """
 
 from __future__ import annotations
 
 from typing import Any, Callable
 
+from PySide6.QtCore import QObject, Signal
+
 from app.training import TrainResult, robot_trajectory, settings_to_dict
 from app.training_process import TrainingProcess
 from app.workers import Worker
-from core.io.library import Motion
 
 
-class TrainingMixin:
-    """Mixed into :class:`app.model.AppModel`."""
+class TrainingService(QObject):
+    """Runs one training job at a time.
 
-    def __init__(self) -> None:
-        self.workers: list[Worker] = []
-        self._ending: list[Worker] = []
+    Parameters
+    ----------
+    hub : app.hub.AppHub
+    profile : RobotProfile
+    document : app.library_document.LibraryDocument
+        Where the trained motions go.
+    play : callable ``(Motion, loop: bool)``
+        Plays the built-in demo motion once it is trained.
+
+    Signals
+    -------
+    trainingStarted(str), trainingProgress(object), trainingFinished(object), trainingEnded()
+        A training or comparison run (progress info is ``core.optim.base.ProgressInfo``).
+    comparisonRow(object)
+        One :class:`app.training.ComparisonRow`.
+    """
+
+    trainingStarted = Signal(str)
+    trainingProgress = Signal(object)
+    trainingFinished = Signal(object)
+    trainingEnded = Signal()
+    comparisonRow = Signal(object)
+
+    def __init__(self, hub, profile, document, play: Callable[[Any, bool], None],
+                 parent: QObject | None = None) -> None:
+        super().__init__(parent)
+        self._hub = hub
+        self.profile = profile
+        self.document = document
+        self._play = play
+        self.report_error = hub.report_error
+        self.statusMessage = hub.statusMessage
         self.training: Worker | None = None
+        self.training_settings: Any = None
         self.last_result: TrainResult | None = None
         self.training_outcome = ""   # how the last run ended: finished, cancelled, failed
         self.training_process = TrainingProcess()   # the warm child every job runs in
 
-    # --- generic workers ------------------------------------------------------------
-    def run_worker(self, fn: Callable[[Callable[[Any], bool]], Any], name: str,
-                   on_finished: Callable[[Any], None] | None = None,
-                   on_progress: Callable[[Any], None] | None = None) -> Worker:
-        worker = Worker(fn, name=name)
-        worker.errored.connect(lambda m, d: self.post(lambda: self.report_error(m, d)))
-        if on_finished is not None:
-            worker.finished.connect(lambda result: self.post(lambda: on_finished(result)))
-        if on_progress is not None:
-            worker.progressed.connect(on_progress)
-        worker.cancelled.connect(lambda: self.post(lambda: self.statusMessage.emit(f"{name}: cancelled")))
-        for sig in (worker.finished, worker.errored, worker.cancelled):
-            # Lambdas run in the emitting (worker) thread: hop to the GUI thread first.
-            sig.connect(lambda *_: self.post(lambda: self._forget(worker)))
-        self.workers.append(worker)
-        worker.start()
-        return worker
-
-    def _forget(self, worker: Worker) -> None:
-        if worker in self.workers:
-            self.workers.remove(worker)
-            # Keep the object until its QThread has really ended (destroying a running QThread aborts).
-            self._ending = [w for w in self._ending if w.is_running()] + [worker]
+    # --- training -----------------------------------------------------------------------
+    def _ended(self, worker: Worker) -> None:
         if worker is self.training:
             self.training = None
             self.training_outcome = worker.outcome
             self.trainingEnded.emit()
 
-    # --- recording --------------------------------------------------------------------
-    def start_recording(self) -> None:
-        self.feed.start_recording()
-        self.recordingChanged.emit(True)
-        self.statusMessage.emit(f"recording from {self.feed.label}")
+    def _run(self, fn, name: str, on_finished=None) -> Worker:
+        return self._hub.run_worker(fn, name, on_finished, self._progress_relay, on_end=self._ended)
 
-    def stop_recording(self) -> None:
-        """End the take; its angles are computed in a worker, then it joins the library."""
-        clip = self.feed.stop_recording()
-        self.recordingChanged.emit(False)
-        if clip is None:
-            self.report_error("record: the take has fewer than 2 frames (is the source running?)")
-            return
-        taken = set(self.library.names())
-        k = 1
-        while f"take {k}" in taken:
-            k += 1
-        name, profile = f"take {k}", self.profile
-
-        def job(progress):
-            from core.capture.pipeline import clip_to_angles
-
-            human = clip_to_angles(clip)
-            motion = Motion(name=name, recording=clip, robot_profile=profile.name, tags=["recorded"])
-            motion.trajectories["human"] = human
-            motion.trajectories["robot"] = profile.retarget(human)
-            return motion
-
-        self.run_worker(job, f"record {name}", self.add_motion)
-
-    # --- training -----------------------------------------------------------------------
     @property
     def is_training(self) -> bool:
         return self.training is not None
@@ -99,7 +83,7 @@ class TrainingMixin:
 
     def train(self, optimizer: str, settings: Any = None, seed: int = 0) -> Worker | None:
         """Train the selected motion with ``optimizer`` (in a child process); the result replaces its model."""
-        motion = self.selected_motion()
+        motion = self.document.selected_motion()
         if motion is None:
             self.report_error("train: select or record a motion first")
             return None
@@ -119,27 +103,17 @@ class TrainingMixin:
 
         def finished(result: TrainResult):
             self.last_result = result
-            if name in self.library:
-                m = self.library.get(name)
-                m.model = result.motion
-                m.optimiser, m.seed = result.optimizer, seed
-                m.optimiser_settings = settings_to_dict(settings)
-                m.metrics = {k: v for k, v in result.metrics.items() if v is not None}
-                if "robot" not in m.trajectories:
-                    m.trajectories["robot"] = robot_trajectory(m, profile)
-                m.touch()
-                self.library.mark_dirty()
-                self.libraryChanged.emit()
+            self.document.store_result(name, result, seed, settings_to_dict(settings), profile)
             self.trainingFinished.emit(result)
             self.statusMessage.emit(f"trained {name!r} with {optimizer} in {result.seconds:.1f} s")
 
-        self.training = self.run_worker(job, f"train {name} ({optimizer})", finished, self._progress_relay)
+        self.training = self._run(job, f"train {name} ({optimizer})", finished)
         self.trainingStarted.emit(optimizer)
         return self.training
 
     def compare(self, methods: dict[str, Any], seed: int = 0) -> Worker | None:
         """Train every method on the selected motion and emit one ``comparisonRow`` each."""
-        motion = self.selected_motion()
+        motion = self.document.selected_motion()
         if motion is None:
             self.report_error("compare: select or record a motion first")
             return None
@@ -152,10 +126,10 @@ class TrainingMixin:
         def job(progress):
             traj = robot_trajectory(motion, profile)
             return self.training_process.run("compare", dict(trajectory=traj, methods=methods, seed=seed), progress,
-                           on_row=lambda row: self.post(lambda: self.comparisonRow.emit(row)),
+                           on_row=lambda row: self._hub.post(lambda: self.comparisonRow.emit(row)),
                            is_cancelled=self._training_cancelled)
 
-        self.training = self.run_worker(job, f"compare on {motion.name}", None, self._progress_relay)
+        self.training = self._run(job, f"compare on {motion.name}")
         self.trainingStarted.emit("comparison: " + ", ".join(methods))
         return self.training
 
@@ -164,8 +138,7 @@ class TrainingMixin:
             self.training.cancel()
 
     def wait_training(self, ms: int = 5000) -> None:
-        for w in list(self.workers) + list(self._ending):
-            w.wait(ms)
+        self._hub.wait_workers(ms)
 
     # --- the built-in demo motion -----------------------------------------------------
     def seed_demo_motion(self, play: bool = True, seconds: float = 8.0) -> Worker:
@@ -179,7 +152,8 @@ class TrainingMixin:
         settings = default_settings("fast")   # milliseconds: no smaller settings needed
         self.training_settings = settings
         profile = self.profile
-        was_clean = not self.library.dirty and len(self.library) == 0
+        doc = self.document
+        was_clean = not doc.library.dirty and len(doc.library) == 0
 
         def job(progress):
             return self.training_process.run("demo", dict(profile=profile, settings=settings, seconds=seconds), progress,
@@ -188,14 +162,20 @@ class TrainingMixin:
         def finished(out):
             motion, result = out
             self.last_result = result
-            name = self.add_motion(motion)
+            name = doc.add_motion(motion)
             if was_clean:
-                self.library.dirty = False
-                self.libraryChanged.emit()
+                doc.library.dirty = False
+                doc.libraryChanged.emit()
             self.trainingFinished.emit(result)
             if play:
-                self._play(self.library.get(name), loop=True)
+                self._play(doc.library.get(name), True)
 
-        self.training = self.run_worker(job, "demo motion", finished, self._progress_relay)
+        self.training = self._run(job, "demo motion", finished)
         self.trainingStarted.emit("fast (built-in demo motion)")
         return self.training
+
+    def shutdown(self, wait_ms: int = 2000) -> None:
+        """Cancel a running job, wait for its worker, and stop the training process."""
+        self.cancel_training()
+        self.wait_training(wait_ms)
+        self.training_process.shutdown()

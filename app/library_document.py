@@ -1,4 +1,5 @@
-"""The motion-library part of the app model: open, save, import, rename, delete, select.
+"""The library document: the open motion library, the selected motion, and their edits
+(open, save, new, add, rename, delete, trims).
 
 Every load builds a new :class:`core.io.library.Library` first and replaces the
 current one only when that succeeded, so a bad file changes nothing.
@@ -10,20 +11,45 @@ from pathlib import Path
 
 import numpy as np
 
+from PySide6.QtCore import QObject, Signal
+
 from core.io.library import Library, Motion, unique_name
+from core.robot import RobotProfile
 
 # The save runs on the GUI thread: wait at most this long (s) for another program's save of the same
 # file (those take well under a second), then report it busy rather than freeze the window.
 GUI_LOCK_TIMEOUT_S = 1.0
 
 
-class LibraryMixin:
-    """Mixed into :class:`app.model.AppModel` (uses its signals and ``report_error``)."""
+class LibraryDocument(QObject):
+    """The open library and the selection; its state changes on the GUI thread only.
 
-    def __init__(self) -> None:
+    Parameters
+    ----------
+    hub : app.hub.AppHub
+        Errors and status messages.
+    profile : RobotProfile
+        Maps a motion's robot trajectory to the profile's joint order.
+
+    Signals
+    -------
+    libraryChanged()
+        Motions were added, removed, renamed, trained, trimmed, or another library opened.
+    selectionChanged(str)
+        The selected motion ("" for none).
+    """
+
+    libraryChanged = Signal()
+    selectionChanged = Signal(str)
+
+    def __init__(self, hub, profile: RobotProfile, parent: QObject | None = None) -> None:
+        super().__init__(parent)
+        self._hub = hub
+        self.profile = profile
+        self.report_error = hub.report_error
+        self.statusMessage = hub.statusMessage
         self.library = Library()
         self.selected: str | None = None
-        self.playing_name: str | None = None
         self._demo_cache: dict = {}
 
     # --- reading ---------------------------------------------------------------
@@ -130,19 +156,6 @@ class LibraryMixin:
         if self.selected == name:
             self.select(self.library.names()[0] if len(self.library) else None)
 
-    def import_file(self, path: str | Path) -> None:
-        """Import a recording (MSR, BVH, skeleton CSV) in a worker (the angles take a second)."""
-        from core.io.library import import_recording
-
-        def job(progress):
-            scratch = Library()
-            motion = import_recording(scratch, path)
-            motion.trajectories["robot"] = self.profile.retarget(motion.trajectories["human"])
-            motion.robot_profile = self.profile.name
-            return motion
-
-        self.run_worker(job, f"import {Path(str(path)).name}", self.add_motion)
-
     def set_trim(self, joint: str, trim) -> bool:
         """Set the selected motion's trim of ``joint`` (a :class:`core.upg.trims.JointTrim`).
 
@@ -173,3 +186,25 @@ class LibraryMixin:
 
     def take_name(self) -> str:
         return unique_name("take 1", self.library.names()) if "take 1" in self.library else "take 1"
+
+    def trained(self) -> list[Motion]:
+        """The motions that have a model, in library order."""
+        return [m for m in self.library if m.model is not None]
+
+    def store_result(self, name: str, result, seed: int, settings: dict, profile: RobotProfile) -> bool:
+        """Put a training result into motion ``name`` (if it is still there); True if stored."""
+        from app.training import robot_trajectory
+
+        if name not in self.library:
+            return False
+        m = self.library.get(name)
+        m.model = result.motion
+        m.optimiser, m.seed = result.optimizer, seed
+        m.optimiser_settings = settings
+        m.metrics = {k: v for k, v in result.metrics.items() if v is not None}
+        if "robot" not in m.trajectories:
+            m.trajectories["robot"] = robot_trajectory(m, profile)
+        m.touch()
+        self.library.mark_dirty()
+        self.libraryChanged.emit()
+        return True
