@@ -30,6 +30,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--after", type=float, default=8.0, metavar="S",
                    help="seconds of demo before the screenshot (default 8)")
     p.add_argument("--size", default="1600x1000", help="window size for --screenshot / --bench (WxH)")
+    p.add_argument("--train", metavar="METHOD",
+                   help="once the demo motion is trained, train it again with METHOD (e.g. enac), so a "
+                        "--screenshot shows a training run")
     p.add_argument("--bench", action="store_true", help="measure GUI stalls and redraw rate, then exit")
     p.add_argument("--seconds", type=float, default=15.0, help="--bench: seconds per measured phase (default 15)")
     p.add_argument("--json", metavar="OUT", help="--bench: also write the figures to this JSON file")
@@ -65,6 +68,14 @@ def create_window(args: argparse.Namespace, settings=None):
             model.seed_demo_motion(play=True)
 
     model.start_demo(port=port, source=args.source, then=demo_motion)
+    if getattr(args, "train", None):
+        def train_again():
+            model.trainingEnded.disconnect(train_again)
+            from core.optim.base import default_settings
+
+            window.optimiser.set_method(args.train)
+            model.train(args.train, default_settings(args.train))
+        model.trainingEnded.connect(train_again)
     return model, window
 
 

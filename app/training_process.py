@@ -86,9 +86,10 @@ def _serve(conn, cancel) -> None:
     from app import training  # noqa: F401  (imported before "ready": the parent's start timeout covers it)
 
     conn.send(("ready", os.getpid()))
-    # Then the first fit (seconds: first calls into scipy and the compiled kernels). A job sent
-    # meanwhile waits in the pipe; after it every fast job takes milliseconds.
-    _warm_up()
+    # Then the first fit (seconds: first calls into scipy and the compiled kernels), unless a job
+    # is already waiting (it warms the same code itself); after it every fast job takes milliseconds.
+    if not conn.poll(0.2):
+        _warm_up()
     while True:
         try:
             message = conn.recv()
