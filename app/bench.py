@@ -71,22 +71,26 @@ class GuiBench(QObject):
 
     def _wait_ready(self) -> None:
         model = self.window.model
+        rearms = getattr(self, "_rearms", 0)
         if (model.estop_latched and model.host.port == "emulator" and not model.connecting
-                and not getattr(self, "_rearmed", False)):
+                and not model.is_training and model.selected_motion() is not None and rearms < 3):
             # Only on the emulator: an overloaded machine can trip the engine's watchdog at start-up.
-            # The bench measures the demo playing, so it re-arms once and says so.
-            self._rearmed = True
+            # The bench measures the demo playing, so it re-arms (at most 3 times) and says so.
+            self._rearms = rearms + 1
             self.notes.append(f"the engine stopped itself before the bench began ({model.estop_reason}); "
-                              "re-armed once (emulated servos only)")
+                              "re-armed (emulated servos only)")
             model.rearm()
             QTimer.singleShot(1500, lambda: model.play_selected(loop=True))
+            QTimer.singleShot(2500, self._wait_ready)
+            return
         ready = (model.engine is not None and not model.connecting and not model.is_training
                  and model.selected_motion() is not None and model.engine.state.mode == "play")
-        if not ready and time.perf_counter() - self._t0 < 300.0:
+        if not ready and time.perf_counter() - self._t0 < 240.0:
             QTimer.singleShot(200, self._wait_ready)
             return
         if not ready:
-            self.notes.append("the demo motion was not playing after 300 s; measuring anyway")
+            self.notes.append(f"the demo motion was not playing after 240 s (engine "
+                              f"{model.engine.state.mode if model.engine else 'none'}); measuring anyway")
         # Let the first seconds of playback (blend-in, first redraws) pass before measuring.
         QTimer.singleShot(2000, self._idle_begin)
 
