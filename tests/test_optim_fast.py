@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -166,3 +167,26 @@ def test_each_learner_gets_the_same_structure():
         assert other.omega == fast.omega and other.loop_start == fast.loop_start and other.loop_end == fast.loop_end
         for a, b in zip(fast.joints, other.joints):
             np.testing.assert_array_equal(a.discrete.goal_times, b.discrete.goal_times)
+
+
+def test_goal_changes_closer_than_a_motion_file_allows_are_merged():
+    from core.optim.compact import merge_close_changes
+    from core.upg.limits import MIN_KNOT_SPACING_S
+
+    times = np.array([0.0, 0.004, 0.8, 1.5333333333333332, 1.5333333333333334, 2.0])
+    ramps = np.array([0.0, 0.3, 0.9, 0.2, 0.1, 0.0])
+    t, r = merge_close_changes(times, ramps)
+    assert t.tolist() == [0.0, 0.8, 1.5333333333333334, 2.0]     # first stays at 0; the later of a pair stays
+    assert np.all(np.diff(t) >= MIN_KNOT_SPACING_S)
+    assert r[0] == 0.0 and np.all(r[:-1] <= np.diff(t))          # no ramp runs past the next change
+
+
+MSR_FIRST = Path(__file__).resolve().parents[2] / "shared" / "data" / "msr_action3d" / "a01_s01_e01_skeleton3D.txt"
+
+
+@pytest.mark.skipif(not MSR_FIRST.exists(), reason="needs ../shared/data/msr_action3d (real Kinect recordings)")
+def test_the_first_msr_clip_learns_into_a_valid_motion_file():
+    # the nudged goal changes of r_shoulder_pitch once landed 2e-16 s apart and the motion was refused
+    motion = fit(clip_trajectory(str(MSR_FIRST)), "fast")
+    again = LearnedMotion.from_json(motion.to_json())
+    assert again.joint_names == motion.joint_names

@@ -104,7 +104,14 @@ def run_clip(path: str, optimizers: list[str], seed: int, robot: str) -> list[di
     rows = []
     for name in optimizers:
         t0, c0 = time.perf_counter(), time.process_time()
-        motion = fit(traj, name, seed=seed)
+        try:
+            motion = fit(traj, name, seed=seed)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            # A learner that fails on a clip is a trial like any other: every joint the
+            # metric scores counts as not converged (infinite error), with the reason.
+            rows += _failed_rows(traj, name, path, (action, subject, execution), exc,
+                                 time.perf_counter() - t0, time.process_time() - c0)
+            continue
         elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
         for sc in score_motion(motion, traj, with_rhythm=True):
             k = traj.joints.index(sc.joint)
@@ -119,6 +126,25 @@ def run_clip(path: str, optimizers: list[str], seed: int, robot: str) -> list[di
                          "execution": execution, "joint": None, "nrmse": None, "range_deg": None,
                          "converged": None, "rhythm_share": None, "rhythmic_action": action in RHYTHMIC_ACTIONS,
                          "train_time_s": elapsed, "train_cpu_s": cpu})
+    return rows
+
+
+def _failed_rows(traj, name: str, path: str, ids: tuple, exc: Exception, elapsed: float, cpu: float) -> list[dict]:
+    """Rows of a clip the learner failed on: each scored joint (range >= 10 deg) at infinite error."""
+    from core.optim.metrics import RHYTHMIC_ACTIONS
+
+    action, subject, execution = ids
+    rows = []
+    for k, joint in enumerate(traj.joints):
+        valid = traj.valid[:, k] & np.isfinite(traj.angles[:, k])
+        if valid.sum() < 2 or np.ptp(traj.angles[valid, k]) < 10.0:
+            continue
+        rows.append({"method": name, "clip": Path(path).name, "action": action, "subject": subject,
+                     "execution": execution, "joint": joint, "nrmse": float("inf"),
+                     "range_deg": float(np.ptp(traj.angles[valid, k])), "converged": False, "rhythm_share": None,
+                     "rhythmic_action": action in RHYTHMIC_ACTIONS if action is not None else True,
+                     "params": None, "samples": int(valid.sum()), "train_time_s": elapsed, "train_cpu_s": cpu,
+                     "error": f"{type(exc).__name__}: {exc}"})
     return rows
 
 
@@ -214,6 +240,11 @@ def run_learn_bench(args: argparse.Namespace) -> int:
                 results += f.result()
                 _progress(i + 1, len(clips), t0)
     wall = time.perf_counter() - t0
+    failed = sorted({(r["method"], r["clip"], r["error"]) for r in results if r.get("error")})
+    if failed:
+        print(f"learner failures: {len(failed)} clip runs (their scored joints count as not converged):")
+        for method, clip, error in failed[:10]:
+            print(f"  {method} on {clip}: {error}")
     joints = sorted({r["joint"] for r in results if r["joint"]})
     print(f"scored joints (range >= 10 deg): {', '.join(joints)}")
     rows = table_rows(results, names)

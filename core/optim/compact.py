@@ -23,6 +23,7 @@ import numpy as np
 
 from core.optim.metrics import bandpass
 from core.optim.goals import GoalSearch, JointData, floor_squared, select_goal_times
+from core.upg.limits import MIN_KNOT_SPACING_S
 from core.optim.structure import (Structure, StructureSettings, complex_envelope, goal_step_basis, harmonic_columns,
                                   loop_envelope, loop_span, refine_frequency, shared_frequency, wave_fit_sse)
 
@@ -94,10 +95,46 @@ def find_structure(problem, settings) -> Structure:
                                             starts=grid.starts, ends=grid.ends, refine=True)
     times, ramps, crit = _nudge(t, search, grid.starts[chosen], grid.lengths[chosen], b, omega, start, end, s,
                                 settings)
+    times, ramps = merge_close_changes(times, ramps)
     criterion["chosen"] = crit
     if start is None:
         return Structure(omega, 0, None, None, times, b, criterion, ramps)
     return Structure(omega, s.max_harmonics, start, end, times, b, criterion, ramps)
+
+
+def merge_close_changes(times: np.ndarray, ramps: np.ndarray,
+                        min_gap: float = MIN_KNOT_SPACING_S) -> tuple[np.ndarray, np.ndarray]:
+    """Drop goal changes that follow the previous one by less than ``min_gap`` s.
+
+    Nudging can move two changes onto (nearly) the same time; the earlier one
+    would be in force for no time at all (and a motion file refuses knots that
+    close). The later change is kept, except that the first goal stays at 0.
+
+    Parameters
+    ----------
+    times, ramps : ndarray, shape (K,)
+        Change times (sorted, ``times[0] == 0``) and their ramp lengths (s).
+
+    Returns
+    -------
+    (times, ramps) : ndarray, shape (K',), K' <= K
+    """
+    times = np.asarray(times, dtype=np.float64)
+    ramps = np.asarray(ramps, dtype=np.float64)
+    keep = np.ones(times.size, dtype=bool)
+    last = 0
+    for k in range(1, times.size):
+        if times[k] - times[last] < min_gap:
+            if last == 0:
+                keep[k] = False          # the first goal stays at t = 0
+                continue
+            keep[last] = False
+        last = k
+    times, ramps = times[keep], ramps[keep]
+    # a ramp never runs past the next change (the model refuses that)
+    if times.size > 1:
+        ramps[:-1] = np.minimum(ramps[:-1], np.diff(times))
+    return times, ramps
 
 
 def _nudge(t, search, times, ramps, b, omega, start, end, s, settings):
