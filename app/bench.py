@@ -102,6 +102,9 @@ class GuiBench(QObject):
         wall = time.perf_counter() - self._wall0
         self.results["idle_cpu_pct"] = 100.0 * (_cpu_s() - self._cpu0) / wall
         self.idle_s = wall
+        # Each phase's figure as soon as it is known (a long run stopped early keeps what it measured).
+        print(f"[bench] idle: app process CPU {self.results['idle_cpu_pct']:.1f} % of one core over {wall:.0f} s "
+              f"(engine {self.window.model.engine.state.mode if self.window.model.engine else 'none'})", flush=True)
         self._load_begin()
 
     def _load_begin(self) -> None:
@@ -132,6 +135,8 @@ class GuiBench(QObject):
         self.stall_p50_ms = float(np.percentile(late, 50))
         self.preview_fps = (self.window.preview.frames_shown - self._preview0) / elapsed
         self.load_s = elapsed
+        print(f"[bench] one busy core: stall max {self.results['stall_max_ms']:.1f} ms, p99 "
+              f"{self.results['stall_p99_ms']:.1f} ms, redraws {self.results['redraw_per_s']:.1f} /s", flush=True)
         self._stop_busy()
         self._fast_next()
 
@@ -150,14 +155,25 @@ class GuiBench(QObject):
             if motion is not None and motion.model is not None and motion.model is not before:
                 model.libraryChanged.disconnect(changed)
                 self.fast_ms.append((time.perf_counter() - t_click) * 1000.0)
+                print(f"[bench] fast job {len(self.fast_ms)}: {self.fast_ms[-1]:.0f} ms", flush=True)
                 QTimer.singleShot(100, self._fast_next)
 
         before = model.library.get(name).model
         model.libraryChanged.connect(changed)
+        job = len(self.fast_ms)
+
+        def give_up():
+            if len(self.fast_ms) == job:     # this job never reached the library (failed): stop here
+                model.libraryChanged.disconnect(changed)
+                self.notes.append(f"fast job {job + 1} did not reach the library within 120 s")
+                self._finish()
+
         if model.train("fast", default_settings("fast")) is None:
             model.libraryChanged.disconnect(changed)
             self.notes.append("fast training could not start")
             self._finish()
+            return
+        QTimer.singleShot(120000, give_up)
 
     def _finish(self) -> None:
         self.results["fast_train_ms_median"] = float(np.median(self.fast_ms)) if self.fast_ms else float("nan")
