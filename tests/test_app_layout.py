@@ -77,8 +77,10 @@ def test_errors_show_in_a_banner_that_leaves_the_stop_working(qtbot, window):
     assert not banner.isVisible()
     window.model.report_error("open show.upglib: not a motion library")
     assert banner.isVisible() and "not a motion library" in banner.message_label.text()
-    window.model.report_error("servo port /dev/ttyUSB0: could not open")
+    window.model.report_error("servo port /dev/ttyUSB0: could not open " + "and a very long reason " * 20)
     assert "+1 more" in banner.message_label.text()
+    qtbot.wait(50)
+    assert window.width() == 1600          # a long message never widens the window
     # Nothing waits for the banner: the stop works at once, by key and by button.
     qtbot.keyClick(window.plots, Qt.Key_Escape)
     assert window.model.estop_latched

@@ -8,7 +8,7 @@ more arrived since it was dismissed); *Details* raises the Errors panel,
 
 from __future__ import annotations
 
-from PySide6.QtWidgets import QHBoxLayout, QLabel, QPushButton, QWidget
+from PySide6.QtWidgets import QHBoxLayout, QLabel, QPushButton, QSizePolicy, QWidget
 
 
 class ErrorBanner(QWidget):
@@ -20,6 +20,7 @@ class ErrorBanner(QWidget):
         self.setStyleSheet("QWidget#ErrorBanner { background: #fff3e0; border-bottom: 2px solid #ef6c00; }")
         self.message_label = QLabel()
         self.message_label.setWordWrap(True)
+        self.message_label.setSizePolicy(QSizePolicy.Ignored, QSizePolicy.Preferred)   # never widens the window
         self.details_button = QPushButton("Details")
         self.dismiss_button = QPushButton("Dismiss")
         layout = QHBoxLayout(self)

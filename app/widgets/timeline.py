@@ -19,8 +19,8 @@ from __future__ import annotations
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QHBoxLayout, QLabel, QPushButton, QVBoxLayout,
-                               QWidget)
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QHBoxLayout, QLabel, QPushButton, QSizePolicy,
+                               QVBoxLayout, QWidget)
 
 from core.upg.trims import JointTrim
 
@@ -66,6 +66,8 @@ class TimelinePanel(QWidget):
         self.end_line.hide()
         self._regions: list = []
         self.info_label = QLabel("Select a trained motion to see it here.")
+        # A long line never widens the window: it is cut at the dock's edge (the full text is the tooltip).
+        self.info_label.setSizePolicy(QSizePolicy.Ignored, QSizePolicy.Preferred)
 
         self.trim_joint = QComboBox()
         self.trim_joint.addItems(self.joint_names)
@@ -139,6 +141,7 @@ class TimelinePanel(QWidget):
         if motion.model is not None:
             self._shade(motion.model, t_end)
         self.info_label.setText(note)
+        self.info_label.setToolTip(note)
         self.redraws += 1
 
     def _demonstration(self, motion) -> tuple[np.ndarray, np.ndarray | None]:
