@@ -93,8 +93,11 @@ def npy_to_array(data: bytes, where: str) -> np.ndarray:
     if claimed != held:
         raise LibraryError(f"{where}: .npy header claims shape {tuple(shape)} of {dtype.str} ({claimed} bytes) "
                            f"but the member holds {held} bytes of data")
-    array = np.frombuffer(data, dtype=dtype, count=count, offset=fp.tell())
-    return array.reshape(shape, order="F" if fortran else "C").copy()
+    try:
+        array = np.frombuffer(data, dtype=dtype, count=count, offset=fp.tell())
+        return array.reshape(shape, order="F" if fortran else "C").copy()
+    except ValueError as exc:  # e.g. zero elements of a 1 GB item: numpy refuses the shape itself
+        raise LibraryError(f"{where}: not a valid .npy array ({exc})") from None
 
 
 def _npy_expected(blob: bytes, dtype: str, shape: list[int]) -> np.ndarray | None:
