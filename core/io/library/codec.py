@@ -15,7 +15,7 @@ from core.errors import LibraryError
 from core.io.library.format import FORMAT_ID
 from core.io.library.motion import Motion
 from core.joint_sets import JOINT_SETS
-from core.skeleton import JointSet
+from core.skeleton import JointSet, SkeletonClip
 
 #: Version of the library document this code writes (see core.io.library.migrate).
 SCHEMA_VERSION = 1
@@ -68,21 +68,8 @@ def encode_motion(motion: Motion, mid: str, arrays: dict[str, np.ndarray]) -> di
         "trajectories": {},
         "model": None,
     }
-    clip = motion.recording
-    if clip is not None:
-        entry["recording"] = {
-            "frames": clip.n_frames,
-            "joint_set": encode_joint_set(clip.joint_set),
-            "source": clip.source,
-            "meta": json_safe(clip.meta, f"{where}, field 'recording.meta'"),
-            "times": put("recording.times", clip.times, np.float64),
-            "positions": put("recording.positions", clip.positions, np.float64),
-            # A joint marked valid without finite coordinates carries no data: stored as invalid,
-            # so that one glitching frame can never make a library unsavable.
-            "valid": put("recording.valid", clip.valid & np.isfinite(clip.positions).all(axis=-1), bool),
-            "orientations": None if clip.orientations is None else put("recording.orientations", clip.orientations,
-                                                                       np.float64),
-        }
+    if motion.recording is not None:
+        entry["recording"] = encode_recording(motion.recording, put, where)
     for label, traj in motion.trajectories.items():
         if not isinstance(label, str) or not LABEL_RX.match(label):
             raise LibraryError(f"{where}: trajectory label {label!r} must be 1-64 letters, digits, '_' or '-'")
@@ -99,6 +86,28 @@ def encode_motion(motion: Motion, mid: str, arrays: dict[str, np.ndarray]) -> di
     if motion.model is not None:
         entry["model"] = json_safe(motion.model.to_dict(), f"{where}, field 'model'")
     return entry
+
+
+def encode_recording(clip: SkeletonClip, put, where: str, prefix: str = "recording.") -> dict:
+    """A recorded clip's document entry.
+
+    ``put(name, array, dtype)`` stores an array under the member name it
+    returns; array names are ``prefix + "times"`` etc.; ``where`` names the
+    owner (``"motion 'wave'"``) in messages.
+    """
+    return {
+        "frames": clip.n_frames,
+        "joint_set": encode_joint_set(clip.joint_set),
+        "source": clip.source,
+        "meta": json_safe(clip.meta, f"{where}, field '{prefix}meta'"),
+        "times": put(prefix + "times", clip.times, np.float64),
+        "positions": put(prefix + "positions", clip.positions, np.float64),
+        # A joint marked valid without finite coordinates carries no data: stored as invalid,
+        # so that one glitching frame can never make a library unsavable.
+        "valid": put(prefix + "valid", clip.valid & np.isfinite(clip.positions).all(axis=-1), bool),
+        "orientations": None if clip.orientations is None else put(prefix + "orientations", clip.orientations,
+                                                                   np.float64),
+    }
 
 
 def encode_joint_set(joint_set: JointSet) -> dict:

@@ -27,7 +27,8 @@ from core.io.library.validate import decode_library
 CLASH_POLICIES = ("error", "rename", "replace", "skip")
 #: What :meth:`Library.save` does when the file changed on disk since this library read or wrote it.
 DISK_CHANGE_POLICIES = ("overwrite", "merge")
-_TOP_KEYS = {"format", "schema_version", "motions", "arrays"}
+# "gestures" (optional) is the gesture vocabulary of the puppetry game (core/game/vocabulary.py).
+_TOP_KEYS = {"format", "schema_version", "motions", "arrays", "gestures"}
 
 
 def decode_bytes(source: str | Path | bytes, label: str | None = None) -> list[Motion]:
@@ -39,6 +40,23 @@ def decode_bytes(source: str | Path | bytes, label: str | None = None) -> list[M
         Anything wrong with the file; the message names file, motion and field.
     """
     label = label or (str(source) if not isinstance(source, (bytes, bytearray)) else "<bytes>")
+    return _decode_full(source, label)[0]
+
+
+def _decode_document(doc: dict, members: dict, label: str):
+    """Motions and gesture vocabulary of a migrated document (``LibraryError`` if anything is wrong)."""
+    from core.game.vocabulary import GestureVocabulary, decode_vocabulary
+
+    arrays = fmt.decode_arrays(doc.get("arrays"), members, label)
+    vocabulary, used = GestureVocabulary(), set()
+    if "gestures" in doc:
+        vocabulary, used = decode_vocabulary(doc["gestures"], arrays, label)
+    motions = decode_library(doc, {k: v for k, v in arrays.items() if k not in used}, label)
+    return motions, vocabulary
+
+
+def _decode_full(source: str | Path | bytes, label: str):
+    """(motions, gesture vocabulary) of a library file or its bytes."""
     members = fmt.read_members(source, label)
     doc = fmt.parse_document(members, label)
     if doc.get("format") != fmt.FORMAT_ID:
@@ -48,8 +66,7 @@ def decode_bytes(source: str | Path | bytes, label: str | None = None) -> list[M
     unknown = sorted(set(doc) - _TOP_KEYS)
     if unknown:
         raise LibraryError(f"{label}: document: unknown field {unknown[0]!r}")
-    arrays = fmt.decode_arrays(doc.get("arrays"), members, label)
-    return decode_library(doc, arrays, label)
+    return _decode_document(doc, members, label)
 
 
 def unique_name(base: str, taken) -> str:
@@ -79,8 +96,12 @@ class Library:
         it; code that changes a :class:`Motion` in place calls :meth:`mark_dirty`.
     """
 
-    def __init__(self, motions=(), path: str | Path | None = None):
+    def __init__(self, motions=(), path: str | Path | None = None, gestures=None):
+        from core.game.vocabulary import GestureVocabulary
+
         self._motions: list[Motion] = []
+        #: The gesture vocabulary (core.game.vocabulary); change it in place, then call mark_dirty().
+        self.gestures = gestures if gestures is not None else GestureVocabulary()
         self.path = Path(path) if path is not None else None
         for motion in motions:
             self.add(motion)
@@ -95,7 +116,8 @@ class Library:
     def load(cls, path: str | Path) -> "Library":
         """Load a library file; ``LibraryError`` (and no object) if anything is wrong."""
         data = fmt.read_file(Path(path), str(path))
-        lib = cls(decode_bytes(data, label=str(path)), path=path)
+        motions, gestures = _decode_full(data, str(path))
+        lib = cls(motions, path=path, gestures=gestures)
         lib._base = (Path(path), data)
         return lib
 
@@ -246,6 +268,10 @@ class Library:
     def to_bytes(self, compress: bool = True) -> bytes:
         """The library file's bytes (deterministic: same content, same bytes)."""
         doc, arrays = encode_library(self._motions)
+        if self.gestures:
+            from core.game.vocabulary import encode_vocabulary
+
+            doc["gestures"] = encode_vocabulary(self.gestures, arrays)
         return fmt.pack(doc, arrays, compress=compress)
 
     def save(self, path: str | Path | None = None, backup: bool = True, compress: bool = True,
@@ -319,16 +345,29 @@ class Library:
         on_disk = fmt.read_file(target, str(target))
         if on_disk == data or on_disk == base_bytes:
             return data
-        base = decode_bytes(base_bytes, label=f"{target} (as last read)") if base_bytes is not None else []
-        theirs = decode_bytes(on_disk, label=str(target))
+        base, base_gestures = (_decode_full(base_bytes, f"{target} (as last read)") if base_bytes is not None
+                               else ([], None))
+        theirs, their_gestures = _decode_full(on_disk, str(target))
         merged, notes = merge_versions(base, list(self._motions), theirs)
         self._motions = []
         for motion in merged:
             self.add(motion)
+        # The vocabulary merges as one unit: the disk's if only the disk changed it, else ours.
+        if base_gestures is not None and _vocabulary_bytes(self.gestures) == _vocabulary_bytes(base_gestures) \
+                and _vocabulary_bytes(their_gestures) != _vocabulary_bytes(base_gestures):
+            self.gestures = their_gestures
+            notes = notes + ["gesture vocabulary: took the version saved by another program"]
         self.merge_notes = notes
         data = self.to_bytes(compress=compress)
         decode_bytes(data, label=f"{target} (merged, before writing)")
         return data
+
+
+def _vocabulary_bytes(vocab) -> bytes:
+    from core.game.vocabulary import encode_vocabulary
+
+    arrays: dict = {}
+    return fmt.pack({"gestures": encode_vocabulary(vocab, arrays)}, arrays) if vocab else b""
 
 
 def _same_path(a: Path, b: Path) -> bool:
