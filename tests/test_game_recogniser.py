@@ -100,3 +100,15 @@ def test_symmetric_gesture_is_recognised_with_the_other_hand(msr_dir):
     sym = GestureRecogniser().fit([(t.label, t.clip) for t in train], symmetric={"a01"})
     assert sym.classify(left).name == "a01"
     assert sym.classify(probe).name == "a01"
+
+
+def test_ridge_matches_scikit_learn():
+    sklearn_linear = pytest.importorskip("sklearn.linear_model")
+    from core.game.recogniser import fit_ridge
+
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(40, 120))
+    y = np.r_[rng.integers(0, 4, size=30), np.full(10, 3)]  # unbalanced: class 3 is a "null" class
+    coef, intercept = fit_ridge(x, y, 4, alpha=7.0)
+    ref = sklearn_linear.RidgeClassifier(alpha=7.0, class_weight="balanced").fit(x, y)
+    assert np.allclose(coef, ref.coef_, atol=1e-8) and np.allclose(intercept, ref.intercept_, atol=1e-8)

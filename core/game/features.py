@@ -262,7 +262,12 @@ def take_points(clip: SkeletonClip, roles: tuple[str, ...]) -> np.ndarray:
     """
     if int((~clip.lost_frames).sum()) < 3:
         raise FeatureError(f"{clip.source or 'take'}: fewer than 3 tracked frames")
-    pts = body_frame_positions(clip.positions, clip.joint_set, roles)
+    return window_points(clip.positions, clip.joint_set, roles)
+
+
+def window_points(positions: np.ndarray, joint_set: JointSet, roles: tuple[str, ...]) -> np.ndarray:
+    """:func:`body_frame_positions` with gaps filled over time and absent roles at 0, same shape."""
+    pts = body_frame_positions(positions, joint_set, roles)
     n, p, _ = pts.shape
     pts = _fill_gaps(pts.reshape(n, p * 3)).reshape(n, p, 3)
     return np.nan_to_num(pts, nan=0.0)

@@ -2,13 +2,18 @@
 
 Method (chosen by measurement, docs/game.md): each labelled take becomes one
 fixed-length descriptor; the descriptors are standardised and a one-vs-all
-ridge classifier (scikit-learn ``RidgeClassifier``) is fitted. Ridge was the
-best of the linear and non-linear classifiers we compared on the same
-descriptor (logistic regression, linear and RBF SVMs, random forests, extra
-trees, 1-NN) and also the cheapest: one linear solve, so a vocabulary trains
-in well under a second on one core and a clip is classified with one matrix
-product. scikit-learn does the heavy part because it is well kept, exact and
-already the reference implementation of these estimators.
+ridge classifier is fitted (targets +1 for the class, -1 for the others,
+classes weighted to balance, as scikit-learn's
+``RidgeClassifier(class_weight="balanced")``). Ridge was the best of the classifiers we
+compared on the same descriptor (logistic regression, linear and RBF SVMs,
+random forests, extra trees, 1-NN) and the cheapest: one linear solve, so a
+vocabulary trains in well under a second and a clip is classified with one
+matrix-vector product.
+
+Written here (:func:`fit_ridge`, a dozen lines of numpy) rather than taken
+from scikit-learn: importing scikit-learn costs 2-10 s on our loaded 2-core
+machine, more than the whole training, and "Teach gesture" must be usable at
+once. A test checks the weights against scikit-learn's ``RidgeClassifier``.
 
 The model itself is never stored: the vocabulary stores its takes (see
 :mod:`core.game.vocabulary`) and the recogniser is refitted from them, so a
@@ -38,6 +43,48 @@ TEMPERATURE = 8.0
 NULL_CLASS = "_null"
 
 Progress = Callable[[int, int], object]
+
+
+def fit_ridge(x: np.ndarray, y: np.ndarray, n_classes: int, alpha: float) -> tuple[np.ndarray, np.ndarray]:
+    """Class-balanced one-vs-all ridge regression on +-1 targets with an unpenalised intercept.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n_samples, n_features)
+    y : ndarray of int, shape (n_samples,)
+        Class index per sample, 0 .. n_classes - 1.
+    n_classes : int
+    alpha : float
+        Penalty on the weights.
+
+    Returns
+    -------
+    coef : ndarray, shape (n_classes, n_features)
+    intercept : ndarray, shape (n_classes,)
+
+    Notes
+    -----
+    Each sample weighs ``n_samples / (n_classes * count of its class)``
+    (scikit-learn's ``class_weight="balanced"``), so a null class with many
+    windows does not drown a gesture taught with 3 takes. Solved in the dual,
+    ``W = Xc^T (Xc Xc^T + alpha I)^-1 Yc`` with weighted, centred rows: a
+    (n_samples x n_samples) system, small because takes are far fewer than
+    descriptor entries.
+    """
+    n = x.shape[0]
+    counts = np.bincount(y, minlength=n_classes).astype(float)
+    w = n / (n_classes * counts[y])
+    targets = -np.ones((n, n_classes))
+    targets[np.arange(n), y] = 1.0
+    x_mean = w @ x / w.sum()
+    t_mean = w @ targets / w.sum()
+    sw = np.sqrt(w)[:, None]
+    xc, tc = (x - x_mean) * sw, (targets - t_mean) * sw
+    gram = xc @ xc.T
+    gram[np.diag_indices_from(gram)] += alpha
+    dual = np.linalg.solve(gram, tc)
+    coef = (xc.T @ dual).T
+    return coef, t_mean - coef @ x_mean
 
 
 class RecogniserError(UPGError, ValueError):
@@ -105,8 +152,6 @@ class GestureRecogniser:
         CancelledError
             ``progress`` returned False.
         """
-        from sklearn.linear_model import RidgeClassifier
-
         if not takes:
             raise RecogniserError("no takes to learn from")
         t0 = time.perf_counter()
@@ -132,14 +177,10 @@ class GestureRecogniser:
         self._mean = x.mean(axis=0)
         scale = x.std(axis=0)
         self._scale = np.where(scale > 1e-9, scale, 1.0)
-        model = RidgeClassifier(alpha=self.alpha).fit((x - self._mean) / self._scale, labels)
-        self.classes = tuple(str(c) for c in model.classes_)
-        coef = np.atleast_2d(model.coef_)
-        intercept = np.atleast_1d(model.intercept_)
-        if len(self.classes) == 2:  # sklearn keeps one column for two classes: make it one-vs-all
-            coef = np.vstack([-coef, coef])
-            intercept = np.array([-intercept[0], intercept[0]])
-        self._coef, self._intercept = coef, intercept
+        self.classes = tuple(sorted(set(labels)))
+        self._coef, self._intercept = fit_ridge((x - self._mean) / self._scale,
+                                                np.array([self.classes.index(l) for l in labels]),
+                                                len(self.classes), self.alpha)
         self.n_takes = len(takes)
         self.train_time_s = time.perf_counter() - t0
         return self

@@ -1,8 +1,10 @@
-"""``demo://[?seconds=20&seed=0&fps=30&noise=...&lost=...&glitches=1&loop=1&rate=1]``: the built-in performer, live.
+"""``demo://[?seconds=20&seed=0&fps=30&noise=...&lost=...&glitches=1&loop=1&rate=1&script=gestures]``: the demo, live.
 
 The synthetic puppeteer of :mod:`core.demo` played at its frame rate. As a
 live source it loops by default (``loop=0`` plays it once); the other options
-are those of ``core.io.formats.demo_options``.
+are those of ``core.io.formats.demo_options``. ``script=gestures`` makes the
+performer play the game's scripted gesture sequence (core/game/demo_gestures.py)
+instead of drumming.
 """
 
 from __future__ import annotations
@@ -28,12 +30,20 @@ def open_demo_source(address: SourceAddress, capacity: int = DEFAULT_CAPACITY) -
 
     if address.path or address.netloc:
         raise SourceError(f"{address.url}: a demo address is 'demo://' or 'demo://?seconds=20&seed=0'")
-    live = {k: v for k, v in address.query.items() if k in ("loop", "rate")}
+    live = {k: v for k, v in address.query.items() if k in ("loop", "rate", "script")}
     rest = {k: v for k, v in address.query.items() if k not in live}
-    opts = SourceAddress(address.url, address.scheme, "", "", live).options(loop=bool, rate=float)
+    opts = SourceAddress(address.url, address.scheme, "", "", live).options(loop=bool, rate=float, script=str)
     try:
         kwargs = demo_options("demo://?" + urlencode(rest))
-        performer = DemoPerformer(**kwargs)
+        if opts.get("script", "drum") == "gestures":
+            from core.game.demo_gestures import GesturePerformer, default_script
+
+            performer = GesturePerformer(default_script(kwargs.pop("seconds", 60.0), kwargs.get("seed", 0)),
+                                         **kwargs)
+        elif opts.get("script", "drum") == "drum":
+            performer = DemoPerformer(**kwargs)
+        else:
+            raise ValueError(f"script must be 'drum' or 'gestures', got {opts['script']!r}")
     except (InputFormatError, ValueError) as exc:
         raise SourceError(f"{address.url}: {exc}") from None
     rate = opts.get("rate", 1.0)

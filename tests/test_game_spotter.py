@@ -1,0 +1,43 @@
+"""Live spotting on the demo's scripted gesture stream (no sensor): events in order, none while idle."""
+
+from __future__ import annotations
+
+import pytest
+
+from core.game.demo_gestures import GesturePerformer, teaching_vocabulary
+from core.game.recogniser import GestureRecogniser
+from core.game.spotter import GestureSpotter, spot_clip, train_spotter_recogniser
+
+
+@pytest.fixture(scope="module")
+def spotter_parts():
+    vocab = teaching_vocabulary(seed=100)
+    return train_spotter_recogniser(vocab.training_takes(), vocab.symmetric_names())
+
+
+def test_spotter_reports_each_scripted_gesture_once_after_it_ends(spotter_parts):
+    recogniser, lengths = spotter_parts
+    script = [("idle", 2.0), ("wave", 2.0), ("idle", 2.5), ("raise", 1.8), ("random", 3.5), ("flap", 2.0),
+              ("idle", 2.0)]
+    performer = GesturePerformer(script, seed=5)      # another body and timing than the teacher's
+    events = spot_clip(GestureSpotter(recogniser, lengths), performer.clip())
+    truth = performer.events()
+    assert [e.name for e in events] == [t.name for t in truth]
+    for e, t in zip(events, truth):
+        assert t.start < e.emitted_at <= t.end + 1.0     # after the gesture (within a second), never before it began
+        assert 0.0 <= e.confidence <= 1.0 and e.start < e.end <= e.emitted_at
+
+
+def test_spotter_stays_silent_while_the_player_is_idle_or_moving_at_random(spotter_parts):
+    recogniser, lengths = spotter_parts
+    performer = GesturePerformer([("idle", 3.0), ("random", 5.0), ("idle", 2.0), ("random", 5.0)], seed=6)
+    spotter = GestureSpotter(recogniser, lengths)
+    assert spot_clip(spotter, performer.clip()) == []
+    assert set(spotter.scores) == set(recogniser.classes)  # the live class scores a display shows
+
+
+def test_spotter_needs_a_null_class():
+    vocab = teaching_vocabulary(seed=100)
+    vocab.null_takes.clear()
+    with pytest.raises(ValueError, match="null class"):
+        GestureSpotter(GestureRecogniser().fit(vocab.training_takes()), (1.0,))
