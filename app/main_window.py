@@ -17,6 +17,7 @@ from app.estop_guard import EStopGuard
 from app.widgets.angle_plots import AnglePlotsPanel
 from app.widgets.error_log import ErrorLogPanel
 from app.widgets.estop import EmergencyStopBar
+from app.widgets.game_panel import GamePanel
 from app.widgets.library_panel import LibraryPanel, confirm_discard
 from app.widgets.optimiser_panel import OptimiserPanel
 from app.widgets.preview_panel import PreviewPanel
@@ -71,6 +72,7 @@ class MainWindow(QMainWindow):
         self._dock("transport", "Transport", self.transport, Qt.BottomDockWidgetArea)
         self._dock("training", "Training", self.training, Qt.BottomDockWidgetArea)
         self._dock("errors", "Errors", self.errors, Qt.BottomDockWidgetArea)
+        self._dock("game", "Game", GamePanel.for_app(model, settings), Qt.RightDockWidgetArea)
         self.tabifyDockWidget(self.docks["library"], self.docks["optimiser"])
         self.tabifyDockWidget(self.docks["training"], self.docks["errors"])
         self.docks["library"].raise_()

@@ -1,0 +1,82 @@
+"""The Game panel (pytest-qt): live class scores, the spotted gesture in big type, the Command table,
+Teach gesture, and a Copy-me score."""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("pytestqt")
+
+from PySide6.QtCore import QSettings  # noqa: E402
+
+from app.game_model import GameModel  # noqa: E402
+from app.widgets.game_panel import BIG_PT, STOP_TEXT, GamePanel  # noqa: E402
+from core.game.demo_gestures import GesturePerformer  # noqa: E402
+from core.game.vocabulary import STOP_RESPONSE  # noqa: E402
+
+WAIT_MS = 120_000  # generous: both cores may be busy
+
+
+@pytest.fixture
+def game(qtbot, tmp_path):
+    from app.model import AppModel
+
+    model = AppModel("bioloid", preview=False)   # no source, no engine: the test feeds frames itself
+    settings = QSettings(str(tmp_path / "settings.ini"), QSettings.IniFormat)
+    g = GameModel(model, settings)
+    panel = GamePanel(g)
+    qtbot.addWidget(panel)
+    yield g, panel
+    g.shutdown()
+    model.shutdown()
+
+
+def test_demo_vocabulary_fills_the_command_table_and_bindings_reach_the_library(game, qtbot):
+    g, panel = game
+    with qtbot.waitSignal(g.trainingChanged, timeout=WAIT_MS, check_params_cb=lambda s: s == "ready"):
+        panel.demo_button.click()
+    assert panel.table.rowCount() == 5
+    assert panel.table.item(0, 0).text().startswith("wave")
+    box = panel.table.cellWidget(1, 2)                      # "raise"
+    box.setCurrentText(STOP_TEXT)
+    assert g.vocabulary.get("raise").response == STOP_RESPONSE and g.app.library.dirty
+    assert set(panel.bars) == {"wave", "raise", "flap", "punch", "halt", "_null"}
+
+
+def test_a_performed_gesture_shows_in_big_type_with_live_scores(game, qtbot):
+    g, panel = game
+    with qtbot.waitSignal(g.trainingChanged, timeout=WAIT_MS, check_params_cb=lambda s: s == "ready"):
+        g.teach_demo_vocabulary()
+    clip = GesturePerformer([("idle", 2.0), ("flap", 2.0), ("idle", 2.0)], seed=4).clip()
+    for i in range(clip.n_frames):
+        g.push_frame(clip.frame(i))                          # what the game thread does with each feed frame
+    qtbot.waitUntil(lambda: panel.last_gesture.text().startswith("flap"), timeout=WAIT_MS)
+    assert panel.last_gesture.font().pointSize() == BIG_PT
+    assert panel.events.count() == 1
+    assert max(bar.value() for bar in panel.bars.values()) > 0
+
+
+def test_teach_gesture_records_takes_and_too_short_ones_are_dropped(game, qtbot):
+    g, panel = game
+    panel.teach_name.setText("bow")
+    panel.teach_button.setChecked(True)
+    clip = GesturePerformer([("punch", 1.2)], seed=2).clip()
+    for i in range(clip.n_frames):
+        g.push_frame(clip.frame(i))
+    panel.teach_button.setChecked(False)
+    assert [len(c.takes) for c in g.vocabulary.classes] == [1] and g.vocabulary.names() == ["bow"]
+    assert panel.table.rowCount() == 1 and panel.table.item(0, 1).text() == "1"
+    panel.teach_button.setChecked(True)
+    g.push_frame(clip.frame(0))
+    panel.teach_button.setChecked(False)
+    assert panel.status.text() == "take too short: not kept" and len(g.vocabulary.get("bow").takes) == 1
+
+
+def test_copy_score_is_shown_big_with_its_breakdown(game):
+    from core.capture.pipeline import clip_to_robot
+    from core.game.copy_me import score_take
+
+    g, panel = game
+    ref = clip_to_robot(GesturePerformer([("wave", 2.0)], seed=1).clip(), g.app.profile)
+    panel.show_copy_score(score_take(ref, ref))
+    assert panel.score.text() == "100 / 100" and "r_elbow 100" in panel.breakdown.text()
