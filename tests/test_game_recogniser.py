@@ -110,5 +110,5 @@ def test_ridge_matches_scikit_learn():
     x = rng.normal(size=(40, 120))
     y = np.r_[rng.integers(0, 4, size=30), np.full(10, 3)]  # unbalanced: class 3 is a "null" class
     coef, intercept = fit_ridge(x, y, 4, alpha=7.0)
-    ref = sklearn_linear.RidgeClassifier(alpha=7.0, class_weight="balanced").fit(x, y)
+    ref = sklearn_linear.RidgeClassifier(alpha=7.0).fit(x, y)
     assert np.allclose(coef, ref.coef_, atol=1e-8) and np.allclose(intercept, ref.intercept_, atol=1e-8)

@@ -100,7 +100,8 @@ def run_recognize_bench(args: argparse.Namespace) -> int:
     if not args.no_spotting:
         from core.game.spot_bench import spotting_figures
 
-        out["spotting"] = spotting_figures(print_fn=print)
+        figures = spotting_figures(print_fn=print)
+        out["spotting"] = {k: figures[k] for k in ("detected", "missed", "false_per_min", "latency_ms_median")}
     if args.json is not None:
         from core.io.atomic import atomic_write_text
 

@@ -2,9 +2,8 @@
 
 Method (chosen by measurement, docs/game.md): each labelled take becomes one
 fixed-length descriptor; the descriptors are standardised and a one-vs-all
-ridge classifier is fitted (targets +1 for the class, -1 for the others,
-classes weighted to balance, as scikit-learn's
-``RidgeClassifier(class_weight="balanced")``). Ridge was the best of the classifiers we
+ridge classifier is fitted (targets +1 for the class, -1 for the others, as
+scikit-learn's ``RidgeClassifier``). Ridge was the best of the classifiers we
 compared on the same descriptor (logistic regression, linear and RBF SVMs,
 random forests, extra trees, 1-NN) and the cheapest: one linear solve, so a
 vocabulary trains in well under a second and a clip is classified with one
@@ -46,7 +45,7 @@ Progress = Callable[[int, int], object]
 
 
 def fit_ridge(x: np.ndarray, y: np.ndarray, n_classes: int, alpha: float) -> tuple[np.ndarray, np.ndarray]:
-    """Class-balanced one-vs-all ridge regression on +-1 targets with an unpenalised intercept.
+    """One-vs-all ridge regression on +-1 targets with an unpenalised intercept.
 
     Parameters
     ----------
@@ -64,22 +63,16 @@ def fit_ridge(x: np.ndarray, y: np.ndarray, n_classes: int, alpha: float) -> tup
 
     Notes
     -----
-    Each sample weighs ``n_samples / (n_classes * count of its class)``
-    (scikit-learn's ``class_weight="balanced"``), so a null class with many
-    windows does not drown a gesture taught with 3 takes. Solved in the dual,
-    ``W = Xc^T (Xc Xc^T + alpha I)^-1 Yc`` with weighted, centred rows: a
-    (n_samples x n_samples) system, small because takes are far fewer than
-    descriptor entries.
+    Solved in the dual, ``W = Xc^T (Xc Xc^T + alpha I)^-1 Yc`` with centred
+    ``Xc`` and ``Yc``: a (n_samples x n_samples) system, small because takes
+    are far fewer than descriptor entries. Unweighted: class-balanced weights
+    (scikit-learn's ``class_weight="balanced"``) were tried for the spotter's
+    large null class and did no better on the demo stream (docs/game.md).
     """
-    n = x.shape[0]
-    counts = np.bincount(y, minlength=n_classes).astype(float)
-    w = n / (n_classes * counts[y])
-    targets = -np.ones((n, n_classes))
-    targets[np.arange(n), y] = 1.0
-    x_mean = w @ x / w.sum()
-    t_mean = w @ targets / w.sum()
-    sw = np.sqrt(w)[:, None]
-    xc, tc = (x - x_mean) * sw, (targets - t_mean) * sw
+    targets = -np.ones((x.shape[0], n_classes))
+    targets[np.arange(x.shape[0]), y] = 1.0
+    x_mean, t_mean = x.mean(axis=0), targets.mean(axis=0)
+    xc, tc = x - x_mean, targets - t_mean
     gram = xc @ xc.T
     gram[np.diag_indices_from(gram)] += alpha
     dual = np.linalg.solve(gram, tc)
