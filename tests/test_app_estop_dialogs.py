@@ -41,7 +41,7 @@ APP_DIR = Path(__file__).resolve().parent.parent / "app"
 def robot():
     from core.io.dynamixel.bench import EmulatorProcess
 
-    emu = EmulatorProcess(1, list(range(1, 19)), realtime=True)
+    emu = EmulatorProcess(1, list(range(1, 19)))
     yield emu
     emu.close()
 
@@ -52,7 +52,7 @@ def demo_motion():
     from core.optim.fast import FastSettings
     from core.robot import load_profile
 
-    motion, _ = train_demo(load_profile("bioloid"), FastSettings(n_freq=4, refine_iterations=0), 4.0,
+    motion, _ = train_demo(load_profile("bioloid"), FastSettings(max_goals=4), 4.0,
                            lambda info: True)
     return motion
 

@@ -86,7 +86,7 @@ def main(settings_path: str) -> int:
         return out
 
     def run():
-        motion, _ = train_demo(model.profile, FastSettings(n_freq=4, refine_iterations=0), 4.0, lambda i: True)
+        motion, _ = train_demo(model.profile, FastSettings(max_goals=4), 4.0, lambda i: True)
         model.add_motion(motion)
         ready = wait(lambda: model.engine is not None and not model.connecting and model.host.port == "emulator",
                      60000)

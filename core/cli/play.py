@@ -10,6 +10,7 @@ also when the engine thread is stuck (see ``core/cli/_engine_run.py``).
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 from core.errors import InputFormatError, UPGError
@@ -105,6 +106,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="play this long, then ease to rest (default: the motion's duration with --once, "
                         "else until Ctrl-C)")
     p.add_argument("--once", action="store_true", help="play the motion once instead of looping")
+    p.add_argument("--sustain", type=float, default=None, metavar="SECONDS",
+                   help="play the intro, hold the loop as a limit cycle for SECONDS (inf: until Ctrl-C or an "
+                        "emergency stop), then finish into the outro and ease to rest")
     p.add_argument("--amplitude", type=float, default=1.0, help="amplitude scale (default 1)")
     p.add_argument("--tempo", type=float, default=1.0, help="tempo scale (default 1)")
     p.add_argument("--offset", type=float, default=0.0, help="offset added to every goal, degrees (default 0)")
@@ -126,26 +130,63 @@ def run(args: argparse.Namespace) -> int:
         raise SinkSpecError("--rate must be positive and --seconds >= 0")
     profile = load_profile(args.robot)
     motion = load_motion(args.motion, profile)
+    if args.sustain is not None and (args.once or not args.sustain >= 0):
+        raise SinkSpecError("--sustain takes SECONDS >= 0 (or inf) and cannot be combined with --once")
+    if args.sustain is not None and not motion.has_loop:
+        print(f"note: {args.motion} has no loop section to sustain; it plays once", flush=True)
     sinks = [build_sink(spec, profile) for spec in args.sink]
     engine = PlaybackEngine(profile, sinks, rate_hz=args.rate, estop_category=args.estop_category,
                             realtime=args.realtime)
     seconds = args.seconds if args.seconds is not None else (motion.duration if args.once else None)
+    poll = SustainScript(engine, args.sustain) if args.sustain is not None else None
     engine.start()
     try:
         for what, setter, value in (("set amplitude", engine.set_amplitude, args.amplitude),
                                     ("set tempo", engine.set_tempo, args.tempo),
                                     ("set offset", engine.set_offset, args.offset)):
             await_engine(engine, setter(value), what)
-        await_engine(engine, engine.play(motion, loop=not args.once, name=Path(args.motion).stem), "play")
+        if args.sustain is not None:
+            await_engine(engine, engine.hold_loop(True), "hold the loop")
+        await_engine(engine, engine.play(motion, loop=not args.once and args.sustain is None,
+                                         name=Path(args.motion).stem), "play")
         print(f"playing {args.motion} on {', '.join(s.name for s in sinks)} at {args.rate:g} Hz "
               f"(Ctrl-C: emergency stop)", flush=True)
         print(f"  real-time scheduling: {describe_realtime(engine)}", flush=True)
     except BaseException:
         engine.shutdown()
         raise
-    result = drive_engine(engine, seconds, args.status_every, lambda st: st.summary())
+    result = drive_engine(engine, seconds, args.status_every, lambda st: st.summary(), poll=poll)
     print_summary(engine, result.state)
     return result.exit_code()
+
+
+class SustainScript:
+    """``--sustain``: once the loop is held, keep it ``seconds``, then finish; done when the motion has ended.
+
+    Called with each engine state by :func:`~core.cli._engine_run.drive_engine` (``poll``); returns True when done.
+    """
+
+    def __init__(self, engine, seconds: float) -> None:
+        self.engine = engine
+        self.seconds = float(seconds)
+        self.held_since: float | None = None
+        self.finishing = False
+
+    def __call__(self, state) -> bool:
+        from core.cli._engine_run import await_engine
+
+        now = time.monotonic()
+        if state.mode != "play":
+            return True                      # the motion has ended (or never had a loop to hold)
+        if not self.finishing and state.holding:
+            if self.held_since is None:
+                self.held_since = now
+                print(f"holding the loop (section {state.section}) for {self.seconds:g} s", flush=True)
+            if now - self.held_since >= self.seconds:
+                self.finishing = True
+                await_engine(self.engine, self.engine.finish(), "finish")
+                print("finishing into the outro", flush=True)
+        return False
 
 
 def describe_realtime(engine) -> str:

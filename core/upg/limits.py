@@ -93,6 +93,11 @@ def _in_range(value: float, low: float, high: float, where: str, field: str, uni
         raise ValueError(f"{where}field {field!r} is {value!r}; it must be in [{low:g}, {high:g}] {unit}".rstrip())
 
 
+def check_duration(duration: float) -> None:
+    """The motion's duration within the limits (ValueError naming the field otherwise)."""
+    _in_range(float(duration), MIN_DURATION_S, MAX_DURATION_S, "", "duration", "s")
+
+
 def _check_schedule(times: np.ndarray, where: str, field: str) -> None:
     if times.size > MAX_KNOTS_PER_SCHEDULE:
         raise ValueError(f"{where}field {field!r} has {times.size} knots; at most {MAX_KNOTS_PER_SCHEDULE}")
@@ -149,7 +154,10 @@ def check_motion_bounds(motion: Any) -> None:
                              f"runs at {rhy.freq_ratio.max() * motion.omega / (2 * math.pi):.4g} Hz; at most "
                              f"{MAX_OSCILLATOR_OMEGA / (2 * math.pi):g} Hz")
         most_osc = max(most_osc, n_osc)
+        ramps = getattr(disc, "ramps", None)
         knots += [disc.goal_times, rhy.amp_times]
+        if ramps is not None and np.any(ramps > 0):
+            knots.append((disc.goal_times + ramps)[ramps > 0])   # a ramp's end is an event of the player too
     events = np.unique(np.concatenate(knots))
     events = events[events < motion.duration]
     cells = events.size * max(len(joints), 1) * (1 + most_osc)
