@@ -80,3 +80,22 @@ def test_copy_score_is_shown_big_with_its_breakdown(game):
     ref = clip_to_robot(GesturePerformer([("wave", 2.0)], seed=1).clip(), g.app.profile)
     panel.show_copy_score(score_take(ref, ref))
     assert panel.score.text() == "100 / 100" and "r_elbow 100" in panel.breakdown.text()
+
+
+def test_the_high_score_table_kept_in_the_settings_is_shown(qtbot, tmp_path):
+    import json
+
+    from app.model import AppModel
+
+    settings = QSettings(str(tmp_path / "hs.ini"), QSettings.IniFormat)
+    settings.setValue("game/high_scores", json.dumps([{"player": "ana", "total": 271.0, "motions": 3,
+                                                        "date": "2026-12-16T10:00:00+00:00"}]))
+    model = AppModel("bioloid", preview=False)
+    g = GameModel(model, settings)
+    try:
+        panel = GamePanel(g)
+        qtbot.addWidget(panel)
+        assert panel.high_scores.text() == "high scores: 1. ana 271"
+    finally:
+        g.shutdown()
+        model.shutdown()

@@ -64,6 +64,9 @@ class GamePanel(QWidget):
         self.bars_box = QGridLayout()
         self.bars: dict[str, QProgressBar] = {}
         layout.addLayout(self.bars_box)
+        self.high_scores = QLabel("")
+        self.high_scores.setFont(_font(MEDIUM_PT - 6, bold=False))
+        layout.addWidget(self.high_scores)
         self.events = QListWidget()
         self.events.setFont(_font(MEDIUM_PT - 6, bold=False))
         layout.addWidget(self.events)
@@ -96,6 +99,7 @@ class GamePanel(QWidget):
         game.modeChanged.connect(self._mode_shown)
         game.teachingChanged.connect(self._teaching)
         self.refresh_vocabulary()
+        self.show_high_scores()
 
     @classmethod
     def for_app(cls, app_model, settings) -> "GamePanel":
@@ -164,7 +168,13 @@ class GamePanel(QWidget):
         self.score.setText(f"{score.total:.0f} / 100")
         self.breakdown.setText("  ".join(f"{j} {v:.0f}" for j, v in score.per_joint.items()))
 
+    def show_high_scores(self) -> None:
+        table = self.game.high_scores()[:3]
+        self.high_scores.setText("high scores: " + "   ".join(
+            f"{i + 1}. {e['player']} {e['total']:.0f}" for i, e in enumerate(table)) if table else "")
+
     def show_round(self, rnd) -> None:
+        self.show_high_scores()
         done = len(rnd.scores)
         self.status.setText(f"round: {done} of {len(rnd.motions)} motions, total {rnd.total:.0f}"
                             + (f" - next: {rnd.current}" if rnd.current else " - over"))
