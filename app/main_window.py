@@ -18,6 +18,7 @@ from app.widgets.angle_plots import AnglePlotsPanel
 from app.widgets.error_banner import ErrorBanner
 from app.widgets.error_log import ErrorLogPanel
 from app.widgets.estop import EmergencyStopBar
+from app.widgets.game_panel import GamePanel
 from app.widgets.library_panel import LibraryPanel, confirm_discard
 from app.widgets.optimiser_panel import OptimiserPanel
 from app.widgets.preview_panel import PreviewPanel
@@ -82,6 +83,7 @@ class MainWindow(QMainWindow):
         self.errors = ErrorLogPanel(model)
         self.timeline = TimelinePanel(model)
         self.docks: dict[str, QDockWidget] = {}
+        self._areas: dict[str, Qt.DockWidgetArea] = {}
         # One line per panel: key, title, widget, area (default_layout() arranges the known ones).
         self._dock("skeleton", "Live skeleton", self.skeleton, Qt.LeftDockWidgetArea)
         self._dock("library", "Motion library", self.library, Qt.LeftDockWidgetArea)
@@ -92,6 +94,7 @@ class MainWindow(QMainWindow):
         self._dock("training", "Training", self.training, Qt.BottomDockWidgetArea)
         self._dock("errors", "Errors", self.errors, Qt.BottomDockWidgetArea)
         self._dock("timeline", "Motion timeline", self.timeline, Qt.TopDockWidgetArea)
+        self._dock("game", "Game", _scrolled(GamePanel.for_app(model, settings)), Qt.RightDockWidgetArea)
         self._menus()
 
         # Escape / Space and the STOP button over every dialog, menu and modal loop: an
@@ -126,6 +129,7 @@ class MainWindow(QMainWindow):
         dock.setWidget(widget)
         self.addDockWidget(area, dock)
         self.docks[key] = dock
+        self._areas[key] = area
         return dock
 
     def _menus(self) -> None:
@@ -232,8 +236,19 @@ class MainWindow(QMainWindow):
         self.splitDockWidget(d["preview"], d["servos"], Qt.Vertical)
         self.splitDockWidget(d["transport"], d["training"], Qt.Horizontal)
         self.tabifyDockWidget(d["training"], d["errors"])
-        d["library"].raise_()
-        d["training"].raise_()
+        # Other panels are tabbed behind the main one of the area they asked for.
+        behind = {Qt.LeftDockWidgetArea: "optimiser", Qt.RightDockWidgetArea: "servos",
+                  Qt.BottomDockWidgetArea: "errors", Qt.TopDockWidgetArea: "timeline"}
+        for key, dock in d.items():
+            if key not in placed:
+                host = behind.get(self._areas.get(key, Qt.BottomDockWidgetArea), "errors")
+                if host in d:
+                    dock.setFloating(False)
+                    dock.show()
+                    self.tabifyDockWidget(d[host], dock)
+        for key in ("library", "training", "servos", "timeline"):
+            if key in d:
+                d[key].raise_()
         self.estop_toolbar.show()
         if self.isVisible():
             self._default_sizes()

@@ -81,6 +81,11 @@ class AppModel(QObject):
 
     sourceChanged = Signal(str)
 
+    @property
+    def _watch(self):
+        """``hub.watch`` under its old name (the Game panel's model reports command errors with it)."""
+        return self.hub.watch
+
     def __init__(self, profile: RobotProfile | str = "bioloid", preview: bool = True, parent=None):
         super().__init__(parent)
         # Short GIL switch interval from the start (the engine sets it too, but only once its
