@@ -119,6 +119,7 @@ class EngineCommands:
             raise EStopLatched(f"cannot {what}: emergency stop latched ({self.safety.reason}); re-arm first")
 
     def _switch(self, source: TargetSource, mode: str, blend: bool = True) -> None:
+        self._retire(source)
         self._source = source
         self._mode = mode
         self._blend = CriticallyDampedBlend(self.safety.commanded, self.blend_s) if blend else None
@@ -178,8 +179,21 @@ class EngineCommands:
 
     def _enter_estop(self) -> None:
         self._mode = Mode.ESTOP
+        self._retire(None)
         self._source = HoldTargets(np.full(len(self.profile.joints), np.nan))
         self._blend = None
+
+    def _retire(self, new: TargetSource | None) -> None:
+        """The current source is being replaced by ``new``: a player with ``release()`` is told so
+        (a soundtrack stops its sound). Must not block; an error is counted, never raised."""
+        old = getattr(self._source, "player", None)
+        release = getattr(old, "release", None)
+        if release is None or old is getattr(new, "player", None):
+            return
+        try:
+            release()
+        except Exception:  # noqa: BLE001 - a player's cleanup must not stop a switch or an e-stop
+            self._source_errors += 1
 
     def _modulate(self, what: str, value: Any) -> None:
         if not np.all(np.isfinite(value)) or (what == "tempo" and value <= 0) or (what == "amplitude" and value < 0):

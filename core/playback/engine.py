@@ -310,6 +310,7 @@ class PlaybackEngine(EngineCommands, EngineEmergency):
             self._started.set()
 
     def _close_sinks(self) -> None:
+        self._retire(None)     # a soundtrack stops with the engine
         for s in reversed(self._opened):
             try:
                 s.close()

@@ -114,7 +114,7 @@ def _npy_expected(blob: bytes, dtype: str, shape: list[int]) -> np.ndarray | Non
 
 
 def pack(doc: Mapping, arrays: Mapping[str, np.ndarray], index_name: str = INDEX_NAME,
-         compress: bool = True) -> bytes:
+         compress: bool = True, raw_members: Mapping[str, bytes] | None = None) -> bytes:
     """Build container bytes from a JSON-safe document and named arrays.
 
     Parameters
@@ -127,6 +127,9 @@ def pack(doc: Mapping, arrays: Mapping[str, np.ndarray], index_name: str = INDEX
         Name of the JSON member.
     compress : bool
         Deflate the members (level 6) or store them as they are.
+    raw_members : mapping of str to bytes, optional
+        Further members written after the arrays, always stored (sound files:
+        their codecs do not deflate, and a stored member can be read in place).
 
     Raises
     ------
@@ -159,6 +162,11 @@ def pack(doc: Mapping, arrays: Mapping[str, np.ndarray], index_name: str = INDEX
             info.compress_type = method
             info.external_attr = 0o644 << 16
             zf.writestr(info, data, compresslevel=6 if compress else None)
+        for name in sorted(raw_members or {}):
+            info = zipfile.ZipInfo(name, date_time=_FIXED_DATE)
+            info.compress_type = zipfile.ZIP_STORED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, raw_members[name])
     return out.getvalue()
 
 

@@ -27,7 +27,8 @@ from core.io.library.validate import decode_library
 CLASH_POLICIES = ("error", "rename", "replace", "skip")
 #: What :meth:`Library.save` does when the file changed on disk since this library read or wrote it.
 DISK_CHANGE_POLICIES = ("overwrite", "merge")
-_TOP_KEYS = {"format", "schema_version", "motions", "arrays"}
+# "sounds": optional soundtracks of motions (core.sound.library_sounds), same schema version.
+_TOP_KEYS = {"format", "schema_version", "motions", "arrays", "sounds"}
 
 
 def decode_bytes(source: str | Path | bytes, label: str | None = None) -> list[Motion]:
@@ -38,6 +39,13 @@ def decode_bytes(source: str | Path | bytes, label: str | None = None) -> list[M
     LibraryError
         Anything wrong with the file; the message names file, motion and field.
     """
+    return decode_parts(source, label)[0]
+
+
+def decode_parts(source: str | Path | bytes, label: str | None = None) -> tuple[list[Motion], dict]:
+    """:func:`decode_bytes`, plus the soundtracks (motion name -> ``Soundtrack``)."""
+    from core.sound.library_sounds import decode_sounds, split_members
+
     label = label or (str(source) if not isinstance(source, (bytes, bytearray)) else "<bytes>")
     members = fmt.read_members(source, label)
     doc = fmt.parse_document(members, label)
@@ -48,8 +56,11 @@ def decode_bytes(source: str | Path | bytes, label: str | None = None) -> list[M
     unknown = sorted(set(doc) - _TOP_KEYS)
     if unknown:
         raise LibraryError(f"{label}: document: unknown field {unknown[0]!r}")
+    members, sound_members = split_members(members)
     arrays = fmt.decode_arrays(doc.get("arrays"), members, label)
-    return decode_library(doc, arrays, label)
+    motions = decode_library(doc, arrays, label)
+    sounds = decode_sounds(doc.get("sounds"), sound_members, [m.name for m in motions], label)
+    return motions, sounds
 
 
 def unique_name(base: str, taken) -> str:
@@ -81,6 +92,8 @@ class Library:
 
     def __init__(self, motions=(), path: str | Path | None = None):
         self._motions: list[Motion] = []
+        #: Soundtracks: motion name -> ``core.sound.soundtrack.Soundtrack`` (see :meth:`set_sound`).
+        self.sounds: dict = {}
         self.path = Path(path) if path is not None else None
         for motion in motions:
             self.add(motion)
@@ -95,7 +108,9 @@ class Library:
     def load(cls, path: str | Path) -> "Library":
         """Load a library file; ``LibraryError`` (and no object) if anything is wrong."""
         data = fmt.read_file(Path(path), str(path))
-        lib = cls(decode_bytes(data, label=str(path)), path=path)
+        motions, sounds = decode_parts(data, label=str(path))
+        lib = cls(motions, path=path)
+        lib.sounds = sounds
         lib._base = (Path(path), data)
         return lib
 
@@ -162,6 +177,7 @@ class Library:
             if on_clash == "replace":
                 i = self.names().index(motion.name)
                 self._motions[i] = motion
+                self.sounds.pop(motion.name, None)
                 self.dirty = True
                 return motion.name
             motion.name = unique_name(motion.name, set(self.names()))
@@ -173,6 +189,7 @@ class Library:
         """Remove and return the motion ``name``."""
         motion = self.get(name)
         self._motions.remove(motion)
+        self.sounds.pop(name, None)
         self.dirty = True
         return motion
 
@@ -187,6 +204,19 @@ class Library:
         if new in self:
             raise LibraryError(f"library already has a motion {new!r}")
         motion.name = new
+        if old in self.sounds:
+            self.sounds[new] = self.sounds.pop(old)
+        motion.touch()
+        self.dirty = True
+
+    def set_sound(self, name: str, sound) -> None:
+        """Give motion ``name`` a soundtrack (a ``Soundtrack``, already checked), or remove it (None)."""
+        motion = self.get(name)
+        if sound is None:
+            if self.sounds.pop(name, None) is None:
+                return
+        else:
+            self.sounds[name] = sound
         motion.touch()
         self.dirty = True
 
@@ -227,7 +257,10 @@ class Library:
         source = self.get(name)
         twin = source.copy(new_name if new_name is not None else unique_name(name, set(self.names())))
         twin.created = twin.modified = now_iso()
-        return self.add(twin)
+        new = self.add(twin)
+        if name in self.sounds:
+            self.sounds[new] = self.sounds[name]
+        return new
 
     def merge(self, other: "Library", on_clash: str = "rename") -> list[str]:
         """Add deep copies of every motion of ``other``; return the names they got.
@@ -240,13 +273,24 @@ class Library:
             clashes = [n for n in other.names() if n in self]
             if clashes:
                 raise LibraryError(f"both libraries have a motion {clashes[0]!r}")
-        return [self.add(m.copy(), on_clash=on_clash) for m in other]
+        names = []
+        for m in other:
+            had = m.name in self and on_clash == "skip"
+            names.append(self.add(m.copy(), on_clash=on_clash))
+            if not had and m.name in other.sounds:
+                self.sounds[names[-1]] = other.sounds[m.name]
+        return names
 
     # --- writing -------------------------------------------------------------
     def to_bytes(self, compress: bool = True) -> bytes:
         """The library file's bytes (deterministic: same content, same bytes)."""
+        from core.sound.library_sounds import encode_sounds
+
         doc, arrays = encode_library(self._motions)
-        return fmt.pack(doc, arrays, compress=compress)
+        raw = {}
+        if self.sounds:   # absent when there are none: such a library is byte-for-byte what it was
+            doc["sounds"], raw = encode_sounds(self.sounds, self.names())
+        return fmt.pack(doc, arrays, compress=compress, raw_members=raw)
 
     def save(self, path: str | Path | None = None, backup: bool = True, compress: bool = True,
              on_disk_change: str = "overwrite", lock_timeout_s: float = DEFAULT_TIMEOUT_S,
@@ -320,11 +364,16 @@ class Library:
         if on_disk == data or on_disk == base_bytes:
             return data
         base = decode_bytes(base_bytes, label=f"{target} (as last read)") if base_bytes is not None else []
-        theirs = decode_bytes(on_disk, label=str(target))
+        theirs, their_sounds = decode_parts(on_disk, label=str(target))
+        # Soundtracks follow their motion objects (the merge may rename the disk's copy).
+        by_id = {id(m): self.sounds[m.name] for m in self._motions if m.name in self.sounds}
+        by_id.update({id(m): their_sounds[m.name] for m in theirs if m.name in their_sounds})
         merged, notes = merge_versions(base, list(self._motions), theirs)
         self._motions = []
         for motion in merged:
             self.add(motion)
+        sounds = {m.name: by_id[id(m)] for m in merged if id(m) in by_id}
+        self.sounds = sounds
         self.merge_notes = notes
         data = self.to_bytes(compress=compress)
         decode_bytes(data, label=f"{target} (merged, before writing)")

@@ -1,0 +1,224 @@
+"""Audio outputs: PortAudio (``sounddevice``) and a WAV file, both driving an :class:`AudioClock`.
+
+An output plays one :class:`~core.sound.soundtrack.Soundtrack` at a time:
+``start(sound)`` returns at once, ``stop()`` may be called from any thread
+(the engine thread, when the motion is switched out or the e-stop latches) and
+never blocks, ``clock`` tells how far the listener is. The sound is decoded
+block by block by the output's own thread, never whole.
+
+``WavFileOutput`` writes what a sound card would play into a WAV file, paced
+like a device: by its own thread on the host clock in real time, or by
+:meth:`WavFileOutput.pump` on a simulated clock (tests, the sync benchmark,
+``render``). Its device model consumes ``samplerate`` frames per second of a
+``device_clock`` (default: the host clock; a benchmark passes one that drifts)
+and reports an anchor at every block, as PortAudio's callback does.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+
+from core.sound.clock import AudioClock
+from core.sound.soundtrack import SoundError, Soundtrack
+
+#: Frames per block (about 23 ms at 44.1 kHz, 21 ms at 48 kHz).
+BLOCK_FRAMES = 1024
+
+
+class WavFileOutput:
+    """Writes the sound being played into a WAV file, at a device's pace.
+
+    Parameters
+    ----------
+    path : str or Path
+        WAV file written (replaced) by each :meth:`start`; 16-bit PCM, the sound's rate and channels.
+    block_frames : int
+        Frames per device block.
+    buffer_blocks : int
+        Blocks queued ahead of the (modelled) DAC: the output latency.
+    host_clock : callable
+        Host time (default ``time.monotonic``, the engine's clock).
+    device_clock : callable, optional
+        The device's sample clock in seconds (default: the host clock).
+    paced : bool
+        True: a thread of its own pumps every block (real time). False: the
+        caller calls :meth:`pump` (a simulated clock).
+    """
+
+    def __init__(self, path: str | Path, block_frames: int = BLOCK_FRAMES, buffer_blocks: int = 2,
+                 host_clock: Callable[[], float] = time.monotonic,
+                 device_clock: Callable[[], float] | None = None, paced: bool = True):
+        self.path = Path(path)
+        self.name = f"wav:{self.path}"
+        self.block_frames = int(block_frames)
+        self.buffer_blocks = int(buffer_blocks)
+        self.host_clock = host_clock
+        self.device_clock = device_clock or host_clock
+        self.paced = paced
+        self.clock: AudioClock | None = None
+        self.error: str | None = None
+        self.frames_written = 0
+        self._file = None
+        self._blocks: Iterator[np.ndarray] | None = None
+        self._dev_t0: float | None = None
+        self._samplerate = 1
+        self._stop = threading.Event()
+        self._done = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+
+    # --- control ------------------------------------------------------------------
+    def start(self, sound: Soundtrack) -> AudioClock:
+        """Begin playing ``sound`` from its start (returns at once)."""
+        import soundfile
+
+        self.stop()
+        self.join()
+        info = sound.info
+        try:
+            self._file = soundfile.SoundFile(str(self.path), "w", samplerate=info.samplerate,
+                                             channels=info.channels, subtype="PCM_16", format="WAV")
+        except Exception as exc:  # noqa: BLE001 - libsndfile and the OS report several types
+            raise SoundError(f"{self.path}: cannot write the WAV output ({exc})") from None
+        self.clock = AudioClock(info.samplerate, self.block_frames)
+        self._blocks = sound.blocks(self.block_frames)
+        self._samplerate = info.samplerate
+        self.frames_written = 0
+        self._stop.clear()
+        self._done.clear()
+        self._dev_t0 = None       # set by the first block: the modelled DAC starts then, after its buffer
+        if self.paced:
+            self._thread = threading.Thread(target=self._run, name="wav-output", daemon=True)
+            self._thread.start()
+        return self.clock
+
+    def stop(self) -> None:
+        """Stop playing (any thread, never blocks); the file is closed by the output's thread."""
+        self._stop.set()
+        if not self.paced:
+            self._finish()
+
+    def join(self, timeout: float = 2.0) -> None:
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout)
+        self._thread = None
+
+    def close(self) -> None:
+        self.stop()
+        self.join()
+        self._finish()
+
+    @property
+    def done(self) -> bool:
+        """The sound ended, was stopped, or failed."""
+        return self._done.is_set()
+
+    # --- the device model ------------------------------------------------------------
+    def consumed_frames(self, device_time: float | None = None) -> int:
+        """Frames the modelled DAC has played at ``device_time`` (device clock; default now)."""
+        if self._dev_t0 is None:
+            return 0
+        t = self.device_clock() if device_time is None else device_time
+        return max(0, int((t - self._dev_t0) * self._samplerate))
+
+    @property
+    def latency_s(self) -> float:
+        """Time from a block's write to its first frame being heard (the queued blocks)."""
+        return self.buffer_blocks * self.block_frames / self._samplerate
+
+    def pump(self, now: float | None = None) -> None:
+        """Write the blocks the device needs by now and report an anchor (the audio callback's work)."""
+        with self._lock:
+            if self.clock is None or self._done.is_set():   # not started, or over
+                return
+            if self._stop.is_set():
+                self._finish()
+                return
+            now = self.host_clock() if now is None else now
+            first = self._dev_t0 is None
+            if first:   # the first callback: frame 0 is heard once the buffer ahead of it has played
+                self._dev_t0 = self.device_clock() + self.latency_s
+            consumed = self.consumed_frames()
+            ahead = self.buffer_blocks * self.block_frames
+            try:
+                while self.frames_written < consumed + ahead:
+                    block = next(self._blocks, None)
+                    if block is None:
+                        if consumed >= self.frames_written:   # the last frame was heard
+                            self._finish()
+                        break
+                    self._file.write(block)
+                    self.frames_written += len(block)
+            except Exception as exc:  # noqa: BLE001 - a full disk, a decoding error: stop, say why
+                self.error = f"{self.path}: {type(exc).__name__}: {exc}"
+                self._finish()
+                return
+            # The device pointer, read in the callback: frame `consumed` is heard now (frame 0 after the
+            # buffer's latency, at the first block).
+            self.clock.anchor(min(consumed, self.frames_written), now + (self.latency_s if first else 0.0))
+
+    def _run(self) -> None:
+        period = self.block_frames / self._samplerate
+        while not self._done.is_set():
+            self.pump()
+            if self._stop.wait(period / 2):
+                self._finish()
+
+    def _finish(self) -> None:
+        f, self._file = self._file, None
+        if f is not None:
+            try:
+                f.close()
+            except Exception as exc:  # noqa: BLE001
+                self.error = self.error or f"{self.path}: {exc}"
+        self._done.set()
+
+
+def list_devices() -> list[dict]:
+    """PortAudio output devices: ``[{"index", "name", "hostapi", "channels", "default_samplerate", "default"}]``.
+
+    Empty when PortAudio finds none (no sound card) or is not installed.
+    """
+    try:
+        import sounddevice as sd
+
+        devices = sd.query_devices()
+        default_out = sd.default.device[1] if sd.default.device is not None else -1
+        apis = sd.query_hostapis()
+    except Exception:  # noqa: BLE001 - no PortAudio library, no sound system
+        return []
+    out = []
+    for i, d in enumerate(devices):
+        if d["max_output_channels"] > 0:
+            out.append({"index": i, "name": d["name"], "hostapi": apis[d["hostapi"]]["name"],
+                        "channels": d["max_output_channels"], "default_samplerate": d["default_samplerate"],
+                        "default": i == default_out})
+    return out
+
+
+def build_output(spec: str):
+    """An output from ``wav:PATH``, ``portaudio``, ``portaudio:N`` or ``portaudio:NAME``; None for ``none``.
+
+    Raises
+    ------
+    SoundError
+        Unknown kind (the message lists the kinds) or a WAV output without a path.
+    """
+    kind, _, rest = spec.partition(":")
+    kind = kind.strip().lower()
+    if kind == "none":
+        return None
+    if kind == "wav":
+        if not rest:
+            raise SoundError(f"--audio {spec!r}: 'wav' needs a file, e.g. wav:out.wav")
+        return WavFileOutput(rest)
+    if kind == "portaudio":
+        from core.sound.portaudio import PortAudioOutput
+
+        return PortAudioOutput(rest or None)
+    raise SoundError(f"--audio {spec!r}: expected wav:FILE, portaudio[:DEVICE] or none")
