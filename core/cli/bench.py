@@ -19,6 +19,7 @@ TOPICS: dict[str, tuple[str, str]] = {
     "library": ("core.io.library.bench", "library save/load cost and file size"),
     "bus": ("core.io.dynamixel.bench", "servo bus latency, loop jitter, emergency-stop latency, preview fps"),
     "mirror": ("core.sources.bench", "live imitation latency and sustained input rate"),
+    "sound": ("core.sound.bench", "motion-to-audio sync, envelope-to-joint latency, voice 'stop' detection"),
 }
 
 

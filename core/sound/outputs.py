@@ -140,10 +140,10 @@ class WavFileOutput:
                 self._finish()
                 return
             now = self.host_clock() if now is None else now
-            first = self._dev_t0 is None
-            if first:   # the first callback: frame 0 is heard once the buffer ahead of it has played
-                self._dev_t0 = self.device_clock() + self.latency_s
-            consumed = self.consumed_frames()
+            device_now = self.device_clock()
+            if self._dev_t0 is None:   # the first callback: frame 0 is heard once the buffer ahead of it has played
+                self._dev_t0 = device_now + self.latency_s
+            consumed = self.consumed_frames(device_now)
             ahead = self.buffer_blocks * self.block_frames
             try:
                 while self.frames_written < consumed + ahead:
@@ -158,9 +158,11 @@ class WavFileOutput:
                 self.error = f"{self.path}: {type(exc).__name__}: {exc}"
                 self._finish()
                 return
-            # The device pointer, read in the callback: frame `consumed` is heard now (frame 0 after the
-            # buffer's latency, at the first block).
-            self.clock.anchor(min(consumed, self.frames_written), now + (self.latency_s if first else 0.0))
+            # The device pointer, read in the callback: when frame `consumed` is (or, before the DAC has
+            # started, will be) heard, on the host clock.
+            consumed = min(consumed, self.frames_written)
+            heard_at = now + (self._dev_t0 + consumed / self._samplerate - device_now)
+            self.clock.anchor(consumed, heard_at)
 
     def _run(self) -> None:
         period = self.block_frames / self._samplerate
