@@ -60,6 +60,8 @@ def run_sound_bench(args: argparse.Namespace) -> int:
         print(f"sync ({args.seconds:g} s show, WAV output, device clock {args.drift_ppm:+g} ppm, 100 Hz engine, "
               f"{follow['samples']} commands, ran in {took:.1f} s): offset max {follow['max_abs_ms']:.2f} ms, "
               f"median {follow['p50_abs_ms']:.2f} ms, drift {follow['drift_ms']:+.2f} ms (target <= 10 ms)")
+        print(f"  with this machine's wall-clock stalls inside ticks (no real-time priority): offset max "
+              f"{follow['max_abs_wall_ms']:.2f} ms")
         print(f"  baseline, motion on the engine's clock: offset max {free['max_abs_ms']:.2f} ms, "
               f"drift {free['drift_ms']:+.2f} ms")
     if "envelope" in parts:

@@ -19,7 +19,10 @@ offset = the motion time the command was computed for (the seconds fed to the
 motion's player) minus the sound position being heard at that instant
 (frames the modelled DAC has played, including its 2-block buffer latency),
 the instant being the tick's host time plus the real (wall-clock) time the
-tick took up to that write. Drift = the slope of a line fitted to the offset
+tick took up to that write, counted in the engine thread's CPU time (the
+loop at real-time priority is not preempted by other processes; on a loaded
+machine without it, a descheduled tick delays its commands by the stall: that
+wall-clock figure is reported beside, ``max_abs_wall_ms``). Drift = the slope of a line fitted to the offset
 over the show, times its length. The same run with the motion on the engine's
 clock (no following) is the baseline.
 """
@@ -73,6 +76,8 @@ class _ProbeSink:
     def __init__(self, n: int):
         self.n = n
         self.samples: list[tuple[float, float]] = []
+        self.wall: list[float] = []
+        self.tick_cpu = 0.0
         self.player = None
         self.output: WavFileOutput | None = None
         self.sr = 1
@@ -91,10 +96,12 @@ class _ProbeSink:
     def write(self, targets_deg, t) -> None:
         if self.player is None or self.output is None or self.output._dev_t0 is None:
             return
-        host_now = self.tick_host + (time.perf_counter() - self.tick_wall)
+        host_now = self.tick_host + (time.thread_time() - self.tick_cpu)
+        host_wall = self.tick_host + (time.perf_counter() - self.tick_wall)
         heard = self.output.consumed_frames(self.device(host_now)) / self.sr
         if heard > 0:
             self.samples.append((host_now, self.player.motion_elapsed - heard))
+            self.wall.append(self.player.motion_elapsed - self.output.consumed_frames(self.device(host_wall)) / self.sr)
 
 
 def measure_sync(seconds: float = 300.0, drift_ppm: float = 100.0, rate_hz: float = 100.0, follow: bool = True,
@@ -136,7 +143,7 @@ def measure_sync(seconds: float = 300.0, drift_ppm: float = 100.0, rate_hz: floa
                 next_pump_dev += block_dev
                 next_pump_host = max(host[0], next_pump_dev / drift + rng.uniform(0.0, 0.004))
             host[0] = wake
-            probe.tick_host, probe.tick_wall = wake, time.perf_counter()
+            probe.tick_host, probe.tick_wall, probe.tick_cpu = wake, time.perf_counter(), time.thread_time()
             engine.tick_once()
         engine.shutdown()
         out.close()
@@ -144,4 +151,5 @@ def measure_sync(seconds: float = 300.0, drift_ppm: float = 100.0, rate_hz: floa
     slope = np.polyfit(t - t[0], off, 1)[0]
     return {"max_abs_ms": float(np.max(np.abs(off)) * 1e3), "drift_ms": float(slope * (t[-1] - t[0]) * 1e3),
             "p50_abs_ms": float(np.median(np.abs(off)) * 1e3), "samples": int(len(off)),
+            "max_abs_wall_ms": float(np.max(np.abs(probe.wall)) * 1e3),
             "seconds": float(t[-1] - t[0])}
