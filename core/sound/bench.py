@@ -69,8 +69,9 @@ def run_sound_bench(args: argparse.Namespace) -> int:
 
         env = measure_envelope_latency()
         figures["envelope_latency_p99_ms"] = round(env["p99_ms"], 3)
-        print(f"envelope -> joint, live ({env['blocks']} input blocks of {env['block_ms']:.1f} ms, engine "
-              f"{env['rate_hz']:g} Hz): latency p50 {env['p50_ms']:.2f} ms, p99 {env['p99_ms']:.2f} ms, "
+        print(f"envelope -> joint, live ({env['blocks']} input blocks of {env['block_ms']:.1f} ms, "
+              f"{env['commands']} commands carrying a new one, engine {env['rate_hz']:g} Hz arrival-synced, "
+              f"real-time scheduling {env['realtime']}): latency p50 {env['p50_ms']:.2f} ms, p99 {env['p99_ms']:.2f} ms, "
               f"max {env['max_ms']:.2f} ms (target p99 <= 30 ms)")
     if "voice" in parts:
         from core.sound.bench_voice import measure_voice

@@ -53,11 +53,17 @@ class SoundtrackPlayer:
         Host time (``time.monotonic``, the clock the output anchors on; a simulated one in tests).
     on_warning : callable ``(str) -> None``, optional
         Told when the sound cannot play (missing, output failed); default: the log.
+    envelopes : list of (joint index, EnvelopeMapping, times (n,), levels (n,)), optional
+        Audio-driven joints (:func:`core.sound.envelope.precompute_envelope`): the
+        joint's target is the mapping's angle of the level at the motion's
+        sound position (silence after the sound's end), in place of the motion's.
     """
 
     def __init__(self, player: Any, sound: Soundtrack | None, output: Any | None,
-                 clock: Callable[[], float] = time.monotonic, on_warning: Callable[[str], None] | None = None):
+                 clock: Callable[[], float] = time.monotonic, on_warning: Callable[[str], None] | None = None,
+                 envelopes: list | None = None):
         self.player = player
+        self.envelopes = list(envelopes or [])
         self.sound = sound
         self.output = output
         self.clock = clock
@@ -112,7 +118,13 @@ class SoundtrackPlayer:
             else:
                 advance = max(0.0, pos - self.motion_elapsed)
         self.motion_elapsed += advance
-        return self.player.step(advance)
+        out = self.player.step(advance)
+        if self.envelopes:
+            out = np.array(out, dtype=np.float64)
+            for j, mapping, times, levels in self.envelopes:
+                level = np.interp(self.motion_elapsed, times, levels, left=0.0, right=0.0) if len(times) else 0.0
+                out[j] = float(mapping.angle(level))
+        return out
 
     def _start_sound(self) -> None:
         if self.sound is None or self.output is None:
@@ -167,15 +179,25 @@ class SoundtrackPlayer:
 
 def play_with_sound(engine: Any, motion: Any, sound: Soundtrack | None, output: Any | None, loop: bool = True,
                     name: str | None = None, clock: Callable[[], float] = time.monotonic,
-                    on_warning: Callable[[str], None] | None = None):
+                    on_warning: Callable[[str], None] | None = None, envelope_mappings: list | None = None):
     """``engine.play`` a learned motion with its soundtrack (sound None: silently, with a warning).
 
-    The motion's player is built here, in the caller's thread, as
-    ``engine.play`` does; returns the engine command's future.
+    The motion's player (and the envelopes of ``envelope_mappings``, a list of
+    :class:`~core.sound.envelope.EnvelopeMapping`) are built here, in the
+    caller's thread, as ``engine.play`` does; returns the engine command's future.
     """
     from core.playback.engine import default_player_factory
+    from core.sound.envelope import EnvelopeError, precompute_envelope
 
+    envelopes = []
+    for mapping in envelope_mappings or []:
+        if mapping.joint not in engine.profile.joint_names:
+            raise EnvelopeError(f"envelope mapping: {mapping.joint!r} is not a joint of robot "
+                                f"{engine.profile.name!r}")
+        if sound is not None:
+            times, levels = precompute_envelope(sound, mapping)
+            envelopes.append((list(engine.profile.joint_names).index(mapping.joint), mapping, times, levels))
     factory = getattr(engine, "_player_factory", default_player_factory)
-    player = SoundtrackPlayer(factory(motion, engine.profile, loop), sound, output, clock, on_warning)
+    player = SoundtrackPlayer(factory(motion, engine.profile, loop), sound, output, clock, on_warning, envelopes)
     label = name or (getattr(motion, "meta", {}) or {}).get("name") or "motion"
     return engine.play(player, loop=loop, name=label)
