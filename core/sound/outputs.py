@@ -36,7 +36,8 @@ class WavFileOutput:
     Parameters
     ----------
     path : str or Path
-        WAV file written (replaced) by each :meth:`start`; 16-bit PCM, the sound's rate and channels.
+        WAV file written (replaced) by the first :meth:`start`; the sounds started after it (the next
+        items of a show) go to ``NAME.2.wav``, ``NAME.3.wav`` ...; 16-bit PCM, each sound's rate and channels.
     block_frames : int
         Frames per device block.
     buffer_blocks : int
@@ -63,6 +64,8 @@ class WavFileOutput:
         self.clock: AudioClock | None = None
         self.error: str | None = None
         self.frames_written = 0
+        self.starts = 0
+        self.written: list[Path] = []
         self._file = None
         self._blocks: Iterator[np.ndarray] | None = None
         self._dev_t0: float | None = None
@@ -80,11 +83,14 @@ class WavFileOutput:
         self.stop()
         self.join()
         info = sound.info
+        self.starts += 1
+        target = self.path if self.starts == 1 else self.path.with_name(f"{self.path.stem}.{self.starts}{self.path.suffix}")
         try:
-            self._file = soundfile.SoundFile(str(self.path), "w", samplerate=info.samplerate,
+            self._file = soundfile.SoundFile(str(target), "w", samplerate=info.samplerate,
                                              channels=info.channels, subtype="PCM_16", format="WAV")
         except Exception as exc:  # noqa: BLE001 - libsndfile and the OS report several types
-            raise SoundError(f"{self.path}: cannot write the WAV output ({exc})") from None
+            raise SoundError(f"{target}: cannot write the WAV output ({exc})") from None
+        self.written.append(target)
         self.clock = AudioClock(info.samplerate, self.block_frames)
         self._blocks = sound.blocks(self.block_frames)
         self._samplerate = info.samplerate

@@ -89,7 +89,8 @@ class SoundtrackPlayer:
     # --- the player protocol ---------------------------------------------------------------
     @property
     def finished(self) -> bool:
-        return bool(getattr(self.player, "finished", False))
+        """The motion has ended (play once) and so has its sound: the engine may switch it out."""
+        return bool(getattr(self.player, "finished", False)) and not self.following
 
     @property
     def time(self) -> float:

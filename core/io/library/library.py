@@ -28,7 +28,8 @@ CLASH_POLICIES = ("error", "rename", "replace", "skip")
 #: What :meth:`Library.save` does when the file changed on disk since this library read or wrote it.
 DISK_CHANGE_POLICIES = ("overwrite", "merge")
 # "sounds": optional soundtracks of motions (core.sound.library_sounds), same schema version.
-_TOP_KEYS = {"format", "schema_version", "motions", "arrays", "sounds"}
+# "shows": optional shows of motions (core.sound.shows), same schema version.
+_TOP_KEYS = {"format", "schema_version", "motions", "arrays", "sounds", "shows"}
 
 
 def decode_bytes(source: str | Path | bytes, label: str | None = None) -> list[Motion]:
@@ -44,7 +45,14 @@ def decode_bytes(source: str | Path | bytes, label: str | None = None) -> list[M
 
 def decode_parts(source: str | Path | bytes, label: str | None = None) -> tuple[list[Motion], dict]:
     """:func:`decode_bytes`, plus the soundtracks (motion name -> ``Soundtrack``)."""
+    motions, sounds, _shows = decode_all(source, label)
+    return motions, sounds
+
+
+def decode_all(source: str | Path | bytes, label: str | None = None) -> tuple[list[Motion], dict, dict]:
+    """Motions, soundtracks and shows (name -> ``core.sound.shows.Show``) of a library file."""
     from core.sound.library_sounds import decode_sounds, split_members
+    from core.sound.shows import decode_shows
 
     label = label or (str(source) if not isinstance(source, (bytes, bytearray)) else "<bytes>")
     members = fmt.read_members(source, label)
@@ -60,7 +68,7 @@ def decode_parts(source: str | Path | bytes, label: str | None = None) -> tuple[
     arrays = fmt.decode_arrays(doc.get("arrays"), members, label)
     motions = decode_library(doc, arrays, label)
     sounds = decode_sounds(doc.get("sounds"), sound_members, [m.name for m in motions], label)
-    return motions, sounds
+    return motions, sounds, decode_shows(doc.get("shows"), [m.name for m in motions], label)
 
 
 def unique_name(base: str, taken) -> str:
@@ -94,6 +102,8 @@ class Library:
         self._motions: list[Motion] = []
         #: Soundtracks: motion name -> ``core.sound.soundtrack.Soundtrack`` (see :meth:`set_sound`).
         self.sounds: dict = {}
+        #: Shows: name -> ``core.sound.shows.Show`` (ordered motions with say events).
+        self.shows: dict = {}
         self.path = Path(path) if path is not None else None
         for motion in motions:
             self.add(motion)
@@ -108,9 +118,9 @@ class Library:
     def load(cls, path: str | Path) -> "Library":
         """Load a library file; ``LibraryError`` (and no object) if anything is wrong."""
         data = fmt.read_file(Path(path), str(path))
-        motions, sounds = decode_parts(data, label=str(path))
+        motions, sounds, shows = decode_all(data, label=str(path))
         lib = cls(motions, path=path)
-        lib.sounds = sounds
+        lib.sounds, lib.shows = sounds, shows
         lib._base = (Path(path), data)
         return lib
 
@@ -190,6 +200,8 @@ class Library:
         motion = self.get(name)
         self._motions.remove(motion)
         self.sounds.pop(name, None)
+        for show in self.shows.values():       # a show goes on without the motion removed
+            show.items = [i for i in show.items if i.motion != name]
         self.dirty = True
         return motion
 
@@ -206,6 +218,10 @@ class Library:
         motion.name = new
         if old in self.sounds:
             self.sounds[new] = self.sounds.pop(old)
+        for show in self.shows.values():
+            for item in show.items:
+                if item.motion == old:
+                    item.motion = new
         motion.touch()
         self.dirty = True
 
@@ -285,11 +301,14 @@ class Library:
     def to_bytes(self, compress: bool = True) -> bytes:
         """The library file's bytes (deterministic: same content, same bytes)."""
         from core.sound.library_sounds import encode_sounds
+        from core.sound.shows import encode_shows
 
         doc, arrays = encode_library(self._motions)
         raw = {}
         if self.sounds:   # absent when there are none: such a library is byte-for-byte what it was
             doc["sounds"], raw = encode_sounds(self.sounds, self.names())
+        if self.shows:
+            doc["shows"] = encode_shows(self.shows, self.names())
         return fmt.pack(doc, arrays, compress=compress, raw_members=raw)
 
     def save(self, path: str | Path | None = None, backup: bool = True, compress: bool = True,
@@ -364,7 +383,7 @@ class Library:
         if on_disk == data or on_disk == base_bytes:
             return data
         base = decode_bytes(base_bytes, label=f"{target} (as last read)") if base_bytes is not None else []
-        theirs, their_sounds = decode_parts(on_disk, label=str(target))
+        theirs, their_sounds, their_shows = decode_all(on_disk, label=str(target))
         # Soundtracks follow their motion objects (the merge may rename the disk's copy).
         by_id = {id(m): self.sounds[m.name] for m in self._motions if m.name in self.sounds}
         by_id.update({id(m): their_sounds[m.name] for m in theirs if m.name in their_sounds})
@@ -374,6 +393,12 @@ class Library:
             self.add(motion)
         sounds = {m.name: by_id[id(m)] for m in merged if id(m) in by_id}
         self.sounds = sounds
+        # Shows: ours, plus the file's shows we do not have; references to motions gone are dropped.
+        shows = dict(their_shows)
+        shows.update(self.shows)
+        for show in shows.values():
+            show.items = [i for i in show.items if i.motion in self]
+        self.shows = shows
         self.merge_notes = notes
         data = self.to_bytes(compress=compress)
         decode_bytes(data, label=f"{target} (merged, before writing)")

@@ -1,0 +1,196 @@
+"""``python -m core show LIB::NAME --sink ...``: play a show (or one motion) with its sound, speech and voice commands.
+
+NAME is a show of the library, or a motion (played once with its soundtrack).
+Every command goes through the playback engine's safety layer; Ctrl-C is an
+emergency stop, as for ``play``. Also: ``--list-devices`` (sound outputs),
+``LIB::MOTION --set-sound FILE`` / ``--remove-sound`` (a motion's
+soundtrack), ``LIB::SHOW --define MOTION [MOTION ...] [--say N:AT:[VOICE:]TEXT]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import threading
+from pathlib import Path
+
+from core.errors import UPGError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("show", help="play a show or a motion with its soundtrack; manage sounds and shows",
+                              description=__doc__.splitlines()[0].split(": ", 1)[1])
+    p.add_argument("target", nargs="?", metavar="LIB::NAME", help="library file and show or motion name")
+    p.add_argument("--sink", action="append", default=[], metavar="SPEC",
+                   help="mujoco | dynamixel:PORT[,...] (as for play); repeat for several")
+    p.add_argument("--audio", default="portaudio", metavar="OUT",
+                   help="wav:FILE (no sound card needed), portaudio (the default output), portaudio:N or "
+                        "portaudio:NAME (see --list-devices), none (default portaudio)")
+    p.add_argument("--list-devices", action="store_true", help="list the sound output devices and exit")
+    p.add_argument("--set-sound", metavar="FILE", help="give motion NAME this soundtrack (WAV, FLAC, OGG, MP3)")
+    p.add_argument("--remove-sound", action="store_true", help="remove motion NAME's soundtrack")
+    p.add_argument("--define", nargs="+", metavar="MOTION", help="store show NAME as these motions, in order")
+    p.add_argument("--say", action="append", default=[], metavar="N:AT:[VOICE:]TEXT",
+                   help="with --define: item N (1-based) speaks TEXT at AT seconds")
+    p.add_argument("--voice-input", metavar="SRC", help="listen for voice commands: mic, mic:DEVICE or file:PATH")
+    p.add_argument("--stop-word", default="stop", help="word that latches the emergency stop (default stop)")
+    p.add_argument("--envelope", metavar="JOINT[,gain=G][,offset=O][,min=A][,max=B]",
+                   help="drive JOINT from the soundtrack's envelope (degrees: offset + gain x RMS)")
+    p.add_argument("--robot", default="bioloid", help="robot profile name or TOML path (default bioloid)")
+    p.add_argument("--estop-category", type=int, choices=(0, 1), default=1)
+    p.add_argument("--rate", type=float, default=100.0, help="engine tick rate, Hz (default 100)")
+    p.add_argument("--status-every", type=float, default=1.0, metavar="S")
+    from core.cli.play import add_realtime_arg
+
+    add_realtime_arg(p)
+    p.set_defaults(func=run)
+
+
+def parse_envelope(spec: str):
+    from core.sound.envelope import EnvelopeError, EnvelopeMapping
+
+    joint, *opts = spec.split(",")
+    keys = {"gain": "gain_deg", "offset": "offset_deg", "min": "min_deg", "max": "max_deg",
+            "attack": "attack_s", "release": "release_s"}
+    kw = {}
+    for opt in opts:
+        k, eq, v = opt.partition("=")
+        if not eq or k.strip() not in keys:
+            raise EnvelopeError(f"--envelope {spec!r}: option {opt!r} is not one of {', '.join(keys)}=NUMBER")
+        try:
+            kw[keys[k.strip()]] = float(v)
+        except ValueError:
+            raise EnvelopeError(f"--envelope {spec!r}: {k} must be a number, got {v!r}") from None
+    return EnvelopeMapping(joint.strip(), **kw)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.list_devices:
+        from core.sound.outputs import list_devices
+
+        devices = list_devices()
+        if not devices:
+            print("no sound output devices (PortAudio lists none): use --audio wav:FILE")
+        for d in devices:
+            print(f"{d['index']:3d}{' *' if d['default'] else '  '} {d['name']} ({d['hostapi']}, "
+                  f"{d['channels']} ch, {d['default_samplerate']:g} Hz)")
+        return 0
+    if not args.target:
+        raise UPGError("give LIB::NAME (or --list-devices)")
+    from core.io.library import parse_spec
+    from core.io.library.lock import library_lock
+    from core.io.library.library import Library
+
+    path, name = parse_spec(args.target)
+    if args.set_sound or args.remove_sound or args.define:
+        with library_lock(path, on_wait=lambda m: print(f"waiting: {m}", file=sys.stderr)):
+            lib = Library.open_or_create(path) if args.define is None else Library.load(path)
+            if args.set_sound or args.remove_sound:
+                from core.sound.soundtrack import Soundtrack
+
+                sound = Soundtrack.from_file(args.set_sound) if args.set_sound else None   # checked first
+                lib.set_sound(name, sound)
+                what = f"soundtrack {sound!r}" if sound else "no soundtrack"
+            else:
+                from core.sound.shows import Show, ShowItem, parse_say
+
+                for m in args.define:
+                    lib.get(m)
+                items = [ShowItem(m) for m in args.define]
+                for spec in args.say:
+                    n, _, rest = spec.partition(":")
+                    if not n.isdigit() or not 1 <= int(n) <= len(items):
+                        raise UPGError(f"--say {spec!r}: N must be an item number 1-{len(items)}")
+                    items[int(n) - 1].say.append(parse_say(rest))
+                lib.shows[name] = Show(name, items)
+                lib.mark_dirty()
+                what = f"show of {len(items)} motion(s)"
+            lib.save()
+        print(f"{name!r}: {what} ({path} saved)")
+        return 0
+    return _play(args, Library.load(path), name)
+
+
+def _play(args, lib, name: str) -> int:
+    from core.cli._engine_run import await_engine, drive_engine, print_summary
+    from core.cli.play import build_sink, describe_realtime
+    from core.playback.engine import PlaybackEngine
+    from core.robot import load_profile
+    from core.sound.outputs import build_output
+    from core.sound.show_runner import prepare_show, run_show
+    from core.sound.shows import Show, ShowItem
+
+    if not args.sink:
+        raise UPGError("--sink is required to play (mujoco, dynamixel:PORT)")
+    show = lib.shows.get(name) or (Show(name, [ShowItem(name)]) if name in lib else None)
+    if show is None:
+        raise UPGError(f"{lib.path}: no show or motion {name!r} (shows: {', '.join(lib.shows) or 'none'})")
+    profile = load_profile(args.robot)
+    envelopes = [parse_envelope(args.envelope)] if args.envelope else None
+    output = build_output(args.audio)
+    with tempfile.TemporaryDirectory(prefix="upg-show-") as tmp:
+        items = prepare_show(lib, show, Path(tmp))
+        sinks = [build_sink(s, profile) for s in args.sink]
+        engine = PlaybackEngine(profile, sinks, rate_hz=args.rate, estop_category=args.estop_category,
+                                realtime=args.realtime)
+        engine.start()
+        voice = None
+        done = threading.Event()
+
+        def warn(text: str) -> None:
+            print(f"warning: {text}", file=sys.stderr, flush=True)
+
+        def sequence() -> None:
+            try:
+                for i, item_name in run_show(engine, items, output, on_warning=warn, envelope_mappings=envelopes,
+                                             cancelled=done.is_set):
+                    print(f"item {i + 1}/{len(items)}: {item_name}", flush=True)
+            except Exception as exc:  # noqa: BLE001 - reported; the engine's stop paths stay
+                warn(f"the show stopped: {exc}")
+            finally:
+                done.set()
+
+        try:
+            if args.voice_input:
+                voice = _start_voice(args, engine, lib)
+            print(f"show {name!r}: {len(items)} item(s), about {sum(i.expected_s for i in items):.1f} s, on "
+                  f"{', '.join(s.name for s in sinks)}, sound on {output.name if output else 'none'} "
+                  f"(Ctrl-C: emergency stop)", flush=True)
+            print(f"  real-time scheduling: {describe_realtime(engine)}", flush=True)
+            runner = threading.Thread(target=sequence, name="show", daemon=True)
+            runner.start()
+            total = sum(i.expected_s for i in items) + 2.0
+            result = drive_engine(engine, total, args.status_every, lambda st: st.summary(),
+                                  before_rest=done.set)
+        except BaseException:
+            done.set()
+            engine.shutdown()
+            raise
+        finally:
+            if voice is not None:
+                voice.close()
+            if output is not None:
+                output.close()
+        print_summary(engine, result.state)
+        return result.exit_code()
+
+
+def _start_voice(args, engine, lib):
+    from core.sound.inputs import FileInput, MicInput
+    from core.sound.sync import play_with_sound
+    from core.sound.voice import VoiceCommands
+
+    kind, _, rest = args.voice_input.partition(":")
+    src = FileInput(rest) if kind == "file" else MicInput(rest or None) if kind == "mic" else None
+    if src is None:
+        raise UPGError(f"--voice-input {args.voice_input!r}: expected mic, mic:DEVICE or file:PATH")
+    motions = {m.name: m for m in lib if m.model is not None and all(w.isalpha() for w in m.name.split())}
+    voice = VoiceCommands(engine, motions, src.samplerate, stop_words=(args.stop_word,),
+                          play=lambda n, m: play_with_sound(engine, m.model, lib.sounds.get(n), None, loop=False,
+                                                            name=n))
+    src.add_listener(voice.listener)
+    src.start()
+    print(f"  voice commands on {src.name}: '{args.stop_word}' latches the emergency stop; "
+          f"{', '.join(repr(n) for n in motions) or 'no motion names'} start motions while armed", flush=True)
+    return voice
