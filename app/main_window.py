@@ -21,6 +21,7 @@ from app.widgets.library_panel import LibraryPanel, confirm_discard
 from app.widgets.optimiser_panel import OptimiserPanel
 from app.widgets.preview_panel import PreviewPanel
 from app.widgets.servo_panel import ServoPanel
+from app.widgets.show_panel import add_show_dock
 from app.widgets.skeleton_view import SkeletonPanel
 from app.widgets.training_panel import TrainingPanel
 from app.widgets.transport import TransportBar
@@ -73,6 +74,7 @@ class MainWindow(QMainWindow):
         self._dock("errors", "Errors", self.errors, Qt.BottomDockWidgetArea)
         self.tabifyDockWidget(self.docks["library"], self.docks["optimiser"])
         self.tabifyDockWidget(self.docks["training"], self.docks["errors"])
+        self.show_panel = add_show_dock(self)
         self.docks["library"].raise_()
         self.docks["training"].raise_()
         self._menus()

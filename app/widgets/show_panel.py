@@ -1,0 +1,94 @@
+"""The Show panel: pick a show (or a motion), its timeline, the sound output, play and stop; soundtracks."""
+
+from __future__ import annotations
+
+from PySide6.QtWidgets import (QComboBox, QFileDialog, QHBoxLayout, QLabel, QListWidget, QPushButton, QVBoxLayout,
+                               QWidget)
+
+
+class ShowPanel(QWidget):
+    """Widgets only: everything it does goes through :class:`app.show_model.ShowModel`."""
+
+    def __init__(self, show_model, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.shows = show_model
+        self.picker = QComboBox()
+        self.output = QComboBox()
+        self.timeline = QListWidget()
+        self.play_button = QPushButton("Play show")
+        self.stop_button = QPushButton("Stop show")
+        self.sound_button = QPushButton("Set soundtrack...")
+        self.status = QLabel("")
+        row = QHBoxLayout()
+        for w in (self.play_button, self.stop_button, self.sound_button):
+            row.addWidget(w)
+        layout = QVBoxLayout(self)
+        layout.addWidget(QLabel("Show or motion"))
+        layout.addWidget(self.picker)
+        layout.addWidget(QLabel("Sound output"))
+        layout.addWidget(self.output)
+        layout.addWidget(self.timeline)
+        layout.addLayout(row)
+        layout.addWidget(self.status)
+        self._fill_outputs()
+        self.refresh()
+        show_model.showsChanged.connect(self.refresh)
+        show_model.itemStarted.connect(self._item_started)
+        show_model.showEnded.connect(lambda why: self.status.setText(f"show {why}"))
+        self.picker.currentTextChanged.connect(self._fill_timeline)
+        self.output.currentIndexChanged.connect(lambda _i: setattr(show_model, "output_spec",
+                                                                   self.output.currentData() or "none"))
+        self.play_button.clicked.connect(lambda: self.shows.play(self.picker.currentText())
+                                         and self.status.setText(f"playing {self.picker.currentText()}"))
+        self.stop_button.clicked.connect(show_model.stop)
+        self.sound_button.clicked.connect(self._choose_sound)
+
+    def _fill_outputs(self) -> None:
+        from core.sound.outputs import list_devices
+
+        self.output.addItem("No sound", "none")
+        for d in list_devices():
+            self.output.addItem(f"{d['name']} ({d['hostapi']}){' - default' if d['default'] else ''}",
+                                f"portaudio:{d['index']}")
+
+    def refresh(self) -> None:
+        current = self.picker.currentText()
+        names = self.shows.show_names() + [m for m in self.shows.library.names() if m not in self.shows.library.shows]
+        self.picker.blockSignals(True)
+        self.picker.clear()
+        self.picker.addItems(names)
+        if current in names:
+            self.picker.setCurrentText(current)
+        self.picker.blockSignals(False)
+        self._fill_timeline(self.picker.currentText())
+
+    def _fill_timeline(self, name: str) -> None:
+        self.timeline.clear()
+        if name:
+            self.timeline.addItems(self.shows.describe(name))
+
+    def _item_started(self, index: int, name: str) -> None:
+        self.timeline.setCurrentRow(index)
+        self.status.setText(f"item {index + 1}: {name}")
+
+    def _choose_sound(self) -> None:
+        name = self.picker.currentText()
+        if name not in self.shows.library:
+            self.status.setText("pick a motion to give it a soundtrack")
+            return
+        path, _ = QFileDialog.getOpenFileName(self, f"Soundtrack for {name}", "",
+                                              "Sound files (*.wav *.flac *.ogg *.mp3)")
+        if path and self.shows.set_sound(name, path):
+            self.status.setText(f"{name}: soundtrack set (save the library to keep it)")
+
+
+def add_show_dock(window) -> ShowPanel:
+    """Build the Show panel with its own model and dock it in ``window`` (the one line main_window needs)."""
+    from PySide6.QtCore import Qt
+
+    from app.show_model import ShowModel
+
+    panel = ShowPanel(ShowModel(window.model, parent=window))
+    window._dock("show", "Show", panel, Qt.BottomDockWidgetArea)
+    window.tabifyDockWidget(window.docks["training"], window.docks["show"])
+    return panel
