@@ -142,3 +142,32 @@ def test_real_time_wav_output_paces_itself_and_the_engine_follows(tmp_path):
     finally:
         engine.shutdown()
     assert sf.info(str(tmp_path / "o.wav")).frames == snd.info.frames
+
+
+def test_the_engine_releases_a_switched_out_player_once_and_survives_a_failing_release():
+    class Player:
+        def __init__(self, fail=False):
+            self.released, self.fail, self.finished = 0, fail, False
+
+        def step(self, dt):
+            return np.full(N, np.nan)
+
+        def release(self):
+            self.released += 1
+            if self.fail:
+                raise RuntimeError("boom")
+
+    engine = stepped_engine(RecordingSink("rec", N))
+    a, b = Player(), Player(fail=True)
+    engine.play(a)
+    engine.tick_once()
+    engine.play(a)                     # the same player again: not released
+    engine.tick_once()
+    assert a.released == 0
+    engine.play(b)
+    engine.tick_once()
+    assert a.released == 1
+    engine.stop()                      # b's release raises: counted, the stop goes on
+    engine.tick_once()
+    assert b.released == 1 and engine.state.counters["source_errors"] == 1 and engine.state.mode == Mode.STOPPING
+    engine.shutdown()
