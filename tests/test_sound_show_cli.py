@@ -71,14 +71,25 @@ def test_a_motion_whose_sound_is_missing_plays_silently_and_says_so(tmp_path):
 def test_voice_stop_from_a_file_input_stops_the_show(tmp_path):
     from core.sound.speech import synthesise
 
+    from core.sound.soundtrack import Soundtrack
+
     lib_path = tmp_path / "l.upglib"
     lib = Library(path=lib_path)
     lib.add(Motion.from_model("wave", wave()))
+    # a 10 s soundtrack keeps the show going (on a loaded machine) until the words have been heard
+    lib.set_sound("wave", Soundtrack.from_file(write_tone(tmp_path / "long.wav", seconds=10.0)))
     lib.save()
     x, sr = sf.read(str(synthesise("okay robot stop now", tmp_path / "s.wav")), dtype="float32")
     import numpy as np
     sf.write(str(tmp_path / "voice.wav"), np.concatenate([np.zeros(sr), x, np.zeros(sr)]), sr)
-    r = core("show", f"{lib_path}::wave", "--sink", "mujoco", "--audio", "none", "--no-realtime",
-             "--status-every", "0", "--voice-input", f"file:{tmp_path / 'voice.wav'}")
+    r = core("show", f"{lib_path}::wave", "--sink", "mujoco", "--audio", f"wav:{tmp_path / 'o.wav'}",
+             "--no-realtime", "--status-every", "0", "--voice-input", f"file:{tmp_path / 'voice.wav'}")
     assert r.returncode == 1, r.stdout + r.stderr
     assert "voice: 'stop'" in r.stdout + r.stderr
+    # the same words from a phone's WAV stream over HTTP (a local server, bounded)
+    from tests.sound_http_server import WavStreamServer
+
+    with WavStreamServer(np.concatenate([np.zeros(sr), x, np.zeros(sr)]), sr, speed=1.0) as server:
+        r = core("show", f"{lib_path}::wave", "--sink", "mujoco", "--audio", f"wav:{tmp_path / 'o.wav'}",
+                 "--no-realtime", "--status-every", "0", "--voice-input", server.url)
+    assert r.returncode == 1 and "voice: 'stop'" in r.stdout + r.stderr, r.stdout + r.stderr

@@ -33,7 +33,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--define", nargs="+", metavar="MOTION", help="store show NAME as these motions, in order")
     p.add_argument("--say", action="append", default=[], metavar="N:AT:[VOICE:]TEXT",
                    help="with --define: item N (1-based) speaks TEXT at AT seconds")
-    p.add_argument("--voice-input", metavar="SRC", help="listen for voice commands: mic, mic:DEVICE or file:PATH")
+    p.add_argument("--voice-input", metavar="SRC",
+                   help="listen for voice commands: mic, mic:DEVICE, file:PATH or http://PHONE:PORT/audio.wav "
+                        "(a phone's WAV stream)")
     p.add_argument("--stop-word", default="stop", help="word that latches the emergency stop (default stop)")
     p.add_argument("--envelope", metavar="JOINT[,gain=G][,offset=O][,min=A][,max=B]",
                    help="drive JOINT from the soundtrack's envelope (degrees: offset + gain x RMS)")
@@ -177,14 +179,18 @@ def _play(args, lib, name: str) -> int:
 
 
 def _start_voice(args, engine, lib):
+    from core.sound.http_stream import HttpWavInput
     from core.sound.inputs import FileInput, MicInput
     from core.sound.sync import play_with_sound
     from core.sound.voice import VoiceCommands
 
     kind, _, rest = args.voice_input.partition(":")
-    src = FileInput(rest) if kind == "file" else MicInput(rest or None) if kind == "mic" else None
+    if kind in ("http", "https"):
+        src = HttpWavInput(args.voice_input).open()
+    else:
+        src = FileInput(rest) if kind == "file" else MicInput(rest or None) if kind == "mic" else None
     if src is None:
-        raise UPGError(f"--voice-input {args.voice_input!r}: expected mic, mic:DEVICE or file:PATH")
+        raise UPGError(f"--voice-input {args.voice_input!r}: expected mic, mic:DEVICE, file:PATH or http://...")
     motions = {m.name: m for m in lib if m.model is not None and all(w.isalpha() for w in m.name.split())}
     voice = VoiceCommands(engine, motions, src.samplerate, stop_words=(args.stop_word,),
                           play=lambda n, m: play_with_sound(engine, m.model, lib.sounds.get(n), None, loop=False,
