@@ -143,3 +143,15 @@ def test_a_merging_save_keeps_the_other_programs_soundtrack(tmp_path):
     assert set(final.sounds) == {"wave", "jump"}
     assert final.sounds["jump"].filename == "j.wav" and final.sounds["wave"].filename == "w.wav"
     assert np.isfinite(final.sounds["wave"].info.duration)
+
+
+def test_retraining_into_the_library_keeps_the_motions_soundtrack(tmp_path):
+    from core.io.library import save_motion_to_library
+    from tests.test_playback_engine import wave
+
+    lib = _library(tmp_path)
+    lib.set_sound("wave", Soundtrack.from_file(write_tone(tmp_path / "w.wav")))
+    lib.save()
+    save_motion_to_library(f"{lib.path}::wave", wave())
+    back = Library.load(lib.path)
+    assert back.get("wave").model is not None and back.sounds["wave"].filename == "w.wav"

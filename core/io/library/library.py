@@ -186,8 +186,7 @@ class Library:
                 return motion.name
             if on_clash == "replace":
                 i = self.names().index(motion.name)
-                self._motions[i] = motion
-                self.sounds.pop(motion.name, None)
+                self._motions[i] = motion   # its soundtrack stays: retraining keeps the motion's sound
                 self.dirty = True
                 return motion.name
             motion.name = unique_name(motion.name, set(self.names()))
