@@ -218,6 +218,10 @@ DIALOGS = {
     "Skeleton file": (
         True, lambda win: QTest.mouseClick(win.skeleton.browse_button, Qt.LeftButton), QFileDialog,
         lambda win, names: win.skeleton.argument_edit.text() == ""),
+    "Show panel: soundtrack of a motion": (
+        True, lambda win: (win.show_panel.refresh(), win.show_panel.picker.setCurrentIndex(0),
+                           QTest.mouseClick(win.show_panel.sound_button, Qt.LeftButton)), QFileDialog,
+        lambda win, names: _library_names(win) == names and not win.model.library.sounds),
 }
 
 
@@ -318,7 +322,7 @@ def test_every_dialog_call_in_the_app_is_covered():
                                  r"QFileDialog\.get\w+|QInputDialog\.get\w+|QDialog\(|\.exec\(\))", line):
                 calls.append((path.relative_to(APP_DIR).as_posix(), m.group(1)))
     # library_panel: the unsaved-changes question and its Save-as, Open, Save as, Import,
-    # Rename, Delete; skeleton_view: Browse; __main__: the application's own event loop.
+    # Rename, Delete; skeleton_view: Browse; show_panel: a motion's soundtrack; __main__: the application's own event loop.
     assert sorted(calls) == sorted([
         ("__main__.py", ".exec()"), ("__main__.py", ".exec()"),
         ("widgets/library_panel.py", "QMessageBox.question"), ("widgets/library_panel.py", "QFileDialog.getSaveFileName"),
@@ -326,6 +330,7 @@ def test_every_dialog_call_in_the_app_is_covered():
         ("widgets/library_panel.py", "QFileDialog.getOpenFileName"), ("widgets/library_panel.py", "QInputDialog.getText"),
         ("widgets/library_panel.py", "QMessageBox.question"),
         ("widgets/skeleton_view.py", "QFileDialog.getOpenFileName"),
+        ("widgets/show_panel.py", "QFileDialog.getOpenFileName"),
     ]), "a dialog was added or removed in app/: add it to DIALOGS in this file"
 
 

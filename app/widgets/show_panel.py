@@ -18,9 +18,10 @@ class ShowPanel(QWidget):
         self.play_button = QPushButton("Play show")
         self.stop_button = QPushButton("Stop show")
         self.sound_button = QPushButton("Set soundtrack...")
+        self.devices_button = QPushButton("Find sound devices")
         self.status = QLabel("")
         row = QHBoxLayout()
-        for w in (self.play_button, self.stop_button, self.sound_button):
+        for w in (self.play_button, self.stop_button, self.sound_button, self.devices_button):
             row.addWidget(w)
         layout = QVBoxLayout(self)
         layout.addWidget(QLabel("Show or motion"))
@@ -30,7 +31,7 @@ class ShowPanel(QWidget):
         layout.addWidget(self.timeline)
         layout.addLayout(row)
         layout.addWidget(self.status)
-        self._fill_outputs()
+        self.output.addItem("No sound", "none")
         self.refresh()
         show_model.showsChanged.connect(self.refresh)
         show_model.itemStarted.connect(self._item_started)
@@ -42,14 +43,24 @@ class ShowPanel(QWidget):
                                          and self.status.setText(f"playing {self.picker.currentText()}"))
         self.stop_button.clicked.connect(show_model.stop)
         self.sound_button.clicked.connect(self._choose_sound)
+        self.devices_button.clicked.connect(self.find_devices)
 
-    def _fill_outputs(self) -> None:
+    def find_devices(self) -> None:
+        """List PortAudio's outputs (on demand: initialising PortAudio probes every sound card, which
+        can take long; it must not happen while the window opens and the engine starts)."""
         from core.sound.outputs import list_devices
 
+        self.output.blockSignals(True)
+        self.output.clear()
         self.output.addItem("No sound", "none")
-        for d in list_devices():
+        devices = list_devices()
+        for d in devices:
             self.output.addItem(f"{d['name']} ({d['hostapi']}){' - default' if d['default'] else ''}",
                                 f"portaudio:{d['index']}")
+        self.output.blockSignals(False)
+        self.shows.output_spec = self.output.currentData() or "none"
+        self.status.setText(f"{len(devices)} sound output device(s)" if devices else
+                            "no sound output device found")
 
     def refresh(self) -> None:
         current = self.picker.currentText()
