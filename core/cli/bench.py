@@ -21,6 +21,7 @@ TOPICS: dict[str, tuple[str, str]] = {
     "bus": ("core.io.dynamixel.bench", "servo bus latency, loop jitter, emergency-stop latency, preview fps"),
     "mirror": ("core.sources.bench", "live imitation latency and sustained input rate"),
     "sound": ("core.sound.bench", "motion-to-audio sync, envelope-to-joint latency, voice 'stop' detection"),
+    "recognize": ("core.game.bench", "gesture recogniser on MSR Action3D (cross-subject) and the live spotter"),
 }
 
 

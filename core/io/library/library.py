@@ -27,9 +27,10 @@ from core.io.library.validate import decode_library
 CLASH_POLICIES = ("error", "rename", "replace", "skip")
 #: What :meth:`Library.save` does when the file changed on disk since this library read or wrote it.
 DISK_CHANGE_POLICIES = ("overwrite", "merge")
+# "gestures" (optional) is the gesture vocabulary of the puppetry game (core/game/vocabulary.py).
 # "sounds": optional soundtracks of motions (core.sound.library_sounds), same schema version.
 # "shows": optional shows of motions (core.sound.shows), same schema version.
-_TOP_KEYS = {"format", "schema_version", "motions", "arrays", "sounds", "shows"}
+_TOP_KEYS = {"format", "schema_version", "motions", "arrays", "gestures", "sounds", "shows"}
 
 
 def decode_bytes(source: str | Path | bytes, label: str | None = None) -> list[Motion]:
@@ -40,20 +41,45 @@ def decode_bytes(source: str | Path | bytes, label: str | None = None) -> list[M
     LibraryError
         Anything wrong with the file; the message names file, motion and field.
     """
-    return decode_parts(source, label)[0]
+    label = label or (str(source) if not isinstance(source, (bytes, bytearray)) else "<bytes>")
+    return _decode_full(source, label)[0]
+
+
+def _decode_document(doc: dict, members: dict, label: str):
+    """Motions and gesture vocabulary of a migrated document (``LibraryError`` if anything is wrong)."""
+    return _decode_all_parts(doc, members, label)[:2]
+
+
+def _decode_all_parts(doc: dict, members: dict, label: str):
+    """(motions, gesture vocabulary, soundtracks, shows) of a migrated document."""
+    from core.game.vocabulary import GestureVocabulary, decode_vocabulary
+    from core.sound.library_sounds import decode_sounds, split_members
+    from core.sound.shows import decode_shows
+
+    members, sound_members = split_members(members)
+    arrays = fmt.decode_arrays(doc.get("arrays"), members, label)
+    vocabulary, used = GestureVocabulary(), set()
+    if "gestures" in doc:
+        vocabulary, used = decode_vocabulary(doc["gestures"], arrays, label)
+    motions = decode_library(doc, {k: v for k, v in arrays.items() if k not in used}, label)
+    names = [m.name for m in motions]
+    sounds = decode_sounds(doc.get("sounds"), sound_members, names, label)
+    return motions, vocabulary, sounds, decode_shows(doc.get("shows"), names, label)
+
+
+def _decode_full(source: str | Path | bytes, label: str):
+    """(motions, gesture vocabulary) of a library file or its bytes."""
+    return decode_all(source, label)[:2]
 
 
 def decode_parts(source: str | Path | bytes, label: str | None = None) -> tuple[list[Motion], dict]:
     """:func:`decode_bytes`, plus the soundtracks (motion name -> ``Soundtrack``)."""
-    motions, sounds, _shows = decode_all(source, label)
-    return motions, sounds
+    parts = decode_all(source, label)
+    return parts[0], parts[2]
 
 
-def decode_all(source: str | Path | bytes, label: str | None = None) -> tuple[list[Motion], dict, dict]:
-    """Motions, soundtracks and shows (name -> ``core.sound.shows.Show``) of a library file."""
-    from core.sound.library_sounds import decode_sounds, split_members
-    from core.sound.shows import decode_shows
-
+def decode_all(source: str | Path | bytes, label: str | None = None):
+    """(motions, gesture vocabulary, soundtracks, shows) of a library file or its bytes."""
     label = label or (str(source) if not isinstance(source, (bytes, bytearray)) else "<bytes>")
     members = fmt.read_members(source, label)
     doc = fmt.parse_document(members, label)
@@ -64,11 +90,7 @@ def decode_all(source: str | Path | bytes, label: str | None = None) -> tuple[li
     unknown = sorted(set(doc) - _TOP_KEYS)
     if unknown:
         raise LibraryError(f"{label}: document: unknown field {unknown[0]!r}")
-    members, sound_members = split_members(members)
-    arrays = fmt.decode_arrays(doc.get("arrays"), members, label)
-    motions = decode_library(doc, arrays, label)
-    sounds = decode_sounds(doc.get("sounds"), sound_members, [m.name for m in motions], label)
-    return motions, sounds, decode_shows(doc.get("shows"), [m.name for m in motions], label)
+    return _decode_all_parts(doc, members, label)
 
 
 def unique_name(base: str, taken) -> str:
@@ -98,8 +120,12 @@ class Library:
         it; code that changes a :class:`Motion` in place calls :meth:`mark_dirty`.
     """
 
-    def __init__(self, motions=(), path: str | Path | None = None):
+    def __init__(self, motions=(), path: str | Path | None = None, gestures=None):
+        from core.game.vocabulary import GestureVocabulary
+
         self._motions: list[Motion] = []
+        #: The gesture vocabulary (core.game.vocabulary); change it in place, then call mark_dirty().
+        self.gestures = gestures if gestures is not None else GestureVocabulary()
         #: Soundtracks: motion name -> ``core.sound.soundtrack.Soundtrack`` (see :meth:`set_sound`).
         self.sounds: dict = {}
         #: Shows: name -> ``core.sound.shows.Show`` (ordered motions with say events).
@@ -118,8 +144,8 @@ class Library:
     def load(cls, path: str | Path) -> "Library":
         """Load a library file; ``LibraryError`` (and no object) if anything is wrong."""
         data = fmt.read_file(Path(path), str(path))
-        motions, sounds, shows = decode_all(data, label=str(path))
-        lib = cls(motions, path=path)
+        motions, gestures, sounds, shows = decode_all(data, str(path))
+        lib = cls(motions, path=path, gestures=gestures)
         lib.sounds, lib.shows = sounds, shows
         lib._base = (Path(path), data)
         return lib
@@ -299,14 +325,19 @@ class Library:
     # --- writing -------------------------------------------------------------
     def to_bytes(self, compress: bool = True) -> bytes:
         """The library file's bytes (deterministic: same content, same bytes)."""
-        from core.sound.library_sounds import encode_sounds
-        from core.sound.shows import encode_shows
-
         doc, arrays = encode_library(self._motions)
+        if self.gestures:
+            from core.game.vocabulary import encode_vocabulary
+
+            doc["gestures"] = encode_vocabulary(self.gestures, arrays)
         raw = {}
         if self.sounds:   # absent when there are none: such a library is byte-for-byte what it was
+            from core.sound.library_sounds import encode_sounds
+
             doc["sounds"], raw = encode_sounds(self.sounds, self.names())
         if self.shows:
+            from core.sound.shows import encode_shows
+
             doc["shows"] = encode_shows(self.shows, self.names())
         return fmt.pack(doc, arrays, compress=compress, raw_members=raw)
 
@@ -381,8 +412,9 @@ class Library:
         on_disk = fmt.read_file(target, str(target))
         if on_disk == data or on_disk == base_bytes:
             return data
-        base = decode_bytes(base_bytes, label=f"{target} (as last read)") if base_bytes is not None else []
-        theirs, their_sounds, their_shows = decode_all(on_disk, label=str(target))
+        base, base_gestures = (_decode_full(base_bytes, f"{target} (as last read)") if base_bytes is not None
+                               else ([], None))
+        theirs, their_gestures, their_sounds, their_shows = decode_all(on_disk, str(target))
         # Soundtracks follow their motion objects (the merge may rename the disk's copy).
         by_id = {id(m): self.sounds[m.name] for m in self._motions if m.name in self.sounds}
         by_id.update({id(m): their_sounds[m.name] for m in theirs if m.name in their_sounds})
@@ -390,18 +422,29 @@ class Library:
         self._motions = []
         for motion in merged:
             self.add(motion)
-        sounds = {m.name: by_id[id(m)] for m in merged if id(m) in by_id}
-        self.sounds = sounds
+        self.sounds = {m.name: by_id[id(m)] for m in merged if id(m) in by_id}
         # Shows: ours, plus the file's shows we do not have; references to motions gone are dropped.
         shows = dict(their_shows)
         shows.update(self.shows)
         for show in shows.values():
             show.items = [i for i in show.items if i.motion in self]
         self.shows = shows
+        # The vocabulary merges as one unit: the disk's if only the disk changed it, else ours.
+        if base_gestures is not None and _vocabulary_bytes(self.gestures) == _vocabulary_bytes(base_gestures) \
+                and _vocabulary_bytes(their_gestures) != _vocabulary_bytes(base_gestures):
+            self.gestures = their_gestures
+            notes = notes + ["gesture vocabulary: took the version saved by another program"]
         self.merge_notes = notes
         data = self.to_bytes(compress=compress)
         decode_bytes(data, label=f"{target} (merged, before writing)")
         return data
+
+
+def _vocabulary_bytes(vocab) -> bytes:
+    from core.game.vocabulary import encode_vocabulary
+
+    arrays: dict = {}
+    return fmt.pack({"gestures": encode_vocabulary(vocab, arrays)}, arrays) if vocab else b""
 
 
 def _same_path(a: Path, b: Path) -> bool:
