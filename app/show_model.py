@@ -96,9 +96,11 @@ class ShowModel(QObject):
         if engine is None:
             self.app.report_error("show: the engine is not running (connect the preview or servos)")
             return False
-        if self._worker is not None and self._worker.is_running():
+        if self.playing is not None:
             self.app.report_error("show: a show is playing; stop it first")
             return False
+        if self._worker is not None:   # the last show has ended: its thread is finishing
+            self._worker.wait(5000)
         show = self.library.shows.get(name) or (Show(name, [ShowItem(name)]) if name in self.library else None)
         if show is None:
             self.app.report_error(f"show: no show or motion {name!r}")
