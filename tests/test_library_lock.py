@@ -102,39 +102,48 @@ def test_unlocked_writers_never_share_a_temporary_name(tmp_path):
     assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
 
 
+# Holds the lock until told to let go (a line on stdin, or stdin closed), at most 120 s:
+# a fixed hold time raced the other side's start-up on a busy machine.
 HOLDER = """
-import sys, time
+import select, sys
 from core.io.library.lock import library_lock
 with library_lock(sys.argv[1]):
     print("held", flush=True)
-    time.sleep(float(sys.argv[2]))
+    select.select([sys.stdin], [], [], 120.0)
 """
 
 
-def _hold(lib: Path, seconds: float) -> subprocess.Popen:
-    proc = subprocess.Popen([sys.executable, "-c", HOLDER, str(lib), str(seconds)], cwd=REPO, env=ENV,
-                            stdout=subprocess.PIPE, text=True)
+def _hold(lib: Path) -> subprocess.Popen:
+    proc = subprocess.Popen([sys.executable, "-c", HOLDER, str(lib)], cwd=REPO, env=ENV,
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "held"
     return proc
+
+
+def _release(holder: subprocess.Popen) -> None:
+    holder.stdin.close()
+    holder.wait(timeout=60)
 
 
 def test_a_held_lock_makes_writers_wait_or_give_up_naming_the_holder(tmp_path):
     lib = tmp_path / "show.upglib"
     Library([Motion("wave")]).save(lib)
-    holder = _hold(lib, 3.0)
+    holder = _hold(lib)
     try:
-        t0 = time.monotonic()
         with pytest.raises(LibraryLockedError, match=f"another program is saving this library \\(pid {holder.pid}"):
             Library.load(lib).save(lock_timeout_s=0.3)
-        assert time.monotonic() - t0 < 3.0
         assert Library.load(lib).names() == ["wave"]
         # The command line waits, says so, and goes on once the other program is done.
-        proc = subprocess.run([sys.executable, "-m", "core.cli.library", str(lib), "tag", "wave", "show"], cwd=REPO,
-                              env=ENV, capture_output=True, text=True, timeout=120)
-        assert proc.returncode == 0, proc.stderr
-        assert f"waiting: {lib} is locked by pid {holder.pid}" in proc.stderr
+        proc = subprocess.Popen([sys.executable, "-m", "core.cli.library", str(lib), "tag", "wave", "show"],
+                                cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        first = proc.stderr.readline()
+        assert f"waiting: {lib} is locked by pid {holder.pid}" in first
+        assert proc.poll() is None              # still waiting while the lock is held
+        _release(holder)
+        out, err = proc.communicate(timeout=120)
+        assert proc.returncode == 0, first + err
     finally:
-        holder.wait(timeout=30)
+        _release(holder)
     assert Library.load(lib).get("wave").tags == ["show"]
     assert lock_path(lib).exists()
 
@@ -223,14 +232,12 @@ def test_gui_save_merges_and_reports_a_busy_file(qtbot, tmp_path):
     assert Library.load(lib).names() == ["wave", "take 1", "trained"]
     assert "trained" in model.library.names()
     assert "merged from disk" in messages[-1] and "'trained'" in messages[-1]
-    holder = _hold(lib, 2.5)
+    holder = _hold(lib)
     try:
         model.add_motion(Motion("take 2"))
-        t0 = time.monotonic()
         assert not model.save_library()        # gives up after GUI_LOCK_TIMEOUT_S, nothing written
-        assert time.monotonic() - t0 < 2.5
         assert model.dirty and "take 2" not in Library.load(lib).names()
         assert f"another program is saving this library (pid {holder.pid}" in model.errors.entries[-1].message
     finally:
-        holder.wait(timeout=30)
+        _release(holder)
     assert model.save_library() and "take 2" in Library.load(lib).names()
