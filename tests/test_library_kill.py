@@ -77,6 +77,7 @@ def test_killed_save_leaves_old_or_new_library(msr_files, tmp_path):
     rng = np.random.default_rng(12345)
     outcomes = {"old": 0, "new": 0}  # the version before the trial kept, or the other one written
     state = "A"
+    spread, run_old = cycle, 0
     helper = subprocess.Popen([sys.executable, "-c", CHILD, str(src_a), str(src_b), str(target)],
                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, cwd=REPO, env=env, text=True)
     saver = None  # pid of a saver not yet reaped, killed on the way out if the test fails
@@ -85,7 +86,7 @@ def test_killed_save_leaves_old_or_new_library(msr_files, tmp_path):
             helper.stdin.write("go\n")
             helper.stdin.flush()
             saver = int(helper.stdout.readline())
-            time.sleep(float(rng.uniform(0, cycle)))  # mostly during the first save, sometimes the second
+            time.sleep(float(rng.uniform(0, spread)))  # mostly during the first save, sometimes the second
             os.kill(saver, signal.SIGKILL)
             status = int(helper.stdout.readline())
             saver = None
@@ -93,6 +94,11 @@ def test_killed_save_leaves_old_or_new_library(msr_files, tmp_path):
                 f"trial {trial}: the saver ended by itself (status {status})"
             now = _check_target(target, bytes_a, bytes_b, lib_a.names(), trial)
             outcomes["old" if now == state else "new"] += 1
+            # On a busy machine the child's saves take longer than this process's: when ten kills
+            # in a row found the old version, spread the next ones over a longer time.
+            run_old = run_old + 1 if now == state else 0
+            if run_old >= 10:
+                spread, run_old = spread * 2, 0
             state = now
     finally:
         if saver is not None:
