@@ -1,4 +1,4 @@
-"""Named joint sets of the trackers we read, and a BVH name matcher.
+"""Named joint sets of the trackers we read, and the joint set of any BVH rig (by name matching).
 
 Sidedness: the MSR Action3D (Kinect v1) labels are anatomical (the person's own
 left/right) in a right-handed camera frame (+y up, +z away from the sensor, so
@@ -10,9 +10,10 @@ toward the sensor (the person's forward). See tests/test_joint_sets.py.
 
 from __future__ import annotations
 
-import re
-from typing import Sequence
+from typing import Mapping, Sequence
 
+from core.joint_roles import apply_joint_map
+from core.rig_names import match_roles
 from core.skeleton import JointSet
 
 #: Kinect v1 / OpenNI 20-joint skeleton in MSR Action3D row order.
@@ -69,78 +70,38 @@ OPENNI = JointSet(
 
 JOINT_SETS: dict[str, JointSet] = {js.name: js for js in (KINECT_V1, KINECT_V2, OPENNI)}
 
-# Patterns tried in order for each canonical role when naming BVH joints. They
-# cover CMU/Motionbuilder ("LeftArm", "LeftForeArm", "LeftHand"), 3ds Max biped
-# ("Bip01 L UpperArm"), Mixamo ("mixamorig:LeftArm") and generic names
-# ("l_shoulder", "LeftShoulder", "lelbow").
-_SIDE = {"left": r"(?:left|l[_\s.:-]|^l(?=[A-Z_])|lft)", "right": r"(?:right|r[_\s.:-]|^r(?=[A-Z_])|rgt)"}
-_BVH_ROLE_PATTERNS: dict[str, tuple[str, ...]] = {
-    "head": (r"^head$", r"head(?!.*(end|top))"),
-    "neck": (r"^neck$", r"neck", r"spine_?shoulder", r"upperchest", r"^chest$"),
-    "spine": (r"^spine1?$", r"spine_?mid", r"^chest$", r"spine"),
-    "hip_center": (r"^hips?$", r"^root$", r"pelvis", r"spine_?base", r"hip_?cent"),
-    "shoulder": (r"^{s}(?:upper)?arm$", r"{s}.*upper_?arm", r"{s}.*(?<!fore)arm$", r"{s}.*humerus", r"{s}.*shoulder"),
-    "elbow": (r"{s}.*fore_?arm", r"{s}.*lower_?arm", r"{s}.*elbow", r"{s}.*radius"),
-    "wrist": (r"{s}.*hand$", r"{s}.*wrist", r"{s}.*hand"),
-    "hip": (r"{s}.*up_?leg", r"{s}.*thigh", r"{s}.*femur", r"{s}.*hip"),
-}
-
-
-def _normalise(name: str) -> str:
-    name = name.split(":")[-1]  # drop Mixamo-style namespaces
-    return name.strip()
-
-
-def _match(names: Sequence[str], patterns: Sequence[str], side: str | None, used: set[str]) -> str | None:
-    for pattern in patterns:
-        if side is not None:
-            pattern = pattern.replace("{s}", _SIDE[side])
-        rx = re.compile(pattern, re.IGNORECASE)
-        for original in names:
-            if original in used:
-                continue
-            n = _normalise(original)
-            # Split CamelCase so "LeftArm" matches "left.*arm"; keep the raw name too.
-            spaced = re.sub(r"(?<=[a-z])(?=[A-Z])", "_", n)
-            if rx.search(n) or rx.search(spaced):
-                return original
-    return None
-
-
-def bvh_joint_set(names: Sequence[str], parents: Sequence[int], name: str = "bvh") -> JointSet:
-    """Build a joint set for an arbitrary BVH hierarchy by matching joint names.
+def bvh_joint_set(names: Sequence[str], parents: Sequence[int], name: str = "bvh",
+                  joint_map: Mapping[str, str] | None = None, source: str | None = None) -> JointSet:
+    """Build a joint set for an arbitrary rig (BVH hierarchy, custom CSV) by matching joint names.
 
     Shoulder/elbow/wrist roles go to the joints whose *positions* are at those
     anatomical points: in CMU files the "LeftArm" joint sits at the shoulder,
-    "LeftForeArm" at the elbow and "LeftHand" at the wrist.
+    "LeftForeArm" at the elbow and "LeftHand" at the wrist. Every common rig's
+    naming is understood (Unity humanoid with or without side suffixes,
+    Blender/Rigify, Mixamo, CMU, 3ds Max biped, VRM, MotionBuilder, Unreal,
+    Daz): see :mod:`core.rig_names`.
 
     Parameters
     ----------
     names : sequence of str, length n_joints
         Joint names in storage order.
     parents : sequence of int, length n_joints
-        Parent index per joint (-1 for the root).
+        Parent index per joint (-1 for the root); may be empty.
     name : str
         Name of the resulting joint set.
+    joint_map : mapping of str to str, optional
+        Role -> joint name, overriding the matched roles
+        (:func:`core.rig_names.load_joint_map` reads one from TOML).
+    source : str, optional
+        File named in the error of a joint map that names a missing joint.
 
     Returns
     -------
     JointSet
         Roles that could not be matched are left out; callers check
-        :meth:`JointSet.missing_required`.
+        :meth:`JointSet.missing_required` or :func:`core.rig_names.require_roles`.
     """
-    used: set[str] = set()
-    canonical: dict[str, str] = {}
-    order = ["hip_center", "head", "neck", "spine"]
-    for role in order:
-        found = _match(names, _BVH_ROLE_PATTERNS[role], None, used)
-        if found is not None:
-            canonical[role] = found
-            used.add(found)
-    for side in ("left", "right"):
-        for part in ("shoulder", "elbow", "wrist", "hip"):
-            found = _match(names, _BVH_ROLE_PATTERNS[part], side, used)
-            if found is not None:
-                canonical[f"{side}_{part}"] = found
-                used.add(found)
+    canonical = match_roles(names, parents)
+    if joint_map:
+        canonical = apply_joint_map(canonical, joint_map, names, source)
     return JointSet(name=name, joints=tuple(names), canonical=canonical, parents=tuple(parents))

@@ -125,3 +125,27 @@ def test_bench_capture_prints_throughput_and_latency(msr_files: list[Path], tmp_
 def test_bench_capture_rejects_an_empty_folder(tmp_path: Path) -> None:
     proc = run_core("bench", "capture", str(tmp_path))
     assert proc.returncode != 0 and str(tmp_path) in proc.stderr
+
+
+def test_rig_that_needs_a_joint_map_and_a_z_up_file(tmp_path: Path) -> None:
+    from tests.test_io_bvh_rigs import MMD_NAMES, RIGS, _mmd_file
+
+    src = _mmd_file(tmp_path)
+    out = tmp_path / "mmd.csv"
+    proc = run_core("angles", str(src), "-o", str(out))
+    assert proc.returncode != 0 and not out.exists()
+    assert "joints found:" in proc.stderr and "左腕" in proc.stderr and "--joint-map" in proc.stderr
+    jm = tmp_path / "mmd.toml"
+    jm.write_text("".join(f'{role} = "{name}"\n' for name, role in MMD_NAMES.items()), encoding="utf-8")
+    proc = run_core("angles", str(src), "--joint-map", str(jm), "-o", str(out))
+    assert proc.returncode == 0, proc.stderr
+    proc = run_core("angles", str(src), "--joint-map", str(tmp_path / "none.toml"), "-o", str(out))
+    assert proc.returncode != 0 and "none.toml" in proc.stderr
+    # A Z-up Blender file: detected, or forced; refusing the turn leaves the torso lying down.
+    lean = {}
+    for flag in ("auto", "z", "y"):
+        proc = run_core("angles", str(RIGS / "blender_rigify_zup.bvh"), "--up", flag, "--human", "-o", str(out))
+        assert proc.returncode == 0, proc.stderr
+        header, rows = read_rows(out)
+        lean[flag] = float(rows[0][header.index("torso_lean")])
+    assert abs(lean["auto"]) < 1 and abs(lean["z"]) < 1 and abs(lean["y"]) > 60

@@ -31,6 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from core.capture.segments import segment_medians
+from core.joint_roles import require_roles
 from core.skeleton import JointSet, SkeletonClip
 from core.trajectory import HUMAN_ANGLES
 
@@ -80,13 +81,14 @@ def torso_roles(joint_set: JointSet) -> tuple[int, int, int, int]:
 
     Raises
     ------
+    JointRoleError
+        (a ``ValueError``) The joint set lacks a required role; the message
+        lists the joints found and the nearest candidates per missing role.
     ValueError
-        The joint set maps neither hips/spine nor head, or lacks a required role.
+        The joint set maps neither hips/spine nor head.
     """
     idx = joint_set.canonical_indices()
-    missing = joint_set.missing_required()
-    if missing:
-        raise ValueError(f"joint set {joint_set.name!r} does not map {', '.join(missing)}")
+    require_roles(joint_set)
     for bottom in ("hip_center", "spine"):
         if bottom in idx:
             return idx["left_shoulder"], idx["right_shoulder"], idx["neck"], idx[bottom]

@@ -23,6 +23,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog="Angle conventions and the cleanup/smoothing steps: docs/angles.md.")
     p.add_argument("input", metavar="INPUT", help="skeleton file (MSR .txt, .bvh, skeleton .csv) or demo://")
     p.add_argument("--format", choices=FORMATS, default="auto", help="input format (default: auto)")
+    p.add_argument("--joint-map", metavar="FILE.toml", default=None,
+                   help="BVH: which joint plays which role, lines like left_elbow = \"Elbow_Lft\" "
+                        "(overrides the name matching; roles: docs/formats.md)")
+    p.add_argument("--up", choices=("auto", "y", "z"), default="auto",
+                   help="BVH: the file's up axis (default: detected from the pose; z for Blender exports)")
     p.add_argument("--robot", default="bioloid", metavar="bioloid|PATH",
                    help="robot profile: built-in name or TOML file (default: bioloid)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.csv", help="trajectory CSV to write")
@@ -41,15 +46,14 @@ def run(args: argparse.Namespace) -> int:
     from core.capture.pipeline import clip_to_angles
     from core.io.formats import load_skeleton
     from core.io.trajectory_csv import write_trajectory_csv
+    from core.joint_roles import load_joint_map, require_roles
     from core.robot import load_profile
 
-    clip = load_skeleton(args.input, args.format)
+    joint_map = load_joint_map(args.joint_map) if args.joint_map else None
+    clip = load_skeleton(args.input, args.format, joint_map=joint_map, up=args.up)
     if clip.n_frames == 0:
         raise UPGError(f"{args.input}: no frames")
-    missing = clip.joint_set.missing_required()
-    if missing:
-        raise UPGError(f"{args.input}: the skeleton has no joint for {', '.join(missing)} "
-                       f"(joint set {clip.joint_set.name!r}), so arm angles cannot be computed")
+    require_roles(clip.joint_set, args.input)
     cutoff = DEFAULT_CUTOFF_HZ if args.cutoff is None else args.cutoff
     if not cutoff > 0:
         raise UPGError(f"--cutoff must be a positive frequency in Hz, got {args.cutoff}")

@@ -20,9 +20,13 @@ Conventions
   replacing that component of the OFFSET (roots in real files have
   ``OFFSET 0 0 0`` and absolute positions; joints with 6 channels repeat
   their offset there). Axes without a position channel use the OFFSET.
-* Coordinates stay in the file's frame (+y up by BVH convention), scaled to
-  metres by ``scale``; files written Z-up are not turned (the unit guess
-  assumes +y up).
+* Coordinates are the file's, scaled to metres by ``scale``, with +y up
+  (the BVH convention). Files written Z-up (Blender exports, some 3ds Max
+  and motion-builder pipelines) are turned to +y up: ``up="auto"`` detects
+  them from the pose (the spine, hips to neck, points along +z over the
+  clip), ``up="z"`` forces the turn and ``up="y"`` forbids it. The turn is
+  ``(x, y, z) -> (x, z, -y)``, a rotation, so handedness and sides are kept;
+  ``clip.meta["up"]`` says which axis was up in the file.
 * Checked during development against the forward kinematics of the
   ``pybvh`` 0.9.0 package on the test files (agreement to 1e-14).
 * End sites become joints named ``<parent>_end`` (e.g. the top of the head).
@@ -32,28 +36,39 @@ Units
 BVH files carry no unit. ``read_bvh(path, scale=None)`` picks, among metres,
 centimetres, millimetres, inches, feet and CMU units (the CMU ASF->BVH
 conversions use 1 unit = 1/0.45 inch = 0.05644 m), the one that makes the
-rest pose's hip height (root height above the lowest joint) closest to
-0.95 m; a skeleton without legs is sized by its rest height against 0.8 m
-(hips to head top). Give ``scale`` (metres per file unit) to override; the
-choice is in ``clip.meta["units"]`` and ``clip.meta["scale"]``.
+performer's hip height (hip centre above the lowest joint, median over the
+clip's frames) closest to 0.95 m; a skeleton without legs is sized by its
+height against 0.8 m (hips to head top). The frames are used, not the
+zero-channel rest pose, because many rigs (the Bandai Namco files among
+them) lay their rest pose out along the bones' local axes, not standing.
+Give ``scale`` (metres per file unit) to override; the choice is in
+``clip.meta["units"]`` and ``clip.meta["scale"]``.
+
+Joint roles
+-----------
+:func:`core.joint_sets.bvh_joint_set` matches the names of every common rig
+(:mod:`core.rig_names`); ``joint_map`` (role -> joint name, e.g. from
+``--joint-map FILE.toml``) overrides it.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Mapping
 
 import numpy as np
 
 from core.errors import InputFormatError
 from core.io.atomic import atomic_write_text
-from core.io.bvh_export import clip_to_bvh_data, hierarchy_meta
+from core.io.bvh_export import UP_ROTATIONS, clip_to_bvh_data, hierarchy_meta
 from core.io.bvh_parse import CHANNEL_NAMES, BvhData, BvhJoint, bvh_text, parse_bvh_text
 from core.joint_sets import bvh_joint_set
-from core.skeleton import SkeletonClip
+from core.skeleton import JointSet, SkeletonClip
 
 __all__ = ["BvhData", "BvhJoint", "CHANNEL_NAMES", "read_bvh", "write_bvh", "read_bvh_data",
-           "forward_kinematics", "rest_positions", "guess_scale", "UNIT_SCALES"]
+           "forward_kinematics", "rest_positions", "guess_scale", "detect_up", "UNIT_SCALES", "UP_AXES",
+           "UP_ROTATIONS"]
 
 #: Metres per file unit of the units :func:`guess_scale` chooses from.
 UNIT_SCALES: dict[str, float] = {
@@ -67,6 +82,10 @@ UNIT_SCALES: dict[str, float] = {
 _HIP_HEIGHT_M = 0.95
 _UPPER_BODY_M = 0.8
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
+#: Choices of ``read_bvh(up=...)``.
+UP_AXES = ("auto", "y", "z")
+#: ``up="auto"`` turns a file only when its spine is this close to +z (cosine) and closer to it than to +y.
+_Z_UP_COS = 0.7
 
 
 _Quat = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # (w, x, y, z), each shape (n_frames,)
@@ -167,8 +186,22 @@ def rest_positions(data: BvhData) -> np.ndarray:
     return pos
 
 
-def guess_scale(data: BvhData) -> tuple[float, str]:
-    """Metres per file unit from the rest pose's size (see the module docstring).
+def _sample_frames(n: int, at_most: int = 240) -> np.ndarray:
+    return np.unique(np.linspace(0, n - 1, min(n, at_most)).round().astype(int)) if n else np.zeros(0, int)
+
+
+def guess_scale(data: BvhData, positions: np.ndarray | None = None,
+                joint_set: JointSet | None = None) -> tuple[float, str]:
+    """Metres per file unit from the performer's size (see the module docstring).
+
+    Parameters
+    ----------
+    data : BvhData
+    positions : ndarray, shape (n_frames, n_joints, 3), optional
+        Joint positions in file units with +y up (forward kinematics at scale
+        1, turned up); default: the rest pose.
+    joint_set : JointSet, optional
+        For the hip centre; default: the first root.
 
     Returns
     -------
@@ -176,17 +209,55 @@ def guess_scale(data: BvhData) -> tuple[float, str]:
     unit : str
         Key of :data:`UNIT_SCALES`.
     """
-    rest = rest_positions(data)
-    roots = [j for j, joint in enumerate(data.joints) if joint.parent < 0]
-    y = rest[:, 1]
-    extent = float(y.max() - y.min())
-    hip_height = float(rest[roots[0], 1] - y.min())
-    if extent <= 0:
+    if positions is None or positions.shape[0] == 0:
+        positions = rest_positions(data)[None]
+    frames = positions[_sample_frames(positions.shape[0])]
+    hip = joint_set.canonical_index("hip_center") if joint_set is not None else None
+    if hip is None:
+        hip = next(j for j, joint in enumerate(data.joints) if joint.parent < 0)
+    y = frames[:, :, 1]
+    extent = float(np.median(y.max(axis=1) - y.min(axis=1)))
+    hip_height = float(np.median(frames[:, hip, 1] - y.min(axis=1)))
+    if not extent > 0:
         return 1.0, "m"
-    # Legs reach well below the root: size by hip height, else by the upper body.
+    # Legs reach well below the hips: size by hip height, else by the upper body.
     size, reference = (hip_height, _HIP_HEIGHT_M) if hip_height > 0.3 * extent else (extent, _UPPER_BODY_M)
     unit = min(UNIT_SCALES, key=lambda u: abs(math.log(UNIT_SCALES[u] * size / reference)))
     return UNIT_SCALES[unit], unit
+
+
+def detect_up(positions: np.ndarray, joint_set: JointSet) -> str:
+    """Which file axis is up, ``"y"`` or ``"z"``: where the spine points over the clip.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (n_frames, n_joints, 3)
+        Any unit, the file's frame.
+    joint_set : JointSet
+        Needs ``hip_center`` (or ``spine``) and ``neck`` (or ``head``); without
+        them the BVH convention (+y) is kept.
+
+    Returns
+    -------
+    str
+        ``"z"`` when the median spine direction is within about 45 degrees of
+        +z and nearer +z than +y, else ``"y"``.
+    """
+    idx = joint_set.canonical_indices()
+    bottom = idx.get("hip_center", idx.get("spine"))
+    top = idx.get("neck", idx.get("head"))
+    if bottom is None or top is None or bottom == top or positions.shape[0] == 0:
+        return "y"
+    frames = _sample_frames(positions.shape[0])
+    spine = positions[frames, top] - positions[frames, bottom]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        spine = spine / np.linalg.norm(spine, axis=1, keepdims=True)
+    direction = np.nanmedian(spine, axis=0) if np.isfinite(spine).any() else np.array([0.0, 1.0, 0.0])
+    norm = float(np.linalg.norm(direction))
+    if not norm > 0:
+        return "y"
+    direction = direction / norm
+    return "z" if direction[2] >= _Z_UP_COS and direction[2] > direction[1] else "y"
 
 
 def read_bvh_data(path: str | Path) -> BvhData:
@@ -210,14 +281,20 @@ def read_bvh_data(path: str | Path) -> BvhData:
     return parse_bvh_text(text, path)
 
 
-def read_bvh(path: str | Path, scale: float | None = None) -> SkeletonClip:
-    """Read a BVH file into joint positions (metres) and global rotations.
+def read_bvh(path: str | Path, scale: float | None = None, joint_map: Mapping[str, str] | None = None,
+             up: str = "auto") -> SkeletonClip:
+    """Read a BVH file into joint positions (metres, +y up) and global rotations.
 
     Parameters
     ----------
     path : str or Path
     scale : float, optional
         Metres per file unit; ``None`` guesses it (see the module docstring).
+    joint_map : mapping of str to str, optional
+        Canonical role -> joint name, overriding the name matching
+        (:func:`core.rig_names.load_joint_map`).
+    up : {"auto", "y", "z"}
+        The file's up axis; ``"auto"`` detects it (:func:`detect_up`).
 
     Returns
     -------
@@ -226,32 +303,43 @@ def read_bvh(path: str | Path, scale: float | None = None) -> SkeletonClip:
         and end site in file order; ``orientations`` shape
         (n_frames, n_joints, 3, 3); every joint valid; ``times`` = frame index
         times ``Frame Time``. ``meta`` (JSON-safe) holds ``frame_time``,
-        ``scale``, ``units`` and ``bvh_joints`` (the hierarchy, for export).
+        ``scale``, ``units``, ``up`` and ``bvh_joints`` (the hierarchy, for export).
 
     Raises
     ------
     InputFormatError
-        Malformed file, naming the file and line.
+        Malformed file, naming the file and line; a joint map naming a joint
+        the file does not have.
     """
+    if up not in UP_AXES:
+        raise ValueError(f"up must be one of {', '.join(UP_AXES)}, got {up!r}")
     data = read_bvh_data(path)
-    if scale is None:
-        scale, unit = guess_scale(data)
-    else:
-        if not (math.isfinite(scale) and scale > 0):
-            raise ValueError(f"scale must be a positive number of metres per unit, got {scale!r}")
-        unit = "given"
-    positions, orientations = forward_kinematics(data, scale)
     names = [j.name for j in data.joints]
     if len(set(names)) != len(names):
         dup = next(n for n in names if names.count(n) > 1)
         raise InputFormatError(f"joint name {dup!r} appears twice in the hierarchy", path)
-    joint_set = bvh_joint_set(names, [j.parent for j in data.joints], name="bvh")
+    joint_set = bvh_joint_set(names, [j.parent for j in data.joints], name="bvh", joint_map=joint_map,
+                              source=str(path))
+    positions, orientations = forward_kinematics(data, 1.0)
+    if up == "auto":
+        up = detect_up(positions, joint_set)
+    if up != "y":
+        turn = UP_ROTATIONS[up]
+        positions = positions @ turn.T
+        orientations = np.einsum("ij,nkjl->nkil", turn, orientations)
+    if scale is None:
+        scale, unit = guess_scale(data, positions, joint_set)
+    else:
+        if not (math.isfinite(scale) and scale > 0):
+            raise ValueError(f"scale must be a positive number of metres per unit, got {scale!r}")
+        unit = "given"
+    positions *= scale
     times = np.arange(data.n_frames) * data.frame_time
     return SkeletonClip(joint_set=joint_set, times=times, positions=positions,
                         valid=np.ones(positions.shape[:2], dtype=bool), source=str(path),
                         orientations=orientations,
                         meta={"format": "bvh", "frame_time": data.frame_time, "scale": float(scale), "units": unit,
-                              "bvh_joints": hierarchy_meta(data)})
+                              "up": up, "bvh_joints": hierarchy_meta(data)})
 
 
 def write_bvh(data: BvhData | SkeletonClip, path: str | Path, precision: int = 6) -> None:

@@ -18,6 +18,11 @@ from core.io.bvh_parse import BvhData, BvhJoint
 from core.skeleton import SkeletonClip
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
+#: Rotation taking a file's frame to +y up, per up axis of the file (:func:`core.io.bvh.read_bvh`).
+UP_ROTATIONS: dict[str, np.ndarray] = {
+    "y": np.eye(3),
+    "z": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]),  # (x, y, z) -> (x, z, -y)
+}
 
 
 def hierarchy_meta(data: BvhData) -> list[dict]:
@@ -98,6 +103,10 @@ def clip_to_bvh_data(clip: SkeletonClip) -> BvhData:
     scale = float(clip.meta.get("scale", 1.0))
     frame_time = float(clip.meta.get("frame_time") or (1.0 / clip.frame_rate if clip.n_frames > 1 else 1 / 30))
     pos, rot = clip.positions, clip.orientations
+    turn = UP_ROTATIONS.get(str(clip.meta.get("up", "y")))
+    if turn is not None and not np.array_equal(turn, np.eye(3)):  # read_bvh turned a Z-up file to +y up: write it back in the file's own frame
+        pos = pos @ turn
+        rot = np.einsum("ji,nkjl->nkil", turn, rot)
     columns = []
     for index, joint in enumerate(joints):
         if not joint.channels:

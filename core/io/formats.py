@@ -105,7 +105,8 @@ def _is_number(text: str) -> bool:
     return True
 
 
-def load_skeleton(path_or_url: str | Path, fmt: str = "auto", scale: float | None = None) -> SkeletonClip:
+def load_skeleton(path_or_url: str | Path, fmt: str = "auto", scale: float | None = None,
+                  joint_map: dict[str, str] | None = None, up: str = "auto") -> SkeletonClip:
     """Load a skeleton clip from a file or a ``demo://`` address.
 
     Parameters
@@ -115,6 +116,11 @@ def load_skeleton(path_or_url: str | Path, fmt: str = "auto", scale: float | Non
         Ignored for ``demo://`` addresses.
     scale : float, optional
         BVH only: metres per file unit (default: guessed).
+    joint_map : dict, optional
+        BVH only: canonical role -> joint name, overriding the name matching
+        (:func:`core.rig_names.load_joint_map`).
+    up : {"auto", "y", "z"}
+        BVH only: the file's up axis (default: detected).
 
     Returns
     -------
@@ -150,7 +156,7 @@ def load_skeleton(path_or_url: str | Path, fmt: str = "auto", scale: float | Non
     if fmt == "bvh":
         from core.io.bvh import read_bvh
 
-        return read_bvh(path, scale=scale)
+        return read_bvh(path, scale=scale, joint_map=joint_map, up=up)
     from core.io.skeleton_csv import read_skeleton_csv
 
     return read_skeleton_csv(path)
