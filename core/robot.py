@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from core.errors import ProfileError
+from core.robot_chain import ArmSpec, parse_retarget_table
 from core.trajectory import HUMAN_ANGLES, JointTrajectory
 
 RESOURCES = Path(__file__).resolve().parent.parent / "resources"
@@ -68,6 +69,11 @@ class RobotProfile:
     joints: tuple[JointSpec, ...]
     path: str = ""
     mjcf: str | None = None
+    #: "chain" (solve the arm chains of ``arms``) or "geometric" (angle by angle, ``source``/``scale``/``offset_deg``).
+    retarget_method: str = "geometric"
+    #: (MJCF torso body, its forward, left and up axes) for the chain method.
+    torso_frame: tuple[str, str, str, str] = ("torso", "+x", "+y", "+z")
+    arms: tuple[ArmSpec, ...] = ()
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -152,11 +158,18 @@ class RobotProfile:
             out.append(src)
         return out
 
-    def retarget(self, human: JointTrajectory, clip_to_limits: bool = True) -> JointTrajectory:
+    def retarget(self, human: JointTrajectory, clip_to_limits: bool = True,
+                 method: str | None = None) -> JointTrajectory:
         """Human angles -> robot joint targets inside the joint limits.
 
-        Joints without a source, and samples whose source angle is invalid,
-        take the rest pose and are marked invalid.
+        With the chain method (the profile's ``[retarget]`` arms), each arm's
+        joints are solved so that the robot's upper arm and forearm point
+        where the human reference chain of the human angles points
+        (:mod:`core.robot_chain`), frame after frame with continuity. Other
+        joints, and every joint with ``method="geometric"``, take their
+        ``source`` angle times ``scale`` plus ``offset_deg``. Joints without a
+        source, and samples whose source angle is invalid, take the rest
+        pose; invalid samples are marked.
 
         Parameters
         ----------
@@ -164,12 +177,16 @@ class RobotProfile:
             Columns named as in :data:`core.trajectory.HUMAN_ANGLES` (any subset).
         clip_to_limits : bool
             Clip to ``[min_deg, max_deg]`` (the safety layer clips again later).
+        method : {"chain", "geometric"}, optional
+            Default: the profile's ``retarget_method``.
 
         Returns
         -------
         JointTrajectory
-            Columns in :attr:`joint_names` order, degrees.
+            Columns in :attr:`joint_names` order, degrees; ``meta["at_limit"]``
+            lists, per joint, whether the chain solution sat at a limit (chain method).
         """
+        method = method or self.retarget_method
         n = human.n_frames
         out = np.empty((n, len(self.joints)))
         valid = np.zeros((n, len(self.joints)), dtype=bool)
@@ -193,18 +210,26 @@ class RobotProfile:
             out[:, k] = np.where(ok, spec.scale * value + spec.offset_deg, spec.rest_deg)
             valid[:, k] = ok
             repaired[:, k] = human.repaired[:, c]
+        meta: dict = {"robot": self.name, "method": method}
+        if method == "chain" and self.arms:
+            from core.robot_chain import retarget_arms
+
+            meta["at_limit"] = retarget_arms(self, human, out, valid, repaired)
         if clip_to_limits:
             out = np.clip(out, self.min_deg, self.max_deg)
         return JointTrajectory(
             times=human.times.copy(), angles=out, joints=self.joint_names, valid=valid,
-            repaired=repaired, source=human.source, meta={"robot": self.name},
+            repaired=repaired, source=human.source, meta=meta,
         )
 
-    def retarget_frame(self, human_angles: dict[str, float]) -> np.ndarray:
+    def retarget_frame(self, human_angles: dict[str, float], method: str | None = None) -> np.ndarray:
         """One live sample: human angle name -> degrees; returns shape (n_joints,).
 
-        Missing or NaN sources give NaN for that joint (the caller holds it).
+        The same mapping as :meth:`retarget` for a single frame (the chain
+        method starts each arm from the angle-by-angle mapping, so it needs
+        no state). Missing or NaN sources give NaN for that joint (the caller holds it).
         """
+        method = method or self.retarget_method
         out = np.full(len(self.joints), np.nan)
         for k, (spec, src) in enumerate(zip(self.joints, self.source_map())):
             if src is None:
@@ -214,7 +239,17 @@ class RobotProfile:
             if self.retarget_mode == "mirror" and src == "head_yaw":
                 v = -v
             out[k] = spec.scale * v + spec.offset_deg
+        if method == "chain" and self.arms:
+            from core.robot_chain import retarget_arms_frame
+
+            retarget_arms_frame(self, human_angles, out)
         return np.clip(out, self.min_deg, self.max_deg)
+
+    def arm_chains(self) -> tuple:
+        """The arms of the chain method (:func:`core.robot_chain.robot_arms`; reads the MJCF once)."""
+        from core.robot_chain import robot_arms
+
+        return robot_arms(self)
 
 
 # --- loading -----------------------------------------------------------------
@@ -316,12 +351,21 @@ def profile_from_dict(data: dict, path: str = "<profile>") -> RobotProfile:
         seen_names.add(jname)
         seen_ids.add(spec.servo_id)
         joints.append(spec)
+    unknown_tables = set(data) - {"robot", "servo_models", "joints", "retarget"}
+    if unknown_tables:
+        raise ProfileError(f"{path}: unknown table(s) {', '.join(sorted(unknown_tables))}")
+    method, torso_frame, arms = "geometric", ("torso", "+x", "+y", "+z"), ()
+    if "retarget" in data:
+        method, torso_frame, arms = parse_retarget_table(data["retarget"], tuple(j.name for j in joints), path)
+    mjcf = _field(robot, "mjcf", str, w, required=False)
+    if arms and mjcf is None:
+        raise ProfileError(f"{path}: [retarget] arms need [robot] field 'mjcf' (the MuJoCo model they are read from)")
     return RobotProfile(
         name=name,
         description=_field(robot, "description", str, w, default="", required=False),
         protocol=protocol, baudrate=baud, servo_model=model, retarget_mode=mode,
-        joints=tuple(joints), path=path,
-        mjcf=_field(robot, "mjcf", str, w, required=False),
+        joints=tuple(joints), path=path, mjcf=mjcf,
+        retarget_method=method, torso_frame=torso_frame, arms=arms,
     )
 
 

@@ -12,6 +12,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 REPO = Path(__file__).resolve().parent.parent
 MSR_DIR = REPO.parent / "shared" / "data" / "msr_action3d"
+BANDAI_DIR = REPO.parent / "shared" / "data" / "bandai_waves"
 
 
 @pytest.fixture(scope="session")
@@ -26,6 +27,15 @@ def msr_dir() -> Path:
 def msr_files(msr_dir: Path) -> list[Path]:
     """All MSR skeleton files, sorted."""
     return sorted(msr_dir.glob("*_skeleton3D.txt"))
+
+
+@pytest.fixture(scope="session")
+def bandai_files() -> list[Path]:
+    """All Bandai waving BVH files, sorted (skip with a reason if absent)."""
+    files = sorted(BANDAI_DIR.glob("*.bvh"))
+    if not files:
+        pytest.skip(f"real BVH recordings not found at {BANDAI_DIR} (needs the project's ../shared/data)")
+    return files
 
 
 @pytest.fixture

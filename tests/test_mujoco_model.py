@@ -55,6 +55,7 @@ def test_library_check_agrees_and_catches_an_edited_limit(profile, model, tmp_pa
     data = tomllib.loads((ROBOTS_DIR / "bioloid.toml").read_text())
     data["joints"][4]["max_deg"] = 120.0   # r_elbow: 130 in the MJCF
     data["joints"][0]["name"] = "r_arm_pitch"
+    data["retarget"]["arms"][0]["joints"][0] = "r_arm_pitch"   # the profile stays consistent in itself
     edited = profile_from_dict(data, str(ROBOTS_DIR / "bioloid.toml"))
     problems = model_mismatches(model, edited)
     assert any("r_elbow" in p and "range" in p for p in problems)

@@ -2,8 +2,11 @@
 
 For a single frame, scalar ``math`` on Python floats is several times faster
 than numpy (whose per-call overhead dominates 20-joint arrays), so this module
-repeats the geometry of :mod:`core.capture.angles` in scalar form. The two are
-tested against each other.
+repeats the geometry of :mod:`core.capture.angles` (and the arm directions of
+:mod:`core.capture.chain`) in scalar form. They are tested against each other.
+With ``method="chain"`` (the default) the arm angles are the human reference
+chain's, from the same solver step as the batch path
+(:func:`core.capture.chain_track.track_frame`, via :class:`ArmTracker`).
 """
 
 from __future__ import annotations
@@ -13,7 +16,9 @@ from operator import itemgetter
 
 import numpy as np
 
+from core.capture import chain_kernel, chain_solve, chain_track
 from core.capture.angles import PITCH_LOW, PITCH_UNWRAP_HIGH, PITCH_UNWRAP_LOW, torso_roles
+from core.capture.chain import DEFAULT_CHAIN_SETTINGS, HUMAN_CHAINS, ArmChain, ChainSettings
 from core.capture.filters import OneEuroFilter
 from core.skeleton import JointSet, SkeletonFrame
 from core.trajectory import HUMAN_ANGLES
@@ -112,12 +117,142 @@ class FrameAngles:
         return [lp, lr, le, rp, rr, re, math.nan, lean]
 
 
+class FrameDirections:
+    """Scalar per-frame arm directions in the torso frame (see :func:`core.capture.chain.arm_directions`).
+
+    ``__call__`` fills ``self.up[side]`` and ``self.fore[side]`` (ndarray (3,),
+    forward/left/up components, NaN where unknown) for ``side`` in ``"left"``,
+    ``"right"``, and returns whether the torso frame was found.
+    """
+
+    def __init__(self, joint_set: JointSet):
+        ls, rs, top, bottom = torso_roles(joint_set)
+        idx = joint_set.canonical_indices()
+        self._pick = itemgetter(ls, rs, top, bottom, idx["left_elbow"], idx["left_wrist"],
+                                idx["right_elbow"], idx["right_wrist"])
+        self.up = {side: np.full(3, math.nan) for side in ("left", "right")}
+        self.fore = {side: np.full(3, math.nan) for side in ("left", "right")}
+
+    def __call__(self, positions: np.ndarray) -> bool:
+        (lsx, lsy, lsz), (rsx, rsy, rsz), (tx, ty, tz), (bx, by, bz), \
+            le, lw, re, rw = self._pick(positions.tolist())
+        lx, ly, lz = lsx - rsx, lsy - rsy, lsz - rsz
+        n = math.sqrt(lx * lx + ly * ly + lz * lz)
+        if n > 0.0:
+            lx, ly, lz = lx / n, ly / n, lz / n
+            ux, uy, uz = tx - bx, ty - by, tz - bz
+            d = ux * lx + uy * ly + uz * lz
+            ux, uy, uz = ux - d * lx, uy - d * ly, uz - d * lz
+            n = math.sqrt(ux * ux + uy * uy + uz * uz)
+        if not n > 0.0:
+            for side in ("left", "right"):
+                self.up[side][:] = math.nan
+                self.fore[side][:] = math.nan
+            return False
+        ux, uy, uz = ux / n, uy / n, uz / n
+        fx, fy, fz = ly * uz - lz * uy, lz * ux - lx * uz, lx * uy - ly * ux
+        for side, sh, el, wr in (("left", (lsx, lsy, lsz), le, lw), ("right", (rsx, rsy, rsz), re, rw)):
+            for out, (px, py, pz), (qx, qy, qz) in ((self.up[side], sh, el), (self.fore[side], el, wr)):
+                vx, vy, vz = qx - px, qy - py, qz - pz
+                a, b, c = vx * fx + vy * fy + vz * fz, vx * lx + vy * ly + vz * lz, vx * ux + vy * uy + vz * uz
+                m = math.sqrt(a * a + b * b + c * c)
+                if m > 0.0:  # False for NaN too
+                    out[0], out[1], out[2] = a / m, b / m, c / m
+                else:
+                    out[:] = math.nan
+        return True
+
+
+class ArmTracker:
+    """One arm chain solved frame after frame: the live twin of ``ArmChain.solve_sequence`` (same step).
+
+    Parameters
+    ----------
+    chain : ArmChain
+    settings : ChainSettings
+    """
+
+    def __init__(self, chain: ArmChain, settings: ChainSettings = DEFAULT_CHAIN_SETTINGS):
+        self.chain = chain
+        self._args = chain.tracker_args()
+        self._params = settings.params()
+        self._state = np.zeros(8 + chain.n_joints)
+        self._scratch = chain_kernel.make_scratch(chain.n_joints)
+        self._q = np.empty(chain.n_joints)
+
+    def reset(self) -> None:
+        self._state[chain_track.STATE_HAVE] = 0.0
+
+    def update(self, t: float, up: np.ndarray, fore: np.ndarray) -> np.ndarray | None:
+        """Joints (m,) in degrees for directions ``up``/``fore`` at ``t``; ``None`` when the upper arm is unknown."""
+        if not math.isfinite(up[0]):
+            return None
+        chain_track.track_frame(*self._args, up, fore, float(t), self._params, self._state, self._q,
+                                 *self._scratch)
+        return self._q * _DEG
+
+
+class ArmsTracker:
+    """Every arm chain of one skeleton, solved per frame in one compiled call (``chain_track.live_frame``).
+
+    The live twin of solving each chain with ``ArmChain.solve_sequence`` on
+    :func:`core.capture.chain.arm_directions`: the same step
+    (``chain_track.track_frame``) on the same directions.
+
+    Parameters
+    ----------
+    joint_set : JointSet
+    chains : list of ArmChain
+        All with the same number of joints.
+    person : list of str
+        The person's arm (``"left"``/``"right"``) that drives each chain.
+    mirrored : list of bool
+        Reflect the person's left/right for that chain (the mirror mode).
+    settings : ChainSettings
+    """
+
+    def __init__(self, joint_set: JointSet, chains: list[ArmChain], person: list[str], mirrored: list[bool],
+                 settings: ChainSettings = DEFAULT_CHAIN_SETTINGS):
+        m = chains[0].n_joints
+        if any(c.n_joints != m for c in chains):
+            raise ValueError("ArmsTracker needs chains with the same number of joints")
+        ls, rs, top, bottom = torso_roles(joint_set)
+        idx = joint_set.canonical_indices()
+        self.chains = chains
+        self._rows = np.array([ls, rs, top, bottom, idx["left_elbow"], idx["left_wrist"], idx["right_elbow"],
+                               idx["right_wrist"]], dtype=np.int64)
+        self._geo = np.ascontiguousarray(np.stack([np.vstack([c.axes, c.upper_rest, c.fore_rest]) for c in chains]))
+        self._lim = np.ascontiguousarray(np.stack([np.vstack(c.tracker_args()[4:7]) for c in chains]))
+        self._n_upper = np.array([c.n_upper for c in chains], dtype=np.int64)
+        self._person = np.array([0 if p == "left" else 1 for p in person], dtype=np.int64)
+        self._mirrored = np.array(mirrored, dtype=np.bool_)
+        self._params = settings.params()
+        k = len(chains)
+        self._state = np.zeros((k, 8 + m))
+        scratch = [chain_kernel.make_scratch(m) for _ in chains]
+        self._scratch = tuple(np.ascontiguousarray(np.stack([s[i] for s in scratch])) for i in range(4))
+        self._q = np.empty((k, m))
+        #: The person's directions of the last frame: (2 sides left/right, upper/forearm, 3).
+        self.dirs = np.full((2, 2, 3), math.nan)
+
+    def update(self, t: float, positions: np.ndarray) -> np.ndarray:
+        """Joints of every chain, degrees, shape (n_chains, m); NaN where unknown."""
+        chain_track.live_frame(np.ascontiguousarray(positions, dtype=np.float64), self._rows, self._geo, self._lim,
+                                self._n_upper, self._person, self._mirrored, self._params, float(t), self._state,
+                                self._q, *self._scratch, self.dirs)
+        return self._q * _DEG
+
+
 class LiveAngleTracker:
     """Causal per-frame human angles with glitch rejection and One Euro smoothing.
 
     Parameters
     ----------
     joint_set : JointSet
+    method : {"chain", "geometric"}
+        Arm angles from the human reference chain (continuous, as the batch
+        path) or the paper's per-frame geometry.
+    chain_settings : ChainSettings
     min_cutoff, beta, d_cutoff : float
         One Euro settings shared by every angle (degrees, Hz).
     max_jump_deg : float
@@ -138,9 +273,18 @@ class LiveAngleTracker:
 
     def __init__(self, joint_set: JointSet, min_cutoff: float = 1.5, beta: float = 0.02,
                  d_cutoff: float = 1.0, max_jump_deg: float = 60.0, max_hold: int = 3,
-                 reset_after_s: float = 0.5):
+                 reset_after_s: float = 0.5, method: str = "geometric",
+                 chain_settings: ChainSettings = DEFAULT_CHAIN_SETTINGS):
+        if method not in ("chain", "geometric"):
+            raise ValueError(f"unknown angle method {method!r}; choose chain or geometric")
         self.joints = HUMAN_ANGLES
+        self.method = method
         self._angles = FrameAngles(joint_set)
+        self._chain = None
+        if method == "chain":
+            self._chain = ArmsTracker(joint_set, [HUMAN_CHAINS["left"], HUMAN_CHAINS["right"]], ["left", "right"],
+                                      [False, False], chain_settings)
+        self._chain_cols = [[HUMAN_ANGLES.index(j) for j in HUMAN_CHAINS[side].joints] for side in ("left", "right")]
         self._filters = [OneEuroFilter(min_cutoff, beta, d_cutoff) for _ in HUMAN_ANGLES]
         self.max_jump_deg = float(max_jump_deg)
         self.max_hold = int(max_hold)
@@ -179,6 +323,11 @@ class LiveAngleTracker:
     def update_list(self, t: float, positions: np.ndarray) -> list[float]:
         """:meth:`update` on a bare time and positions array, returning a list (fastest)."""
         raw = self._angles(positions)
+        if self._chain is not None:
+            q = self._chain.update(t, positions).tolist()
+            for arm, cols in enumerate(self._chain_cols):
+                for k, c in enumerate(cols):
+                    raw[c] = q[arm][k]
         out = [math.nan] * _N
         valid = [False] * _N
         held = [False] * _N
@@ -193,9 +342,10 @@ class LiveAngleTracker:
                 flt.reset()
                 holds[k] = 0
             else:
-                if k in _PITCH_K:
+                if k in _PITCH_K and self._chain is None:
                     # Pitch: take the turn-equivalent closest to the last value (continuous,
                     # no wrap), but never beyond the range a clip's unwrapped pitch may reach.
+                    # (The chain's pitch is continuous already.)
                     x += 360.0 * round((prev - x) / 360.0)
                     if not PITCH_UNWRAP_LOW <= x < PITCH_UNWRAP_HIGH:
                         x = raw[k]
@@ -214,6 +364,13 @@ class LiveAngleTracker:
             valid[k] = True
         self._valid = valid
         self._held = held
+        if self._chain is not None:
+            for k in _PITCH_K:  # named in the clip range by whole turns, as the batch path does
+                x = out[k]
+                if x >= PITCH_UNWRAP_HIGH:
+                    out[k] = x - 360.0 * math.ceil((x - PITCH_UNWRAP_HIGH + 1e-9) / 360.0)
+                elif x < PITCH_UNWRAP_LOW:
+                    out[k] = x + 360.0 * math.ceil((PITCH_UNWRAP_LOW - x) / 360.0)
         return out
 
     def angles_dict(self, values: np.ndarray | list[float]) -> dict[str, float]:

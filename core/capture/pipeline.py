@@ -1,7 +1,18 @@
 """Skeleton clips -> human angles -> robot joint targets.
 
-``clip_to_angles`` is the recorded-clip path: vectorised angles, pitch
-unwrapped over time, glitches repaired, then zero-phase smoothing.
+``clip_to_angles`` is the recorded-clip path: human angles, glitches
+repaired, then zero-phase smoothing. Two methods give the arm angles:
+
+* ``"geometric"`` (default for the human angles): the paper's per-frame
+  geometry (Eq. 7-8, :mod:`core.capture.angles`), its pitch unwrapped over
+  time: the human angles the docs define;
+* ``"chain"``: the human reference arm chain solved against the person's
+  upper-arm and forearm directions, least squares, continuous from frame to
+  frame (:mod:`core.capture.chain`).
+
+Robot joint targets (``clip_to_robot``) are solved on the robot's own arm
+chains by default (:mod:`core.capture.retarget`).
+
 :class:`~core.capture.live.LiveAngleTracker` is the live path (re-exported here).
 """
 
@@ -11,14 +22,19 @@ from typing import Sequence
 
 import numpy as np
 
-from core.capture.angles import COL, PHYSICAL_RANGES, positions_to_angles, unwrap_pitch_stacked
+from core.capture.angles import (COL, PHYSICAL_RANGES, PITCH_LOW, PITCH_UNWRAP_HIGH, PITCH_UNWRAP_LOW,
+                                 positions_to_angles, unwrap_pitch_stacked)
+from core.capture.chain import DEFAULT_CHAIN_SETTINGS, HUMAN_CHAINS, ChainSettings, arm_directions
 from core.capture.cleanup import CleanupSettings, detect_glitches, fill_stacked, frame_step, gap_runs
 from core.capture.filters import DEFAULT_CUTOFF_HZ, MIN_SMOOTH_RUN, smooth_series_inplace
 from core.capture.live import LiveAngleTracker
-from core.robot import RobotProfile, load_profile
+from core.capture.segments import segment_medians
+from core.robot import RobotProfile
 from core.skeleton import SkeletonClip
 from core.trajectory import HUMAN_ANGLES, JointTrajectory
 
+#: Methods of the arm angles (see the module docstring).
+METHODS = ("chain", "geometric")
 _BOUNDED = {COL[n]: PHYSICAL_RANGES[n] for n in
             ("left_shoulder_pitch", "left_shoulder_roll", "left_elbow",
              "right_shoulder_pitch", "right_shoulder_roll", "right_elbow")}
@@ -30,7 +46,8 @@ _PITCH_COLS = [COL["left_shoulder_pitch"], COL["right_shoulder_pitch"]]
 
 def clip_to_angles(clip: SkeletonClip, smooth: bool = True, repair: bool = True,
                    cutoff_hz: float = DEFAULT_CUTOFF_HZ,
-                   settings: CleanupSettings = CleanupSettings()) -> JointTrajectory:
+                   settings: CleanupSettings = CleanupSettings(), method: str = "geometric",
+                   chain_settings: ChainSettings = DEFAULT_CHAIN_SETTINGS) -> JointTrajectory:
     """Human joint angles of a recorded clip.
 
     Parameters
@@ -43,21 +60,26 @@ def clip_to_angles(clip: SkeletonClip, smooth: bool = True, repair: bool = True,
         them and short gaps of lost frames; flagged in ``repaired``.
     cutoff_hz : float
     settings : CleanupSettings
+    method : {"chain", "geometric"}
+        How the arm angles are found (see the module docstring).
+    chain_settings : ChainSettings
+        Continuity of the chain method.
 
     Returns
     -------
     JointTrajectory
         Columns :data:`HUMAN_ANGLES`, degrees; NaN and ``valid=False`` where
         lost (long gaps, head yaw without orientations). ``meta`` holds
-        ``lost_frames`` (count in the source) and ``repaired_frames`` (frames
-        with any repaired angle).
+        ``lost_frames`` (count in the source), ``repaired_frames`` (frames
+        with any repaired angle) and ``method``.
     """
-    return clips_to_angles([clip], smooth, repair, cutoff_hz, settings)[0]
+    return clips_to_angles([clip], smooth, repair, cutoff_hz, settings, method, chain_settings)[0]
 
 
 def clips_to_angles(clips: Sequence[SkeletonClip], smooth: bool = True, repair: bool = True,
                     cutoff_hz: float = DEFAULT_CUTOFF_HZ,
-                    settings: CleanupSettings = CleanupSettings()) -> list[JointTrajectory]:
+                    settings: CleanupSettings = CleanupSettings(), method: str = "geometric",
+                    chain_settings: ChainSettings = DEFAULT_CHAIN_SETTINGS) -> list[JointTrajectory]:
     """:func:`clip_to_angles` over many clips, batched (same results).
 
     Clips of one joint set are stacked so the geometry and glitch detection
@@ -68,13 +90,15 @@ def clips_to_angles(clips: Sequence[SkeletonClip], smooth: bool = True, repair: 
     Parameters
     ----------
     clips : sequence of SkeletonClip
-    smooth, repair, cutoff_hz, settings : as for :func:`clip_to_angles`
+    smooth, repair, cutoff_hz, settings, method, chain_settings : as for :func:`clip_to_angles`
 
     Returns
     -------
     list of JointTrajectory
         One per clip, in order.
     """
+    if method not in METHODS:
+        raise ValueError(f"unknown angle method {method!r}; choose one of {', '.join(METHODS)}")
     out: list[JointTrajectory | None] = [None] * len(clips)
     groups: dict[tuple[int, bool], list[int]] = {}
     for i, c in enumerate(clips):
@@ -82,42 +106,55 @@ def clips_to_angles(clips: Sequence[SkeletonClip], smooth: bool = True, repair: 
             out[i] = JointTrajectory(times=np.zeros(0), angles=np.zeros((0, len(HUMAN_ANGLES))),
                                      joints=HUMAN_ANGLES, source=c.source,
                                      meta={"lost_frames": 0, "repaired_frames": 0, "smoothed": bool(smooth),
-                                           "cutoff_hz": float(cutoff_hz) if smooth else None})
+                                           "cutoff_hz": float(cutoff_hz) if smooth else None, "method": method})
             continue
         groups.setdefault((id(c.joint_set), c.orientations is not None), []).append(i)
     for members in groups.values():
         group = [clips[i] for i in members]
-        for i, traj in zip(members, _group_to_angles(group, smooth, repair, cutoff_hz, settings)):
+        for i, traj in zip(members, _group_to_angles(group, smooth, repair, cutoff_hz, settings, method,
+                                                     chain_settings)):
             out[i] = traj
     return out  # type: ignore[return-value]
 
 
 def _group_to_angles(group: list[SkeletonClip], smooth: bool, repair: bool, cutoff_hz: float,
-                     settings: CleanupSettings) -> list[JointTrajectory]:
+                     settings: CleanupSettings, method: str = "chain",
+                     chain_settings: ChainSettings = DEFAULT_CHAIN_SETTINGS) -> list[JointTrajectory]:
     """Clips sharing a joint set, stacked into one array for every stage."""
     lengths = np.array([c.n_frames for c in group])
     bounds = np.concatenate(([0], np.cumsum(lengths)))
     pos = group[0].positions if len(group) == 1 else np.concatenate([c.positions for c in group])
+    times = group[0].times if len(group) == 1 else np.concatenate([c.times for c in group])
     ori = None
     if group[0].orientations is not None:
         ori = group[0].orientations if len(group) == 1 else np.concatenate([c.orientations for c in group])
     values = positions_to_angles(pos, group[0].joint_set, ori)
-    _unwrap_pitch_columns(values, bounds)
+    if method == "chain":
+        chain_arm_angles(pos, group[0].joint_set, times, bounds, values, chain_settings)
+    else:
+        _unwrap_pitch_columns(values, bounds)
     finite = np.isfinite(values)
     repaired = np.zeros(values.shape, dtype=bool)
     if repair and len(values):
-        times = group[0].times if len(group) == 1 else np.concatenate([c.times for c in group])
         bad = detect_glitches(values, pos, group[0].joint_set, settings, bounds)
         if (bad | ~finite).any():
             values, repaired = fill_stacked(times, values, bad, bounds, settings.max_gap_s)
-            # Interpolation stays continuous; re-centre in case a whole turn was bridged.
-            _unwrap_pitch_columns(values, bounds)
+            if method != "chain":
+                # Interpolation stays continuous; re-centre in case a whole turn was bridged.
+                _unwrap_pitch_columns(values, bounds)
             finite = np.isfinite(values)
     if smooth and len(values):
         _smooth_group(group, values, finite, bounds, cutoff_hz)
         # Smoothing overshoots at hard bounds (a straight elbow reads -1; a
         # glitch folded back to the pitch limit rings past it): clip to them.
-        values[:, _BOUNDED_COLS] = np.clip(values[:, _BOUNDED_COLS], _BOUNDED_LO, _BOUNDED_HI)
+        if method == "chain":
+            _clip_roll_and_elbow(values)
+        else:
+            values[:, _BOUNDED_COLS] = np.clip(values[:, _BOUNDED_COLS], _BOUNDED_LO, _BOUNDED_HI)
+    if method == "chain" and len(values):
+        # The chain's pitch is continuous (it may pass a whole turn); only now is it named in
+        # the range a clip's pitch is reported in, by whole turns (the same arm pose).
+        values[:, _PITCH_COLS] = fold_pitch(values[:, _PITCH_COLS])
     result = []
     for k, c in enumerate(group):
         a, b = bounds[k], bounds[k + 1]
@@ -126,8 +163,46 @@ def _group_to_angles(group: list[SkeletonClip], smooth: bool, repair: bool, cuto
             times=c.times.copy(), angles=values[a:b], joints=HUMAN_ANGLES, valid=finite[a:b],
             repaired=fixed, source=c.source,
             meta={"lost_frames": int(c.lost_frames.sum()), "repaired_frames": int(fixed.any(axis=1).sum()),
-                  "smoothed": bool(smooth), "cutoff_hz": float(cutoff_hz) if smooth else None}))
+                  "smoothed": bool(smooth), "cutoff_hz": float(cutoff_hz) if smooth else None,
+                  "method": method}))
     return result
+
+
+def chain_arm_angles(positions: np.ndarray, joint_set, times: np.ndarray, bounds: np.ndarray, values: np.ndarray,
+                     chain_settings: ChainSettings = DEFAULT_CHAIN_SETTINGS) -> None:
+    """Replace the arm columns of ``values`` (n, len(HUMAN_ANGLES)) by the human chain's solution, in place.
+
+    Each stacked clip (``bounds``) is solved frame after frame from its start;
+    its pitch is then shifted by whole turns so that its median lies in the
+    single-frame range ``[PITCH_LOW, PITCH_LOW + 360)``.
+    """
+    if not len(values):
+        return
+    starts = np.zeros(len(values), dtype=bool)
+    starts[bounds[:-1]] = True
+    for side, (up, fore) in arm_directions(positions, joint_set).items():
+        q, _ = HUMAN_CHAINS[side].solve_sequence(up, fore, times, starts, chain_settings)
+        for k, name in enumerate(HUMAN_CHAINS[side].joints):
+            values[:, COL[name]] = q[:, k]
+    p = values[:, _PITCH_COLS]
+    med = np.repeat(segment_medians(p, bounds), np.diff(bounds), axis=0)
+    with np.errstate(invalid="ignore"):
+        values[:, _PITCH_COLS] = p - 360.0 * np.floor((np.where(np.isfinite(med), med, PITCH_LOW) - PITCH_LOW) / 360.0)
+
+
+def fold_pitch(pitch: np.ndarray) -> np.ndarray:
+    """Pitch by whole turns into ``[PITCH_UNWRAP_LOW, PITCH_UNWRAP_HIGH)`` (the same arm pose), any shape."""
+    with np.errstate(invalid="ignore"):
+        high = pitch >= PITCH_UNWRAP_HIGH
+        low = pitch < PITCH_UNWRAP_LOW
+        out = np.where(high, pitch - 360.0 * np.ceil((pitch - PITCH_UNWRAP_HIGH + 1e-9) / 360.0), pitch)
+        return np.where(low, out + 360.0 * np.ceil((PITCH_UNWRAP_LOW - out) / 360.0), out)
+
+
+def _clip_roll_and_elbow(values: np.ndarray) -> None:
+    for name in ("left_shoulder_roll", "right_shoulder_roll", "left_elbow", "right_elbow"):
+        lo, hi = PHYSICAL_RANGES[name]
+        values[:, COL[name]] = np.clip(values[:, COL[name]], lo, hi)
 
 
 def _unwrap_pitch_columns(values: np.ndarray, bounds: np.ndarray) -> None:
@@ -161,28 +236,11 @@ def _smooth_group(group: list[SkeletonClip], values: np.ndarray, finite: np.ndar
 
 
 def clip_to_robot(clip: SkeletonClip, profile: RobotProfile | str = "bioloid", smooth: bool = True,
-                  repair: bool = True) -> JointTrajectory:
-    """Robot joint targets of a recorded clip (human angles retargeted by ``profile``).
+                  repair: bool = True, method: str | None = None) -> JointTrajectory:
+    """Robot joint targets of a recorded clip: :func:`core.capture.retarget.clip_to_robot`."""
+    from core.capture.retarget import clip_to_robot as to_robot
 
-    Parameters
-    ----------
-    clip : SkeletonClip
-    profile : RobotProfile or str
-        A profile, or a built-in name / file path for :func:`core.robot.load_profile`.
-    smooth, repair : bool
-        As for :func:`clip_to_angles`.
-
-    Returns
-    -------
-    JointTrajectory
-        Columns ``profile.joint_names``, degrees inside the joint limits.
-    """
-    if not isinstance(profile, RobotProfile):
-        profile = load_profile(profile)
-    human = clip_to_angles(clip, smooth=smooth, repair=repair)
-    robot = profile.retarget(human)
-    robot.meta.update({k: v for k, v in human.meta.items() if k not in robot.meta})
-    return robot
+    return to_robot(clip, profile, smooth=smooth, repair=repair, method=method)
 
 
 __all__ = ["clip_to_angles", "clips_to_angles", "clip_to_robot", "LiveAngleTracker"]

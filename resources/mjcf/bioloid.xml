@@ -26,6 +26,11 @@
 
   Position actuators: one per joint, ctrlrange = the profile's limits in
   radians, force limited to the AX-12A's 1.5 N m stall torque.
+
+  Retargeting (the profile's [retarget] table) reads the arm chains from this
+  model at the zero pose: joint axes, the upper arm from the shoulder roll
+  joint to the elbow joint, the forearm from the elbow to the r_wrist/l_wrist
+  sites (group 5: not drawn).
 -->
 <mujoco model="bioloid">
   <compiler angle="degree" autolimits="true"/>
@@ -98,6 +103,7 @@
             <joint name="r_elbow" axis="0 -1 0" range="0 130"/>
             <geom name="r_forearm_bar" class="limb" fromto="0 0 -0.005 0 0 -0.07" size="0.011"/>
             <geom name="r_hand" class="bracket" pos="0 0 -0.08" size="0.012 0.008 0.014"/>
+            <site name="r_wrist" pos="0 0 -0.07" size="0.004" group="5"/>
           </body>
         </body>
       </body>
@@ -114,6 +120,7 @@
             <joint name="l_elbow" axis="0 -1 0" range="0 130"/>
             <geom name="l_forearm_bar" class="limb" fromto="0 0 -0.005 0 0 -0.07" size="0.011"/>
             <geom name="l_hand" class="bracket" pos="0 0 -0.08" size="0.012 0.008 0.014"/>
+            <site name="l_wrist" pos="0 0 -0.07" size="0.004" group="5"/>
           </body>
         </body>
       </body>

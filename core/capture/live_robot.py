@@ -1,0 +1,138 @@
+"""Live retargeting: one skeleton frame at a time -> robot joint targets (what ``mirror`` sends).
+
+The live twin of :func:`core.capture.retarget.clips_to_robot`: the same arm
+directions (scalar form, :class:`core.capture.live.FrameDirections`), the same
+solver step per robot arm (:class:`core.capture.live.ArmTracker`, continuity
+and speed bound included), then a causal One Euro filter per joint in place of
+the batch path's zero-phase smoothing, and the same speed bound after it
+(one compiled call each: ``chain_track.live_frame`` and ``chain_track.live_filter``).
+Without the filter (``smooth=False``) its output equals the batch path's
+unsmoothed output (tested); with it, they differ by the filters' lag only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from core.capture import chain_kernel, chain_solve, chain_track
+from core.capture.chain import DEFAULT_CHAIN_SETTINGS, ChainSettings
+from core.capture.filters import OneEuroFilter
+from core.capture.live import ArmsTracker, FrameAngles
+from core.robot import RobotProfile
+from core.skeleton import JointSet, SkeletonFrame
+from core.trajectory import HUMAN_ANGLES
+
+
+class LiveRetargeter:
+    """Causal robot joint targets from live skeleton frames.
+
+    Parameters
+    ----------
+    profile : RobotProfile
+        With ``[retarget]`` arms (chain method); other profiles are mapped
+        angle by angle from :class:`core.capture.live.LiveAngleTracker`'s angles.
+    joint_set : JointSet
+    min_cutoff, beta, d_cutoff : float
+        One Euro settings (Hz), as for :class:`core.capture.live.LiveAngleTracker`.
+    smooth : bool
+        Run the One Euro filters (False: the solver's output as it is).
+    reset_after_s : float
+        After a gap this long the filters restart.
+    chain_settings : ChainSettings
+
+    Attributes
+    ----------
+    valid : ndarray of bool, shape (n_joints,)
+        Joints of the last update with a target (undriven joints hold their rest pose: valid).
+    at_limit : ndarray of bool, shape (n_joints,)
+        Joints whose solution sat at a limit in the last update.
+    """
+
+    def __init__(self, profile: RobotProfile, joint_set: JointSet, min_cutoff: float = 1.5, beta: float = 0.02,
+                 d_cutoff: float = 1.0, smooth: bool = True, reset_after_s: float = 0.5,
+                 chain_settings: ChainSettings = DEFAULT_CHAIN_SETTINGS, **_ignored):
+        self.profile = profile
+        self.joints = profile.joint_names
+        n = len(profile.joints)
+        self._geometric = None
+        if profile.retarget_method != "chain" or not profile.arms:
+            from core.capture.live import LiveAngleTracker
+
+            self._geometric = LiveAngleTracker(joint_set, min_cutoff, beta, d_cutoff, reset_after_s=reset_after_s,
+                                               method="geometric")
+        arms = profile.arm_chains()
+        self._arms = [(arm, arm.chain.min_deg.tolist(), arm.chain.max_deg.tolist()) for arm in arms]
+        self._solver = ArmsTracker(joint_set, [a.chain for a in arms], [a.person_side for a in arms],
+                                   [a.mirrored for a in arms], chain_settings) if arms else None
+        arm_cols = {c for arm, *_ in self._arms for c in arm.columns}
+        sources = profile.source_map()
+        self._other = [k for k, src in enumerate(sources) if src is not None and k not in arm_cols]
+        self._frame_angles = FrameAngles(joint_set) if self._other else None
+        k, m = len(arms), (arms[0].chain.n_joints if arms else 0)
+        self._filt = np.full((k, m, 3), math.nan)  # One Euro state per arm joint: last time, value, speed
+        self._prev_out = np.full((k, m + 1), math.nan)  # last output per arm joint, then its time
+        self._prev_dirs = np.full((2, 2, 3), math.nan)
+        self._smoothed = np.empty((k, m))
+        self._person = np.array([0 if a.person_side == "left" else 1 for a in arms], dtype=np.int64)
+        self._vmax = np.array([np.radians(a.chain.max_speed_dps) for a in arms]).reshape(k, m)
+        OneEuroFilter(min_cutoff, beta, d_cutoff)  # validates the settings
+        self._one_euro = np.array([min_cutoff, beta, d_cutoff], dtype=np.float64)
+        self._smooth = bool(smooth)
+        self._settings = chain_settings
+        self._catch_up = math.radians(chain_settings.catch_up_dps)
+        self.reset_after_s = float(reset_after_s)
+        self._rest_list = profile.rest_deg.tolist()
+        self._limits = list(zip(profile.min_deg.tolist(), profile.max_deg.tolist()))
+        self._last_t = -math.inf
+        self.valid = np.zeros(n, dtype=bool)
+        self.at_limit = np.zeros(n, dtype=bool)
+
+    def update(self, frame: SkeletonFrame) -> np.ndarray:
+        """Targets (n_joints,) in degrees for one frame; NaN where unknown."""
+        return self.update_list(frame.time, frame.positions)
+
+    def update_list(self, t: float, positions: np.ndarray) -> np.ndarray:
+        """:meth:`update` on a bare time and positions array."""
+        if self._geometric is not None:
+            human = self._geometric.update_list(t, positions)
+            out_g = self.profile.retarget_frame(dict(zip(HUMAN_ANGLES, human)), method="geometric")
+            self.valid = np.isfinite(out_g)
+            return out_g
+        out = list(self._rest_list)
+        valid = [True] * len(out)
+        at_limit = [False] * len(out)
+        gap = t - self._last_t
+        restart = not (0.0 < gap <= self.reset_after_s)
+        if self._solver is not None:
+            q = self._solver.update(t, positions)
+            chain_track.live_filter(q, float(t), restart, self._smooth, self._filt, self._prev_out, self._solver.dirs,
+                                     self._prev_dirs, self._person, self._vmax, self._one_euro,
+                                     self._settings.speed_ratio, self._catch_up, self._smoothed)
+            raw, smoothed = q.tolist(), self._smoothed.tolist()
+            for (arm, lo, hi), q_arm, s_arm in zip(self._arms, raw, smoothed):
+                for k, c in enumerate(arm.columns):
+                    v = s_arm[k]
+                    if v != v:
+                        out[c], valid[c] = math.nan, False
+                        continue
+                    at_limit[c] = q_arm[k] <= lo[k] + 0.05 or q_arm[k] >= hi[k] - 0.05
+                    out[c] = v
+        if self._other:
+            human = self._frame_angles(positions)
+            sources = self.profile.source_map()
+            for k in self._other:
+                spec, src = self.profile.joints[k], sources[k]
+                v = human[HUMAN_ANGLES.index(src)]
+                if self.profile.retarget_mode == "mirror" and src == "head_yaw":
+                    v = -v
+                ok = math.isfinite(v)
+                out[k] = spec.scale * v + spec.offset_deg if ok else math.nan
+                valid[k] = ok
+        for k, (lo_k, hi_k) in enumerate(self._limits):
+            out[k] = min(max(out[k], lo_k), hi_k) if valid[k] else math.nan
+        self._last_t = t
+        self.valid = np.array(valid)
+        self.at_limit = np.array(at_limit)
+        return np.array(out)
