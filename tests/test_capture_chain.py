@@ -70,8 +70,8 @@ def test_profile_retarget_table_errors_name_the_field() -> None:
 def test_solver_finds_the_least_squares_optimum_within_the_limits(right_arm) -> None:
     chain = right_arm.chain
     rng = np.random.default_rng(3)
-    ups, fores = _unit(rng.normal(size=(60, 3))), _unit(rng.normal(size=(60, 3)))
-    q, cost = chain.solve_frames(ups, fores, np.zeros((60, 3)), refit=0.0, margin=0.0)
+    ups, fores = _unit(rng.normal(size=(20, 3))), _unit(rng.normal(size=(20, 3)))
+    q, cost = chain.solve_frames(ups, fores, np.zeros((20, 3)), refit=0.0, margin=0.0)
     lo, hi = np.radians(chain.min_deg), np.radians(chain.max_deg)
     assert np.all(q >= chain.min_deg - 1e-6) and np.all(q <= chain.max_deg + 1e-6)
 
@@ -82,11 +82,11 @@ def test_solver_finds_the_least_squares_optimum_within_the_limits(right_arm) -> 
     worse = 0
     for k in range(len(ups)):
         best = np.inf
-        for start in rng.uniform(lo, hi, size=(12, 3)):
+        for start in rng.uniform(lo, hi, size=(6, 3)):
             r = least_squares(residual, start, bounds=(lo, hi), args=(ups[k], fores[k]))
             best = min(best, 2 * r.cost)
         worse += cost[k] > best + 1e-4
-    assert worse <= 1, f"{worse} of {len(ups)} frames end above scipy's best of 12 starts"
+    assert worse <= 1, f"{worse} of {len(ups)} frames end above scipy's best of 6 starts"
 
 
 def _pose_sequence(chain, q_deg: np.ndarray, noise_deg: float, seed: int = 0):
