@@ -9,6 +9,11 @@ arms drop, so an emergency stop is visible in the preview.
 After a torque-off the safety layer stops writing; the limp robot then
 free-runs on the wall clock, advanced whenever :meth:`status` (polled by the
 engine each tick) or :meth:`render` (the GUI) is called.
+
+The sink is ``simulated``: when real servos are connected too, its sagged
+pose never decides where motion (re)starts; the engine puts it at the real
+robot's pose instead (:meth:`MujocoSink.follow_pose`), so the preview follows
+the robot.
 """
 
 from __future__ import annotations
@@ -26,6 +31,10 @@ from core.robot import RobotProfile
 #: Longest wall-clock gap (s) simulated in one go while limp (a paused GUI must
 #: not cause a burst of catch-up physics).
 MAX_FREE_RUN_S = 0.1
+#: Most engine time (s) one write simulates: after the engine thread was held up, the
+#: preview skips ahead instead of catching up (0.5 s of physics is ~12 ms of CPU in the
+#: engine's tick, which must stay short: see core/playback/watchdog.py).
+MAX_WRITE_STEP_S = 0.05
 
 
 class MujocoSink:
@@ -41,6 +50,8 @@ class MujocoSink:
     name : str
         Sink name the engine reports faults under.
     """
+
+    simulated = True
 
     def __init__(self, profile: RobotProfile | str = "bioloid", preview: MujocoPreview | None = None,
                  width: int = 320, height: int = 240, physics: bool = True, camera: str = "front_side",
@@ -82,11 +93,17 @@ class MujocoSink:
         """
         preview = self.preview
         preview.set_targets(targets_deg)
-        dt = 0.0 if self._last_t is None else max(0.0, float(t) - self._last_t)
+        dt = 0.0 if self._last_t is None else min(max(0.0, float(t) - self._last_t), MAX_WRITE_STEP_S)
         self._last_t = float(t)
         preview.step(dt)
         self._last_wall = time.monotonic()
         self._writes += 1
+
+    def follow_pose(self, pose_deg: np.ndarray) -> None:
+        """Show the real robot's pose (n_joints,) degrees: the model is put there, still (NaN: unchanged)."""
+        with self._free_run_lock:
+            self.preview.place(pose_deg)
+            self._last_wall = time.monotonic()
 
     def torque_on(self) -> None:
         """Actuators back on, holding the pose the robot has now (used on re-arm)."""

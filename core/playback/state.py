@@ -61,6 +61,10 @@ class EngineState:
     loop : bool
     motion_time : float or None
         The player's own time (s), if it has one.
+    section : str or None
+        The playing motion's section: ``intro``, ``loop``, ``outro``, ``return`` or ``end``.
+    holding : bool
+        Its loop is being held (sustain).
     amplitude, tempo : float
     offset_deg : float or ndarray
     tick_stats : TickStats
@@ -68,7 +72,14 @@ class EngineState:
         Latest status of each sink, in the order given to the engine.
     counters : dict
         ``limit_clips``, ``velocity_clamps``, ``nan_holds``, ``writes_failed``,
-        ``watchdog_trips``, ``source_errors``, ``listener_errors``.
+        ``watchdog_trips``, ``source_errors``, ``listener_errors``,
+        ``estop_latency_s``, ``source_interrupts``.
+    realtime : str
+        The loop thread's scheduling: ``granted (SCHED_FIFO priority 10)``,
+        ``refused (<why>)`` or ``off (not requested)``.
+    engine_watchdog : str
+        ``off`` or ``on (trips N, source interrupts M ...)``: the thread that
+        torques off when the engine thread is stuck.
     """
 
     mode: str
@@ -88,12 +99,16 @@ class EngineState:
     motion: str | None
     loop: bool
     motion_time: float | None
+    section: str | None
+    holding: bool
     amplitude: float
     tempo: float
     offset_deg: float | np.ndarray
     tick_stats: TickStats
     sinks: tuple[tuple[str, SinkStatus | None], ...]
     counters: dict
+    realtime: str = "off (not requested)"
+    engine_watchdog: str = "off"
 
     def summary(self) -> str:
         """One status line for a terminal."""
@@ -101,6 +116,8 @@ class EngineState:
         parts = [f"t={self.t:7.2f}s", f"mode={self.mode}"]
         if self.motion:
             parts.append(f"motion={self.motion}")
+            if self.section:
+                parts.append(f"section={self.section}{' (held)' if self.holding else ''}")
         parts.append(f"jitter p50/p99 {s.jitter_p50_ms:.2f}/{s.jitter_p99_ms:.2f} ms")
         parts.append(f"overruns {s.overruns}")
         if self.watchdog not in ("off", "ok"):
