@@ -149,3 +149,17 @@ def test_rig_that_needs_a_joint_map_and_a_z_up_file(tmp_path: Path) -> None:
         header, rows = read_rows(out)
         lean[flag] = float(rows[0][header.index("torso_lean")])
     assert abs(lean["auto"]) < 1 and abs(lean["z"]) < 1 and abs(lean["y"]) > 60
+
+
+def test_method_flag_chooses_the_robot_chain_or_the_papers_angles(tmp_path: Path) -> None:
+    chain, geometric = tmp_path / "chain.csv", tmp_path / "geometric.csv"
+    r = run_core("angles", "demo://", "-o", str(chain))
+    assert r.returncode == 0, r.stderr
+    assert "(chain)" in r.stdout
+    r = run_core("angles", "demo://", "-o", str(geometric), "--method", "geometric")
+    assert r.returncode == 0, r.stderr
+    assert "(geometric)" in r.stdout
+    head, rows_c = read_rows(chain)
+    _, rows_g = read_rows(geometric)
+    k = head.index("r_shoulder_roll")
+    assert any(a[k] != b[k] for a, b in zip(rows_c, rows_g))

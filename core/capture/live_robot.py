@@ -136,3 +136,23 @@ class LiveRetargeter:
         self.valid = np.array(valid)
         self.at_limit = np.array(at_limit)
         return np.array(out)
+
+
+def warm_up() -> None:
+    """Load (or compile) the live kernels now, with the types the live path uses.
+
+    numba holds the GIL while it loads a compiled function from its cache
+    (and for minutes while it compiles one on a fresh machine): done on the
+    first live frame, that stalls the engine thread and trips its watchdog.
+    Modules that run the live path call this at import, before any engine runs.
+    """
+    from core.joint_sets import KINECT_V1
+    from core.robot import load_profile
+
+    profile = load_profile("bioloid")
+    rng = np.random.default_rng(0)
+    positions = rng.normal(scale=0.3, size=(len(KINECT_V1.joints), 3))
+    for smooth in (True, False):
+        live = LiveRetargeter(profile, KINECT_V1, smooth=smooth)
+        for t in (0.0, 1.0 / 30.0):
+            live.update_list(t, positions)

@@ -236,11 +236,12 @@ def _smooth_group(group: list[SkeletonClip], values: np.ndarray, finite: np.ndar
 
 
 def clip_to_robot(clip: SkeletonClip, profile: RobotProfile | str = "bioloid", smooth: bool = True,
-                  repair: bool = True, method: str | None = None) -> JointTrajectory:
+                  repair: bool = True, method: str | None = None,
+                  cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> JointTrajectory:
     """Robot joint targets of a recorded clip: :func:`core.capture.retarget.clip_to_robot`."""
     from core.capture.retarget import clip_to_robot as to_robot
 
-    return to_robot(clip, profile, smooth=smooth, repair=repair, method=method)
+    return to_robot(clip, profile, smooth=smooth, repair=repair, method=method, cutoff_hz=cutoff_hz)
 
 
 __all__ = ["clip_to_angles", "clips_to_angles", "clip_to_robot", "LiveAngleTracker"]

@@ -33,6 +33,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", required=True, metavar="OUT.csv", help="trajectory CSV to write")
     p.add_argument("--human", action="store_true",
                    help="write the human angles (left_shoulder_pitch, ...) instead of the robot joints")
+    p.add_argument("--method", choices=("chain", "geometric"), default="chain",
+                   help="chain (default): solve the robot's arm chains (read from its profile and MJCF) so its "
+                        "upper arms and forearms point where the person's do, continuous from frame to frame; "
+                        "geometric: the paper's angles (Eq. 7-8) mapped joint by joint. With --human: the human "
+                        "reference chain, or the paper's angles")
     p.add_argument("--no-repair", action="store_true", help="keep glitches and lost frames as they are")
     p.add_argument("--no-smooth", action="store_true", help="skip the zero-phase smoothing")
     p.add_argument("--cutoff", type=float, default=None, metavar="HZ",
@@ -43,7 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     # Imported here so that every other ``python -m core`` command starts without scipy.
     from core.capture.filters import DEFAULT_CUTOFF_HZ
-    from core.capture.pipeline import clip_to_angles
+    from core.capture.pipeline import clip_to_angles, clip_to_robot
     from core.io.formats import load_skeleton
     from core.io.trajectory_csv import write_trajectory_csv
     from core.joint_roles import load_joint_map, require_roles
@@ -57,12 +62,12 @@ def run(args: argparse.Namespace) -> int:
     cutoff = DEFAULT_CUTOFF_HZ if args.cutoff is None else args.cutoff
     if not cutoff > 0:
         raise UPGError(f"--cutoff must be a positive frequency in Hz, got {args.cutoff}")
-    human = clip_to_angles(clip, smooth=not args.no_smooth, repair=not args.no_repair, cutoff_hz=cutoff)
+    options = dict(smooth=not args.no_smooth, repair=not args.no_repair, cutoff_hz=cutoff, method=args.method)
     if args.human:
-        out = human
+        out = clip_to_angles(clip, **options)
     else:
         profile = load_profile(args.robot)
-        out = profile.retarget(human)
+        out = clip_to_robot(clip, profile, **options)
         # Joints no human angle drives hold their rest pose: a real target, so write it
         # (retarget marks them invalid, which the CSV would turn into empty cells).
         for k, source in enumerate(profile.source_map()):
@@ -73,8 +78,9 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise UPGError(f"{args.output}: cannot write ({exc.strerror or exc})") from None
     lost = int(clip.lost_frames.sum())
-    repaired = int(human.repaired.any(axis=1).sum())
+    repaired = int(out.meta.get("repaired_frames", 0))
     target = "human angles" if args.human else f"{len(out.joints)} {out.meta.get('robot', 'robot')} joints"
+    target += f" ({args.method})"
     print(f"{args.input}: {clip.n_frames} frames, {clip.duration:.2f} s, {lost} lost, {repaired} repaired; "
           f"{target} -> {Path(args.output)}")
     return 0

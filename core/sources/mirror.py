@@ -3,7 +3,8 @@
 ::
 
     source thread ──frames──> FrameBuffer ──drain──> Mirror thread
-        LiveAngleTracker (causal: glitch hold + One Euro)  ->  profile.retarget_frame
+        LiveRetargeter (the robot's arm chains, One Euro, speed bound; the default)
+          or LiveAngleTracker (glitch hold + One Euro) -> profile.retarget_frame ("geometric")
         -> clutch ramp  ->  LiveTargets.put  ->  engine (mirror mode, 100 Hz)
         -> SafetyLayer (watchdog, limits, velocity clamp)  ->  sinks
 
@@ -40,6 +41,7 @@ from typing import Callable
 import numpy as np
 
 from core.capture.live import LiveAngleTracker
+from core.capture.live_robot import LiveRetargeter, warm_up
 from core.errors import UPGError
 from core.playback.targets import LiveTargets
 from core.robot import RobotProfile
@@ -47,6 +49,8 @@ from core.sources.base import ReceivedFrame, SkeletonSource
 from core.trajectory import HUMAN_ANGLES
 
 DISENGAGED, ENGAGING, ENGAGED = "disengaged", "engaging", "engaged"
+
+warm_up()  # before any engine runs: loading the kernels later would stall its thread
 
 
 class MirrorError(UPGError):
@@ -71,7 +75,9 @@ class Mirror:
     ramp_step_s : float
         Longest time between two ramp steps while engaging.
     tracker_options : dict, optional
-        Keyword arguments of :class:`LiveAngleTracker` (One Euro settings ...).
+        Keyword arguments of the live tracker (One Euro settings ...): a
+        :class:`~core.capture.live_robot.LiveRetargeter` when the profile
+        retargets by its arm chains (the default), else a :class:`LiveAngleTracker`.
     on_put : callable ``(received_at) -> None``, optional
         Called after each put of new targets (e.g. to wake an arrival-synced engine).
     inline : bool
@@ -95,7 +101,7 @@ class Mirror:
         self.engaged_within_deg = float(engaged_within_deg)
         self.ramp_step_s = float(ramp_step_s)
         self._tracker_options = dict(tracker_options or {})
-        self._tracker: LiveAngleTracker | None = None
+        self._tracker: LiveAngleTracker | LiveRetargeter | None = None
         self._tracker_joint_set = None
         self._on_put = on_put
         self.inline = bool(inline)
@@ -196,6 +202,12 @@ class Mirror:
         except BaseException as exc:  # noqa: BLE001 - kept for the caller; the watchdog protects the robot
             self.error = exc
 
+    def _new_tracker(self, joint_set):
+        """The live path of the profile's retargeting method (the robot's arm chains by default)."""
+        if self.profile.retarget_method == "chain" and self.profile.arms:
+            return LiveRetargeter(self.profile, joint_set, **self._tracker_options)
+        return LiveAngleTracker(joint_set, **self._tracker_options)
+
     def _inline_frame(self, item: ReceivedFrame) -> None:
         if self._stop.is_set():
             return
@@ -204,18 +216,22 @@ class Mirror:
             self._output()
 
     def _track(self, batch: list[ReceivedFrame]) -> None:
-        angles: list[float] | None = None
+        result: list[float] | np.ndarray | None = None
         for item in batch:
             frame = item.frame
             if self._tracker is None or frame.joint_set is not self._tracker_joint_set:
-                self._tracker = LiveAngleTracker(frame.joint_set, **self._tracker_options)
+                self._tracker = self._new_tracker(frame.joint_set)
                 self._tracker_joint_set = frame.joint_set
                 self.tracker_resets += 1
-            angles = self._tracker.update_list(item.received_at, frame.positions)
+            result = self._tracker.update_list(item.received_at, frame.positions)
             self.frames += 1
-        assert angles is not None
+        assert result is not None
         last = batch[-1]
-        pose = self.profile.retarget_frame(dict(zip(HUMAN_ANGLES, angles)))
+        if isinstance(self._tracker, LiveRetargeter):
+            pose = np.array(result, dtype=float)  # robot joints, solved on the robot's arm chains
+            pose[~self._driven] = math.nan          # joints nothing drives: held, as angle by angle
+        else:
+            pose = self.profile.retarget_frame(dict(zip(HUMAN_ANGLES, result)), method="geometric")
         if not np.isfinite(pose[self._driven]).any():
             # Tracking lost: nothing the robot follows is known. All-NaN does not feed the watchdog.
             self.lost_frames += 1
