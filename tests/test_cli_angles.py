@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 import subprocess
 import sys
@@ -110,16 +111,30 @@ def test_help_works() -> None:
     assert proc.returncode == 0 and "--robot" in proc.stdout and "INPUT" in proc.stdout
 
 
-def test_bench_capture_prints_throughput_and_latency(msr_files: list[Path], tmp_path: Path) -> None:
-    folder = tmp_path / "few"
-    folder.mkdir()
-    for p in msr_files[:3]:
-        (folder / p.name).symlink_to(p)
-    proc = run_core("bench", "capture", str(folder), "--min-seconds", "0.05", "--live-frames", "200")
+def test_bench_capture_reports_artefacts_speed_and_json(msr_files: list[Path], tmp_path: Path) -> None:
+    folders = []
+    for name, files in (("few", msr_files[:3]), ("more", msr_files[3:5])):
+        folder = tmp_path / name
+        folder.mkdir()
+        for p in files:
+            (folder / p.name).symlink_to(p)
+        folders.append(str(folder))
+    out = tmp_path / "bench.json"
+    proc = run_core("bench", "capture", *folders, "--min-seconds", "0.05", "--live-frames", "200", "--json", str(out))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     text = proc.stdout
-    assert "3 files" in text and "frames/s" in text and "parse" in text
+    assert "3 files" in text and "frames/s" in text and "artefact frames" in text
     assert "median" in text and "p99" in text and " us" in text
+    report = json.loads(out.read_text())
+    assert [f["path"] for f in report["folders"]] == folders
+    for row, n in zip(report["folders"], (3, 2)):
+        assert set(row) == {"path", "clips", "frames", "artefact_frames", "clips_with_artefacts", "max_jump_deg",
+                            "direction_error_median_deg", "direction_error_p95_deg"}
+        assert row["clips"] == n and row["frames"] > 0
+        assert 0 <= row["artefact_frames"] <= row["frames"] and 0 <= row["clips_with_artefacts"] <= n
+        assert 0 <= row["direction_error_median_deg"] <= row["direction_error_p95_deg"] <= 180
+    assert report["frames_per_s_batched"] > 0 and 0 < report["live_us_median"] <= report["live_us_p99"]
+    assert report["method"] == "chain"
 
 
 def test_bench_capture_rejects_an_empty_folder(tmp_path: Path) -> None:

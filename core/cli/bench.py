@@ -13,7 +13,7 @@ import importlib
 # topic -> (module, help)
 TOPICS: dict[str, tuple[str, str]] = {
     "formats": ("core.io.formats", "file readers/writers and the demo performer"),
-    "capture": ("core.capture.bench", "skeleton -> angles throughput (batch) and live per-frame latency"),
+    "capture": ("core.capture.bench", "retargeting artefacts, jumps and direction error per folder; batch and live speed"),
     "playback": ("core.upg.bench", "on-line UPG tick cost and batch rollout throughput"),
     "learn": ("core.optim.bench", "learners on the MSR clips: the paper's Table 1"),
     "continue": ("core.optim.bench_continue", "learn the first half of each clip, play on, judge the rest"),
