@@ -20,6 +20,7 @@ from app.live_feed import LiveFeed
 from app.model_library import LibraryMixin
 from app.model_training import TrainingMixin
 from app.telemetry import Telemetry
+from core.capture import live_robot as _kernels  # noqa: F401 - loads the numba kernels before any engine runs
 from core.robot import RobotProfile, load_profile
 
 

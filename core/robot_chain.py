@@ -18,9 +18,15 @@ Which person's arm drives which robot arm follows ``retarget_mode``:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from core.errors import ProfileError
+
+if TYPE_CHECKING:  # the chain module loads numba: imported where used
+    from core.capture.chain import ArmChain
+    from core.trajectory import JointTrajectory
 
 _AXES = {"+x": (0, 1.0), "-x": (0, -1.0), "+y": (1, 1.0), "-y": (1, -1.0), "+z": (2, 1.0), "-z": (2, -1.0)}
 #: Reflection of (forward, left, up) components for the mirror mode.

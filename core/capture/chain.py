@@ -187,12 +187,8 @@ class ArmChain:
                                        float(refit), float(margin), q, cost)
         return np.degrees(q), cost
 
-    def kernel_args(self) -> tuple:
-        """(axes, upper_rest, fore_rest, n_upper, lo, hi) in radians, for :func:`chain_solve.solve_frame`."""
-        return self.axes, self.upper_rest, self.fore_rest, self.n_upper, self._lo, self._hi
-
     def tracker_args(self) -> tuple:
-        """:meth:`kernel_args` plus the speed limits (rad/s), for :func:`chain_track.track_frame`."""
+        """(axes, upper_rest, fore_rest, n_upper, lo, hi, vmax) in radians, for :func:`chain_track.track_frame`."""
         return self.axes, self.upper_rest, self.fore_rest, self.n_upper, self._lo, self._hi, self._vmax
 
 
@@ -303,3 +299,22 @@ def direction_error_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angle between unit vectors, degrees, shape (n,) (NaN where either is NaN)."""
     cross = np.linalg.norm(np.cross(a, b), axis=-1)
     return np.degrees(np.arctan2(cross, np.sum(a * b, axis=-1)))
+
+
+def warm_up() -> None:
+    """Load (or compile) the batch kernels now, with the types the product passes.
+
+    numba holds the GIL while it loads a compiled function from its cache (and
+    for minutes while it compiles one on a fresh machine). Done lazily inside
+    a worker while a playback engine runs, that stalls the engine thread past
+    its watchdog, which switches the torque off; so this runs at import.
+    """
+    chain = HUMAN_CHAINS["left"]
+    up, fore = chain.forward(np.array([[10.0, 20.0, 30.0], [12.0, 21.0, 31.0]]))
+    times = np.array([0.0, 1.0 / 30.0])
+    q, _ = chain.solve_sequence(up, fore, times)
+    chain.solve_frames(up, fore, q)
+    limit_speed(q, chain, up, fore, times)
+
+
+warm_up()

@@ -2,11 +2,11 @@
 
 For a single frame, scalar ``math`` on Python floats is several times faster
 than numpy (whose per-call overhead dominates 20-joint arrays), so this module
-repeats the geometry of :mod:`core.capture.angles` (and the arm directions of
-:mod:`core.capture.chain`) in scalar form. They are tested against each other.
-With ``method="chain"`` (the default) the arm angles are the human reference
-chain's, from the same solver step as the batch path
-(:func:`core.capture.chain_track.track_frame`, via :class:`ArmTracker`).
+repeats the geometry of :mod:`core.capture.angles` in scalar form. They are
+tested against each other. With ``method="chain"`` the arm angles are the
+human reference chain's, from the same solver step as the batch path
+(:func:`core.capture.chain_track.track_frame`, via :class:`ArmsTracker`, which
+also serves :class:`core.capture.live_robot.LiveRetargeter`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from operator import itemgetter
 
 import numpy as np
 
-from core.capture import chain_kernel, chain_solve, chain_track
+from core.capture import chain_kernel, chain_track
 from core.capture.angles import PITCH_LOW, PITCH_UNWRAP_HIGH, PITCH_UNWRAP_LOW, torso_roles
 from core.capture.chain import DEFAULT_CHAIN_SETTINGS, HUMAN_CHAINS, ArmChain, ChainSettings
 from core.capture.filters import OneEuroFilter
@@ -115,81 +115,6 @@ class FrameAngles:
         rp, rr, re = _arm(rsx, rsy, rsz, rex, rey, rez, rwx, rwy, rwz, L, U, F, -1.0)
         lean = math.atan2(-F[1], U[1]) * _DEG
         return [lp, lr, le, rp, rr, re, math.nan, lean]
-
-
-class FrameDirections:
-    """Scalar per-frame arm directions in the torso frame (see :func:`core.capture.chain.arm_directions`).
-
-    ``__call__`` fills ``self.up[side]`` and ``self.fore[side]`` (ndarray (3,),
-    forward/left/up components, NaN where unknown) for ``side`` in ``"left"``,
-    ``"right"``, and returns whether the torso frame was found.
-    """
-
-    def __init__(self, joint_set: JointSet):
-        ls, rs, top, bottom = torso_roles(joint_set)
-        idx = joint_set.canonical_indices()
-        self._pick = itemgetter(ls, rs, top, bottom, idx["left_elbow"], idx["left_wrist"],
-                                idx["right_elbow"], idx["right_wrist"])
-        self.up = {side: np.full(3, math.nan) for side in ("left", "right")}
-        self.fore = {side: np.full(3, math.nan) for side in ("left", "right")}
-
-    def __call__(self, positions: np.ndarray) -> bool:
-        (lsx, lsy, lsz), (rsx, rsy, rsz), (tx, ty, tz), (bx, by, bz), \
-            le, lw, re, rw = self._pick(positions.tolist())
-        lx, ly, lz = lsx - rsx, lsy - rsy, lsz - rsz
-        n = math.sqrt(lx * lx + ly * ly + lz * lz)
-        if n > 0.0:
-            lx, ly, lz = lx / n, ly / n, lz / n
-            ux, uy, uz = tx - bx, ty - by, tz - bz
-            d = ux * lx + uy * ly + uz * lz
-            ux, uy, uz = ux - d * lx, uy - d * ly, uz - d * lz
-            n = math.sqrt(ux * ux + uy * uy + uz * uz)
-        if not n > 0.0:
-            for side in ("left", "right"):
-                self.up[side][:] = math.nan
-                self.fore[side][:] = math.nan
-            return False
-        ux, uy, uz = ux / n, uy / n, uz / n
-        fx, fy, fz = ly * uz - lz * uy, lz * ux - lx * uz, lx * uy - ly * ux
-        for side, sh, el, wr in (("left", (lsx, lsy, lsz), le, lw), ("right", (rsx, rsy, rsz), re, rw)):
-            for out, (px, py, pz), (qx, qy, qz) in ((self.up[side], sh, el), (self.fore[side], el, wr)):
-                vx, vy, vz = qx - px, qy - py, qz - pz
-                a, b, c = vx * fx + vy * fy + vz * fz, vx * lx + vy * ly + vz * lz, vx * ux + vy * uy + vz * uz
-                m = math.sqrt(a * a + b * b + c * c)
-                if m > 0.0:  # False for NaN too
-                    out[0], out[1], out[2] = a / m, b / m, c / m
-                else:
-                    out[:] = math.nan
-        return True
-
-
-class ArmTracker:
-    """One arm chain solved frame after frame: the live twin of ``ArmChain.solve_sequence`` (same step).
-
-    Parameters
-    ----------
-    chain : ArmChain
-    settings : ChainSettings
-    """
-
-    def __init__(self, chain: ArmChain, settings: ChainSettings = DEFAULT_CHAIN_SETTINGS):
-        self.chain = chain
-        self._args = chain.tracker_args()
-        self._params = settings.params()
-        self._state = np.zeros(8 + chain.n_joints)
-        self._scratch = chain_kernel.make_scratch(chain.n_joints)
-        self._q = np.empty(chain.n_joints)
-
-    def reset(self) -> None:
-        self._state[chain_track.STATE_HAVE] = 0.0
-
-    def update(self, t: float, up: np.ndarray, fore: np.ndarray) -> np.ndarray | None:
-        """Joints (m,) in degrees for directions ``up``/``fore`` at ``t``; ``None`` when the upper arm is unknown."""
-        if not math.isfinite(up[0]):
-            return None
-        chain_track.track_frame(*self._args, up, fore, float(t), self._params, self._state, self._q,
-                                 *self._scratch)
-        return self._q * _DEG
 
 
 class ArmsTracker:

@@ -1,9 +1,8 @@
 """Live retargeting: one skeleton frame at a time -> robot joint targets (what ``mirror`` sends).
 
 The live twin of :func:`core.capture.retarget.clips_to_robot`: the same arm
-directions (scalar form, :class:`core.capture.live.FrameDirections`), the same
-solver step per robot arm (:class:`core.capture.live.ArmTracker`, continuity
-and speed bound included), then a causal One Euro filter per joint in place of
+directions and the same solver step per robot arm
+(:class:`core.capture.live.ArmsTracker`, continuity and speed bound included), then a causal One Euro filter per joint in place of
 the batch path's zero-phase smoothing, and the same speed bound after it
 (one compiled call each: ``chain_track.live_frame`` and ``chain_track.live_filter``).
 Without the filter (``smooth=False``) its output equals the batch path's
@@ -16,7 +15,7 @@ import math
 
 import numpy as np
 
-from core.capture import chain_kernel, chain_solve, chain_track
+from core.capture import chain_track
 from core.capture.chain import DEFAULT_CHAIN_SETTINGS, ChainSettings
 from core.capture.filters import OneEuroFilter
 from core.capture.live import ArmsTracker, FrameAngles
@@ -144,7 +143,7 @@ def warm_up() -> None:
     numba holds the GIL while it loads a compiled function from its cache
     (and for minutes while it compiles one on a fresh machine): done on the
     first live frame, that stalls the engine thread and trips its watchdog.
-    Modules that run the live path call this at import, before any engine runs.
+    It runs when this module is imported, before any engine runs.
     """
     from core.joint_sets import KINECT_V1
     from core.robot import load_profile
@@ -156,3 +155,6 @@ def warm_up() -> None:
         live = LiveRetargeter(profile, KINECT_V1, smooth=smooth)
         for t in (0.0, 1.0 / 30.0):
             live.update_list(t, positions)
+
+
+warm_up()

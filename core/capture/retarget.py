@@ -180,14 +180,3 @@ def _map_other_sources(profile: RobotProfile, group: list[SkeletonClip], pos: np
         ok = np.isfinite(v)
         values[:, k] = np.where(ok, spec.scale * v + spec.offset_deg, spec.rest_deg)
         valid[:, k] = ok
-
-
-def limit_mask(trajectory: JointTrajectory) -> np.ndarray:
-    """Bool (n_frames, n_joints): frames where retargeting sat at a joint limit (from ``meta["at_limit"]``)."""
-    mask = np.zeros(trajectory.angles.shape, dtype=bool)
-    for name, runs in (trajectory.meta.get("at_limit") or {}).items():
-        if name in trajectory.joints:
-            k = trajectory.joints.index(name)
-            for a, b in runs:
-                mask[a:b, k] = True
-    return mask

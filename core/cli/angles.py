@@ -33,11 +33,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", required=True, metavar="OUT.csv", help="trajectory CSV to write")
     p.add_argument("--human", action="store_true",
                    help="write the human angles (left_shoulder_pitch, ...) instead of the robot joints")
-    p.add_argument("--method", choices=("chain", "geometric"), default="chain",
-                   help="chain (default): solve the robot's arm chains (read from its profile and MJCF) so its "
-                        "upper arms and forearms point where the person's do, continuous from frame to frame; "
-                        "geometric: the paper's angles (Eq. 7-8) mapped joint by joint. With --human: the human "
-                        "reference chain, or the paper's angles")
+    p.add_argument("--method", choices=("chain", "geometric"), default=None,
+                   help="chain (default for robot joints): solve the robot's arm chains (read from its profile and "
+                        "MJCF) so its upper arms and forearms point where the person's do, continuous from frame to "
+                        "frame; geometric: the paper's angles (Eq. 7-8) mapped joint by joint. With --human: the "
+                        "paper's angles (default) or the human reference chain")
     p.add_argument("--no-repair", action="store_true", help="keep glitches and lost frames as they are")
     p.add_argument("--no-smooth", action="store_true", help="skip the zero-phase smoothing")
     p.add_argument("--cutoff", type=float, default=None, metavar="HZ",
@@ -62,7 +62,9 @@ def run(args: argparse.Namespace) -> int:
     cutoff = DEFAULT_CUTOFF_HZ if args.cutoff is None else args.cutoff
     if not cutoff > 0:
         raise UPGError(f"--cutoff must be a positive frequency in Hz, got {args.cutoff}")
-    options = dict(smooth=not args.no_smooth, repair=not args.no_repair, cutoff_hz=cutoff, method=args.method)
+    # Robot joints: the profile's method unless asked (chain for the Bioloid); human angles: the paper's.
+    method = args.method or ("geometric" if args.human else None)
+    options = dict(smooth=not args.no_smooth, repair=not args.no_repair, cutoff_hz=cutoff, method=method)
     if args.human:
         out = clip_to_angles(clip, **options)
     else:
@@ -80,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     lost = int(clip.lost_frames.sum())
     repaired = int(out.meta.get("repaired_frames", 0))
     target = "human angles" if args.human else f"{len(out.joints)} {out.meta.get('robot', 'robot')} joints"
-    target += f" ({args.method})"
+    target += f" ({out.meta.get('method', method)})"
     print(f"{args.input}: {clip.n_frames} frames, {clip.duration:.2f} s, {lost} lost, {repaired} repaired; "
           f"{target} -> {Path(args.output)}")
     return 0

@@ -41,7 +41,7 @@ from typing import Callable
 import numpy as np
 
 from core.capture.live import LiveAngleTracker
-from core.capture.live_robot import LiveRetargeter, warm_up
+from core.capture.live_robot import LiveRetargeter  # loads its kernels at import, before any engine runs
 from core.errors import UPGError
 from core.playback.targets import LiveTargets
 from core.robot import RobotProfile
@@ -49,8 +49,6 @@ from core.sources.base import ReceivedFrame, SkeletonSource
 from core.trajectory import HUMAN_ANGLES
 
 DISENGAGED, ENGAGING, ENGAGED = "disengaged", "engaging", "engaged"
-
-warm_up()  # before any engine runs: loading the kernels later would stall its thread
 
 
 class MirrorError(UPGError):
