@@ -23,6 +23,7 @@ from app.widgets.library_panel import LibraryPanel, confirm_discard
 from app.widgets.optimiser_panel import OptimiserPanel
 from app.widgets.preview_panel import PreviewPanel
 from app.widgets.servo_panel import ServoPanel
+from app.widgets.show_panel import add_show_dock
 from app.widgets.skeleton_view import SkeletonPanel
 from app.widgets.timeline import TimelinePanel
 from app.widgets.training_panel import TrainingPanel
@@ -95,6 +96,7 @@ class MainWindow(QMainWindow):
         self._dock("errors", "Errors", self.errors, Qt.BottomDockWidgetArea)
         self._dock("timeline", "Motion timeline", self.timeline, Qt.TopDockWidgetArea)
         self._dock("game", "Game", _scrolled(GamePanel.for_app(model, settings)), Qt.RightDockWidgetArea)
+        self.show_panel = add_show_dock(self)
         self._menus()
 
         # Escape / Space and the STOP button over every dialog, menu and modal loop: an

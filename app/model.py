@@ -35,6 +35,7 @@ from app.library_document import LibraryDocument
 from app.live_feed import LiveFeed
 from app.recorder import Recorder
 from app.training_service import TrainingService
+from core.capture import live_robot as _kernels  # noqa: F401 - loads the numba kernels before any engine runs
 from core.robot import RobotProfile, load_profile
 
 #: component -> the names the model forwards to it (attributes, methods and signals).

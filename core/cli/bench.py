@@ -13,13 +13,14 @@ import importlib
 # topic -> (module, help)
 TOPICS: dict[str, tuple[str, str]] = {
     "formats": ("core.io.formats", "file readers/writers and the demo performer"),
-    "capture": ("core.capture.bench", "skeleton -> angles throughput (batch) and live per-frame latency"),
+    "capture": ("core.capture.bench", "retargeting artefacts, jumps and direction error per folder; batch and live speed"),
     "playback": ("core.upg.bench", "on-line UPG tick cost and batch rollout throughput"),
     "learn": ("core.optim.bench", "learners on the MSR clips: the paper's Table 1"),
     "continue": ("core.optim.bench_continue", "learn the first half of each clip, play on, judge the rest"),
     "library": ("core.io.library.bench", "library save/load cost and file size"),
     "bus": ("core.io.dynamixel.bench", "servo bus latency, loop jitter, emergency-stop latency, preview fps"),
     "mirror": ("core.sources.bench", "live imitation latency and sustained input rate"),
+    "sound": ("core.sound.bench", "motion-to-audio sync, envelope-to-joint latency, voice 'stop' detection"),
     "recognize": ("core.game.bench", "gesture recogniser on MSR Action3D (cross-subject) and the live spotter"),
 }
 

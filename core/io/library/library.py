@@ -28,7 +28,9 @@ CLASH_POLICIES = ("error", "rename", "replace", "skip")
 #: What :meth:`Library.save` does when the file changed on disk since this library read or wrote it.
 DISK_CHANGE_POLICIES = ("overwrite", "merge")
 # "gestures" (optional) is the gesture vocabulary of the puppetry game (core/game/vocabulary.py).
-_TOP_KEYS = {"format", "schema_version", "motions", "arrays", "gestures"}
+# "sounds": optional soundtracks of motions (core.sound.library_sounds), same schema version.
+# "shows": optional shows of motions (core.sound.shows), same schema version.
+_TOP_KEYS = {"format", "schema_version", "motions", "arrays", "gestures", "sounds", "shows"}
 
 
 def decode_bytes(source: str | Path | bytes, label: str | None = None) -> list[Motion]:
@@ -45,18 +47,40 @@ def decode_bytes(source: str | Path | bytes, label: str | None = None) -> list[M
 
 def _decode_document(doc: dict, members: dict, label: str):
     """Motions and gesture vocabulary of a migrated document (``LibraryError`` if anything is wrong)."""
-    from core.game.vocabulary import GestureVocabulary, decode_vocabulary
+    return _decode_all_parts(doc, members, label)[:2]
 
+
+def _decode_all_parts(doc: dict, members: dict, label: str):
+    """(motions, gesture vocabulary, soundtracks, shows) of a migrated document."""
+    from core.game.vocabulary import GestureVocabulary, decode_vocabulary
+    from core.sound.library_sounds import decode_sounds, split_members
+    from core.sound.shows import decode_shows
+
+    members, sound_members = split_members(members)
     arrays = fmt.decode_arrays(doc.get("arrays"), members, label)
     vocabulary, used = GestureVocabulary(), set()
     if "gestures" in doc:
         vocabulary, used = decode_vocabulary(doc["gestures"], arrays, label)
     motions = decode_library(doc, {k: v for k, v in arrays.items() if k not in used}, label)
-    return motions, vocabulary
+    names = [m.name for m in motions]
+    sounds = decode_sounds(doc.get("sounds"), sound_members, names, label)
+    return motions, vocabulary, sounds, decode_shows(doc.get("shows"), names, label)
 
 
 def _decode_full(source: str | Path | bytes, label: str):
     """(motions, gesture vocabulary) of a library file or its bytes."""
+    return decode_all(source, label)[:2]
+
+
+def decode_parts(source: str | Path | bytes, label: str | None = None) -> tuple[list[Motion], dict]:
+    """:func:`decode_bytes`, plus the soundtracks (motion name -> ``Soundtrack``)."""
+    parts = decode_all(source, label)
+    return parts[0], parts[2]
+
+
+def decode_all(source: str | Path | bytes, label: str | None = None):
+    """(motions, gesture vocabulary, soundtracks, shows) of a library file or its bytes."""
+    label = label or (str(source) if not isinstance(source, (bytes, bytearray)) else "<bytes>")
     members = fmt.read_members(source, label)
     doc = fmt.parse_document(members, label)
     if doc.get("format") != fmt.FORMAT_ID:
@@ -66,7 +90,7 @@ def _decode_full(source: str | Path | bytes, label: str):
     unknown = sorted(set(doc) - _TOP_KEYS)
     if unknown:
         raise LibraryError(f"{label}: document: unknown field {unknown[0]!r}")
-    return _decode_document(doc, members, label)
+    return _decode_all_parts(doc, members, label)
 
 
 def unique_name(base: str, taken) -> str:
@@ -102,6 +126,10 @@ class Library:
         self._motions: list[Motion] = []
         #: The gesture vocabulary (core.game.vocabulary); change it in place, then call mark_dirty().
         self.gestures = gestures if gestures is not None else GestureVocabulary()
+        #: Soundtracks: motion name -> ``core.sound.soundtrack.Soundtrack`` (see :meth:`set_sound`).
+        self.sounds: dict = {}
+        #: Shows: name -> ``core.sound.shows.Show`` (ordered motions with say events).
+        self.shows: dict = {}
         self.path = Path(path) if path is not None else None
         for motion in motions:
             self.add(motion)
@@ -116,8 +144,9 @@ class Library:
     def load(cls, path: str | Path) -> "Library":
         """Load a library file; ``LibraryError`` (and no object) if anything is wrong."""
         data = fmt.read_file(Path(path), str(path))
-        motions, gestures = _decode_full(data, str(path))
+        motions, gestures, sounds, shows = decode_all(data, str(path))
         lib = cls(motions, path=path, gestures=gestures)
+        lib.sounds, lib.shows = sounds, shows
         lib._base = (Path(path), data)
         return lib
 
@@ -183,7 +212,7 @@ class Library:
                 return motion.name
             if on_clash == "replace":
                 i = self.names().index(motion.name)
-                self._motions[i] = motion
+                self._motions[i] = motion   # its soundtrack stays: retraining keeps the motion's sound
                 self.dirty = True
                 return motion.name
             motion.name = unique_name(motion.name, set(self.names()))
@@ -195,6 +224,9 @@ class Library:
         """Remove and return the motion ``name``."""
         motion = self.get(name)
         self._motions.remove(motion)
+        self.sounds.pop(name, None)
+        for show in self.shows.values():       # a show goes on without the motion removed
+            show.items = [i for i in show.items if i.motion != name]
         self.dirty = True
         return motion
 
@@ -209,6 +241,23 @@ class Library:
         if new in self:
             raise LibraryError(f"library already has a motion {new!r}")
         motion.name = new
+        if old in self.sounds:
+            self.sounds[new] = self.sounds.pop(old)
+        for show in self.shows.values():
+            for item in show.items:
+                if item.motion == old:
+                    item.motion = new
+        motion.touch()
+        self.dirty = True
+
+    def set_sound(self, name: str, sound) -> None:
+        """Give motion ``name`` a soundtrack (a ``Soundtrack``, already checked), or remove it (None)."""
+        motion = self.get(name)
+        if sound is None:
+            if self.sounds.pop(name, None) is None:
+                return
+        else:
+            self.sounds[name] = sound
         motion.touch()
         self.dirty = True
 
@@ -249,7 +298,10 @@ class Library:
         source = self.get(name)
         twin = source.copy(new_name if new_name is not None else unique_name(name, set(self.names())))
         twin.created = twin.modified = now_iso()
-        return self.add(twin)
+        new = self.add(twin)
+        if name in self.sounds:
+            self.sounds[new] = self.sounds[name]
+        return new
 
     def merge(self, other: "Library", on_clash: str = "rename") -> list[str]:
         """Add deep copies of every motion of ``other``; return the names they got.
@@ -262,7 +314,13 @@ class Library:
             clashes = [n for n in other.names() if n in self]
             if clashes:
                 raise LibraryError(f"both libraries have a motion {clashes[0]!r}")
-        return [self.add(m.copy(), on_clash=on_clash) for m in other]
+        names = []
+        for m in other:
+            had = m.name in self and on_clash == "skip"
+            names.append(self.add(m.copy(), on_clash=on_clash))
+            if not had and m.name in other.sounds:
+                self.sounds[names[-1]] = other.sounds[m.name]
+        return names
 
     # --- writing -------------------------------------------------------------
     def to_bytes(self, compress: bool = True) -> bytes:
@@ -272,7 +330,16 @@ class Library:
             from core.game.vocabulary import encode_vocabulary
 
             doc["gestures"] = encode_vocabulary(self.gestures, arrays)
-        return fmt.pack(doc, arrays, compress=compress)
+        raw = {}
+        if self.sounds:   # absent when there are none: such a library is byte-for-byte what it was
+            from core.sound.library_sounds import encode_sounds
+
+            doc["sounds"], raw = encode_sounds(self.sounds, self.names())
+        if self.shows:
+            from core.sound.shows import encode_shows
+
+            doc["shows"] = encode_shows(self.shows, self.names())
+        return fmt.pack(doc, arrays, compress=compress, raw_members=raw)
 
     def save(self, path: str | Path | None = None, backup: bool = True, compress: bool = True,
              on_disk_change: str = "overwrite", lock_timeout_s: float = DEFAULT_TIMEOUT_S,
@@ -347,11 +414,21 @@ class Library:
             return data
         base, base_gestures = (_decode_full(base_bytes, f"{target} (as last read)") if base_bytes is not None
                                else ([], None))
-        theirs, their_gestures = _decode_full(on_disk, str(target))
+        theirs, their_gestures, their_sounds, their_shows = decode_all(on_disk, str(target))
+        # Soundtracks follow their motion objects (the merge may rename the disk's copy).
+        by_id = {id(m): self.sounds[m.name] for m in self._motions if m.name in self.sounds}
+        by_id.update({id(m): their_sounds[m.name] for m in theirs if m.name in their_sounds})
         merged, notes = merge_versions(base, list(self._motions), theirs)
         self._motions = []
         for motion in merged:
             self.add(motion)
+        self.sounds = {m.name: by_id[id(m)] for m in merged if id(m) in by_id}
+        # Shows: ours, plus the file's shows we do not have; references to motions gone are dropped.
+        shows = dict(their_shows)
+        shows.update(self.shows)
+        for show in shows.values():
+            show.items = [i for i in show.items if i.motion in self]
+        self.shows = shows
         # The vocabulary merges as one unit: the disk's if only the disk changed it, else ours.
         if base_gestures is not None and _vocabulary_bytes(self.gestures) == _vocabulary_bytes(base_gestures) \
                 and _vocabulary_bytes(their_gestures) != _vocabulary_bytes(base_gestures):
