@@ -3,7 +3,7 @@
     python -m app                          the demo: demo performer, MuJoCo preview, servo emulator
     python -m app --port /dev/ttyUSB0      real servos (the port is remembered)
     python -m app --screenshot OUT.png [--after S]   render the window after S s of the demo, exit
-    python -m app --bench [--seconds S]    GUI stall and plot redraw rate with training running
+    python -m app --bench [--seconds S] [--json OUT]   idle CPU, GUI stalls under a busy core, fast-train latency
 """
 
 from __future__ import annotations
@@ -30,8 +30,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--after", type=float, default=8.0, metavar="S",
                    help="seconds of demo before the screenshot (default 8)")
     p.add_argument("--size", default="1600x1000", help="window size for --screenshot / --bench (WxH)")
+    p.add_argument("--train", metavar="METHOD",
+                   help="once the demo motion is trained, train it again with METHOD (e.g. enac), so a "
+                        "--screenshot shows a training run")
     p.add_argument("--bench", action="store_true", help="measure GUI stalls and redraw rate, then exit")
-    p.add_argument("--seconds", type=float, default=15.0, help="--bench duration (default 15)")
+    p.add_argument("--seconds", type=float, default=15.0, help="--bench: seconds per measured phase (default 15)")
+    p.add_argument("--json", metavar="OUT", help="--bench: also write the figures to this JSON file")
     return p
 
 
@@ -51,6 +55,7 @@ def create_window(args: argparse.Namespace, settings=None):
     settings = settings if settings is not None else make_settings(args.settings)
     robot = args.robot or str(settings.value("robot/profile", "bioloid") or "bioloid")
     model = AppModel(robot)
+    model.training_process.warm_up()   # the learners' process starts now, not on the first click
     window = MainWindow(model, settings)
     library = args.library or settings.value("library/last")
     if library and os.path.exists(str(library)):
@@ -63,6 +68,14 @@ def create_window(args: argparse.Namespace, settings=None):
             model.seed_demo_motion(play=True)
 
     model.start_demo(port=port, source=args.source, then=demo_motion)
+    if getattr(args, "train", None):
+        def train_again():
+            model.trainingEnded.disconnect(train_again)
+            from core.optim.base import default_settings
+
+            window.optimiser.set_method(args.train)
+            model.train(args.train, default_settings(args.train))
+        model.trainingEnded.connect(train_again)
     return model, window
 
 
@@ -97,9 +110,14 @@ def main(argv: list[str] | None = None) -> int:
 
         bench = GuiBench(window, seconds=args.seconds)
         bench.start()
-        rc = app.exec()
+        try:
+            rc = app.exec()
+        finally:
+            bench.close()
         window.shutdown()
         print(bench.report())
+        if args.json:
+            bench.write_json(args.json)
         return rc
     if args.screenshot:
         def shoot():
