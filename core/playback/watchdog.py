@@ -73,12 +73,23 @@ class SourceOverrun(BaseException):
     """
 
 
+# Default floors of the stuck-tick thresholds (s). A slow tick is not a hazard by itself (the
+# servos hold the last goal; the loop counts an overrun and goes on): with two periods and one
+# period of CPU, ordinary slow ticks (a garbage collection, the preview's physics, a busy machine)
+# switched the torque off in the middle of a show. An emergency stop the engine does not carry
+# out in time has its own, fast path (EngineEmergency.emergency_stop_sync: two ticks, >= 50 ms).
+STALL_MIN_S = 0.25
+STALL_CPU_MIN_S = 0.1
+HANG_MIN_S = 1.0
+
+
 @dataclass(frozen=True)
 class WatchdogConfig:
     """Watchdog thresholds (seconds); ``None`` fields take the defaults from the tick period.
 
-    ``stall_s`` (default 2 periods) with ``stall_cpu_s`` (default 1 period of
-    CPU); ``hang_s`` (default 0.25 s or 10 periods, whichever is longer);
+    ``stall_s`` (default 10 periods, at least :data:`STALL_MIN_S`) with ``stall_cpu_s``
+    (default 5 periods of CPU, at least :data:`STALL_CPU_MIN_S`); ``hang_s`` (default
+    20 periods, at least :data:`HANG_MIN_S`);
     ``poll_s`` (default a quarter period, at most 2.5 ms); ``source_cpu_s``:
     CPU budget of one source step (default half a period); ``command_cpu_s``:
     of a motion switch inside the engine thread (default 50 ms).
@@ -94,9 +105,9 @@ class WatchdogConfig:
 
     def resolved(self, period: float) -> "WatchdogConfig":
         return WatchdogConfig(
-            stall_s=2 * period if self.stall_s is None else self.stall_s,
-            stall_cpu_s=period if self.stall_cpu_s is None else self.stall_cpu_s,
-            hang_s=max(0.25, 10 * period) if self.hang_s is None else self.hang_s,
+            stall_s=max(STALL_MIN_S, 10 * period) if self.stall_s is None else self.stall_s,
+            stall_cpu_s=max(STALL_CPU_MIN_S, 5 * period) if self.stall_cpu_s is None else self.stall_cpu_s,
+            hang_s=max(HANG_MIN_S, 20 * period) if self.hang_s is None else self.hang_s,
             poll_s=min(period / 4, 0.0025) if self.poll_s is None else self.poll_s,
             source_cpu_s=period / 2 if self.source_cpu_s is None else self.source_cpu_s,
             command_cpu_s=self.command_cpu_s, realtime=self.realtime)
