@@ -129,6 +129,31 @@ def test_a_source_step_that_never_ends_is_stopped_and_the_robot_holds(emu):
         eng.shutdown()
 
 
+def test_an_emergency_stop_the_stuck_engine_does_not_carry_out_is_carried_out_past_it(emu):
+    # Stuck-tick thresholds far away: only the pending stop can trip the watchdog here.
+    from core.playback.watchdog import WatchdogConfig
+
+    servos = servo_sink(emu)
+    stuck = SpinningSink("stuck-preview", N)
+    eng = PlaybackEngine(PROFILE, [servos, stuck], estop_category=1,
+                         engine_watchdog=WatchdogConfig(stall_s=600, stall_cpu_s=600, hang_s=600)).start()
+    try:
+        eng.play(SinePlayer(PROFILE.rest_deg, amp=10.0)).result(10)
+        assert eng.wait_until(lambda s: s.t > 0.3, 30)
+        stuck.spin.set()
+        time.sleep(0.3)                              # the engine thread is now inside the spinning write
+        assert not eng.state.estop_latched
+        eng.emergency_stop("operator")               # queued to the stuck thread ...
+        assert eng.wait_until(lambda s: s.estop_latched, 30)
+        assert "emergency stop (operator) was not carried out" in eng.state.estop_reason
+        assert eng.wait_until(lambda s: not any(emu.torque_states().values()), 30)   # ... done past it
+        assert stuck.emergency_threads == ["engine-watchdog"]
+        stuck.released.set()
+    finally:
+        stuck.released.set()
+        eng.shutdown()
+
+
 def test_a_stuck_tick_is_torqued_off_from_the_watchdog_thread(emu):
     servos = servo_sink(emu)
     stuck = SpinningSink("stuck-preview", N)

@@ -78,6 +78,10 @@ class EngineCommands:
     def emergency_stop(self, reason: str = "user") -> Future:
         """Latch the emergency stop; the engine thread acts on it at once (wakes from its wait)."""
         called = time.perf_counter()
+        # The watchdog reads this: a stop the engine thread has not carried out within two
+        # ticks is carried out past it (EngineWatchdog.check).
+        if getattr(self, "_estop_pending", None) is None:
+            self._estop_pending = (called, reason)
         return self._submit(lambda: self._do_estop(reason, called), urgent=True)
 
     def rearm(self) -> Future:
@@ -196,6 +200,7 @@ class EngineCommands:
         self._switch(HoldTargets(self.safety.rest), Mode.STOPPING)
 
     def _do_estop(self, reason: str, called: float) -> None:
+        self._estop_pending = None
         self.safety.emergency_stop(reason, self._t)
         self._estop_latency_s = time.perf_counter() - called
         self._enter_estop()

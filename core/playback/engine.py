@@ -193,7 +193,8 @@ class PlaybackEngine(EngineCommands, EngineEmergency):
             raise PlaybackError(str(exc)) from exc
         if self.watchdog_config is not None:
             self._watchdog = EngineWatchdog(self._loop, self.watchdog_config, self.guards,
-                                            lambda: self.safety.activity, self._watchdog_trip)
+                                            lambda: self.safety.activity, self._watchdog_trip,
+                                            pending_stop=lambda: getattr(self, "_estop_pending", None))
             self._watchdog.start()
         return self
 

@@ -167,12 +167,14 @@ class EngineWatchdog:
     """
 
     def __init__(self, loop, config: WatchdogConfig, guards: GuardedCalls,
-                 activity: Callable[[], str], on_trip: Callable[[str], None], name: str = "engine-watchdog"):
+                 activity: Callable[[], str], on_trip: Callable[[str], None], name: str = "engine-watchdog",
+                 pending_stop: Callable[[], "tuple[float, str] | None"] = lambda: None):
         self.loop = loop
         self.config = config
         self.guards = guards
         self._activity = activity
         self._on_trip = on_trip
+        self._pending_stop = pending_stop
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._name = name
@@ -221,6 +223,16 @@ class EngineWatchdog:
         if what is not None:
             return                          # the engine records the overrun itself and goes on
         busy = self.loop.busy
+        pending = self._pending_stop()
+        if pending is not None and self.tripped_busy != ("stop", pending[0]):
+            # An emergency stop asked for and not carried out within two ticks (>= 50 ms):
+            # whatever the engine thread is doing, the stop is carried out from here.
+            late = time.perf_counter() - pending[0]
+            if late >= max(2 * self.loop.period, 0.05):
+                self._trip(f"engine watchdog: the emergency stop ({pending[1]}) was not carried out by the "
+                           f"engine thread within {late * 1e3:.0f} ms (it is {self._activity()}); "
+                           "torque switched off from the watchdog thread", ("stop", pending[0]))
+                return
         if busy is None or busy is self.tripped_busy:
             return
         if thread.ident in _collecting:           # judge only what comes after the collection
