@@ -181,7 +181,9 @@ def test_the_engine_holds_and_finishes_a_loop_through_the_safety_layer():
     try:
         engine.hold_loop(True).result(10)
         engine.play(motion, loop=False).result(10)
-        assert engine.wait_until(lambda s: s.holding and s.section == "loop", 60.0)
+        held = engine.wait_until(lambda s: (s.holding and s.section == "loop") or s.estop_latched, 60.0)
+        st = engine.state
+        assert held and not st.estop_latched, (st.mode, st.section, st.holding, st.estop_reason)
         t_held = engine.state.t
         # 3 s more of engine time, still held (a latched stop ends the wait and says why)
         assert engine.wait_until(lambda s: s.t > t_held + 3.0 or s.estop_latched, 120.0)
@@ -213,6 +215,7 @@ def test_play_sustain_holds_then_finishes_from_the_command_line(tmp_path):
                        env={**__import__("os").environ, "MUJOCO_GL": "egl"})
     assert r.returncode == 0, r.stdout + r.stderr
     out = r.stdout
+    assert "holding the loop" in out and "finishing into the outro" in out, out
     assert out.index("holding the loop") < out.index("finishing into the outro")
     bad = subprocess.run([sys.executable, "-m", "core", "play", str(path), "--sink", "mujoco", "--sustain", "1",
                           "--once"], cwd=repo, capture_output=True, text=True, timeout=120)

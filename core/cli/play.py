@@ -171,13 +171,17 @@ class SustainScript:
         self.seconds = float(seconds)
         self.held_since: float | None = None
         self.finishing = False
+        self.seen_playing = False
 
     def __call__(self, state) -> bool:
         from core.cli._engine_run import await_engine
 
         now = time.monotonic()
         if state.mode != "play":
-            return True                      # the motion has ended (or never had a loop to hold)
+            # the motion has ended, once it was seen playing (the first states may still be
+            # the ones published before the engine thread took the play command)
+            return self.seen_playing
+        self.seen_playing = True
         if not self.finishing and state.holding:
             if self.held_since is None:
                 self.held_since = now
