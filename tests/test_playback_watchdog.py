@@ -9,6 +9,7 @@ latch, the exit code), with generous timeouts; nothing is timed.
 from __future__ import annotations
 
 import _thread
+import gc
 import threading
 import time
 
@@ -125,6 +126,42 @@ def test_a_source_step_that_never_ends_is_stopped_and_the_robot_holds(emu):
         assert all(emu.torque_states().values())
         eng.play(SinePlayer(PROFILE.rest_deg, amp=3.0)).result(10)    # and takes new commands
         assert eng.wait_until(lambda s: s.mode == Mode.PLAY, 10)
+    finally:
+        eng.shutdown()
+
+
+class CollectingPlayer(SinePlayer):
+    """A healthy step in which, once, a full garbage collection of a large heap runs (in a
+    long-running app or test process it lands in whichever thread allocates at the time)."""
+
+    def __init__(self, centre, heap_objects: int = 400_000, at_s: float = 0.2):
+        super().__init__(centre, amp=5.0)
+        self.heap = [[] for _ in range(heap_objects)]       # tracked containers the collector walks
+        self.at_s = at_s
+        self.collect_cpu_s: float | None = None
+
+    def step(self, dt):
+        if self.collect_cpu_s is None and self.time >= self.at_s:
+            t0 = time.thread_time()
+            gc.collect()
+            self.collect_cpu_s = time.thread_time() - t0
+        return super().step(dt)
+
+
+def test_a_garbage_collection_inside_a_step_is_not_the_steps_overrun():
+    """CI saw a looped show drop to a hold mid-suite: a collection in the step counted against it."""
+    budget = 0.002
+    sink = RecordingSink("rec", N)
+    eng = PlaybackEngine(PROFILE, [sink], engine_watchdog=WatchdogConfig(source_cpu_s=budget)).start()
+    try:
+        player = CollectingPlayer(PROFILE.rest_deg)
+        eng.play(player, name="collecting").result(10)
+        assert eng.wait_until(lambda s: player.collect_cpu_s is not None and s.t > player.at_s + 0.3
+                              or s.mode != Mode.PLAY, 60)
+        state = eng.state
+        assert player.collect_cpu_s is not None and player.collect_cpu_s > budget, player.collect_cpu_s
+        assert [f.message for f in state.faults if f.kind == "source_overrun"] == []
+        assert state.mode == Mode.PLAY and not state.estop_latched, (state.mode, state.estop_reason)
     finally:
         eng.shutdown()
 

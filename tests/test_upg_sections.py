@@ -183,7 +183,8 @@ def test_the_engine_holds_and_finishes_a_loop_through_the_safety_layer():
         engine.play(motion, loop=False).result(10)
         held = engine.wait_until(lambda s: (s.holding and s.section == "loop") or s.estop_latched, 60.0)
         st = engine.state
-        assert held and not st.estop_latched, (st.mode, st.section, st.holding, st.estop_reason)
+        assert held and not st.estop_latched, (st.mode, st.section, st.holding, st.estop_reason,
+                                               [f.message for f in st.faults])
         t_held = engine.state.t
         # 3 s more of engine time, still held (a latched stop ends the wait and says why)
         assert engine.wait_until(lambda s: s.t > t_held + 3.0 or s.estop_latched, 120.0)

@@ -48,17 +48,28 @@ from core.playback.realtime import ENGINE_PRIORITY, OFF, RealtimeStatus, request
 
 _set_async_exc = ctypes.pythonapi.PyThreadState_SetAsyncExc
 
-# Threads running a garbage collection now. A full collection of a large heap (the app's)
-# can take tens of milliseconds of CPU in whichever thread triggered it; that is a late
-# tick, not a stuck one, so the watchdog waits for it to end.
-_collecting: set[int] = set()
+# Threads running a garbage collection now (ident -> the thread's CPU time when it began),
+# and the CPU each thread has spent collecting so far. A full collection of a large heap
+# (the app's, a long test run's) can take tens of milliseconds of CPU in whichever thread
+# triggered it; that is a late tick, not a stuck one, and not the source's own work: the
+# watchdog waits for it to end and a guarded call's budget does not count it.
+_collecting: dict[int, float] = {}
+_gc_cpu: dict[int, float] = {}
 
 
 def _on_gc(phase: str, info: dict) -> None:
+    ident = threading.get_ident()
     if phase == "start":
-        _collecting.add(threading.get_ident())
+        _collecting[ident] = time.thread_time()
     else:
-        _collecting.discard(threading.get_ident())
+        began = _collecting.pop(ident, None)
+        if began is not None:
+            _gc_cpu[ident] = _gc_cpu.get(ident, 0.0) + time.thread_time() - began
+
+
+def gc_cpu_of(ident: int) -> float:
+    """CPU seconds thread ``ident`` has spent in garbage collections that have ended."""
+    return _gc_cpu.get(ident, 0.0)
 
 
 if _on_gc not in gc.callbacks:
@@ -117,7 +128,8 @@ class GuardedCalls:
     """Calls of the engine thread the watchdog may interrupt (see module docstring)."""
 
     def __init__(self) -> None:
-        # (token, cpu budget s, thread CPU time at the start, what, thread ident) or None
+        # (token, cpu budget s, thread CPU time at the start, what, thread ident,
+        #  the thread's garbage-collection CPU at the start) or None
         self.active: tuple | None = None
         self._checking = False
         self.interrupts = 0
@@ -126,7 +138,7 @@ class GuardedCalls:
         """``fn(*args)`` in the calling (engine) thread; raises :class:`SourceOverrun` if interrupted."""
         ident = threading.get_ident()
         try:
-            self.active = (object(), float(budget_s), time.thread_time(), what, ident)
+            self.active = (object(), float(budget_s), time.thread_time(), what, ident, gc_cpu_of(ident))
             return fn(*args)
         finally:
             self.active = None
@@ -137,7 +149,9 @@ class GuardedCalls:
     def interrupt_if_over(self, cpu_of: Callable[[int], float]) -> str | None:
         """Watchdog thread: interrupt the active call if over budget; returns what was interrupted."""
         a = self.active
-        if a is None or cpu_of(a[4]) - a[2] <= a[1]:
+        if a is None or a[4] in _collecting:      # a collection is not the call's work: wait for it
+            return None
+        if cpu_of(a[4]) - a[2] - (gc_cpu_of(a[4]) - a[5]) <= a[1]:
             return None
         self._checking = True
         try:
