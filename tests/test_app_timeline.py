@@ -141,6 +141,16 @@ def test_bad_trims_in_a_file_name_the_joint_and_field():
         trims_from_dict({"l_knee": {"offset": 1.0}})
 
 
+def _wait_engine(qtbot, model, predicate, what: str) -> None:
+    """Wait for the app's engine state to satisfy ``predicate``; on a timeout say what it was doing."""
+    try:
+        qtbot.waitUntil(lambda: predicate(model.engine.state), timeout=WAIT_MS)
+    except Exception:
+        st = model.engine.state
+        raise AssertionError(f"waiting for {what}: {st.summary()}; faults: "
+                             f"{[f.message for f in st.faults]}; errors: {[e.message for e in model.errors.entries]}") from None
+
+
 def test_hold_keeps_the_loop_and_finish_plays_the_outro(qtbot, window, demo_motion):
     model, tr = window.model, window.transport
     assert demo_motion.model.has_loop
@@ -149,12 +159,12 @@ def test_hold_keeps_the_loop_and_finish_plays_the_outro(qtbot, window, demo_moti
     model.play_selected(loop=False)
     qtbot.mouseClick(tr.hold_button, Qt.LeftButton)
     assert tr.hold_button.isChecked()
-    qtbot.waitUntil(lambda: model.engine.state.holding and model.engine.state.section == "loop", timeout=WAIT_MS)
+    _wait_engine(qtbot, model, lambda st: st.holding and st.section == "loop", "holding the loop")
     loop_end = demo_motion.model.section("loop").end
     # Held: still in the loop well after the demonstration's loop ended.
-    qtbot.waitUntil(lambda: (model.engine.state.motion_time or 0.0) > loop_end + 1.0, timeout=WAIT_MS)
+    _wait_engine(qtbot, model, lambda st: (st.motion_time or 0.0) > loop_end + 1.0, "held past the loop's end")
     assert model.engine.state.section == "loop"
     qtbot.mouseClick(tr.finish_button, Qt.LeftButton)
     assert not tr.hold_button.isChecked()
-    qtbot.waitUntil(lambda: model.engine.state.section in ("outro", "return", "end"), timeout=WAIT_MS)
+    _wait_engine(qtbot, model, lambda st: st.section in ("outro", "return", "end"), "into the outro")
     assert not model.engine.state.holding

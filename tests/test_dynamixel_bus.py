@@ -121,6 +121,43 @@ def test_corrupt_reply_is_a_miss(emu, bus):
     assert not st.answered and "Incorrect status packet" in st.last_comm
 
 
+def _steal_replies(monkeypatch, bus, times: int) -> list[int]:
+    """The next ``times`` reads of the port find their bytes taken by another reader, as when
+    ``core estop`` verifies its stop beside a running ``play`` (pyserial's own exception)."""
+    import serial
+
+    ser = bus._port.ser
+    real = ser.read
+    left = [times]
+
+    def read(size=1):
+        if left[0] > 0:
+            left[0] -= 1
+            real(size)           # the other reader got them
+            raise serial.SerialException("device reports readiness to read but returned no data "
+                                         "(device disconnected or multiple access on port?)")
+        return real(size)
+
+    monkeypatch.setattr(ser, "read", read)
+    return left
+
+
+def test_a_reply_another_reader_took_is_a_miss_not_a_lost_port(emu, bus, monkeypatch):
+    from core.io.dynamixel.bus import MAX_TAKEN_REPLIES
+
+    _steal_replies(monkeypatch, bus, 2)
+    for _ in range(2):
+        st = bus.read_status(3)
+        assert not st.answered and not bus.port_lost
+    assert bus.read_status(3).answered and bus.taken_replies == 0       # then it answers again
+    # A port that keeps saying so is hung up: lost after MAX_TAKEN_REPLIES in a row.
+    _steal_replies(monkeypatch, bus, 10 * MAX_TAKEN_REPLIES)
+    with pytest.raises(ServoBusError, match="lost"):
+        for _ in range(MAX_TAKEN_REPLIES + 2):
+            bus.read_status(3)
+    assert bus.port_lost
+
+
 def test_poll_respects_budget_and_round_robin(emu, bus):
     assert bus.poll_status_step(0.0001) == []           # nothing fits: nothing is read
     seen = [bus.poll_status_step(1.0)[0].servo_id for _ in range(18)]

@@ -109,7 +109,9 @@ def test_demo_on_mujoco_follows_and_engages_without_a_jump(bioloid):
     assert np.nanmax(np.abs(cmd[-1] - live)) < 25.0
 
 
-def _send_frames(sock, addr, clip, start, count, rate_hz, seq0, lost=False):
+def _send_frames(sock, addr, clip, start, count, rate_hz, seq0, lost=False) -> float:
+    """Send ``count`` frames at ``rate_hz``; returns the monotonic time just before the last was sent."""
+    last = time.monotonic()
     for k in range(count):
         i = (start + k) % clip.n_frames
         doc = {"seq": seq0 + k, "joint_set": "kinect_v1"}
@@ -117,8 +119,10 @@ def _send_frames(sock, addr, clip, start, count, rate_hz, seq0, lost=False):
             doc["valid"] = False
         else:
             doc["joints"] = {n: clip.positions[i, j].tolist() for j, n in enumerate(clip.joint_set.joints)}
+        last = time.monotonic()
         sock.sendto(json.dumps(doc).encode(), addr)
         time.sleep(1.0 / rate_hz)
+    return last
 
 
 def test_udp_on_servo_emulator_follows_and_watchdog_holds_on_tracking_loss(bioloid):
@@ -136,7 +140,7 @@ def test_udp_on_servo_emulator_follows_and_watchdog_holds_on_tracking_loss(biolo
         mirror = Mirror(source, bioloid, engine, engage_speed_dps=90.0)
         try:
             mirror.start(engage=True)
-            _send_frames(sender, source.bound, clip, 60, 150, 60.0, 0)      # 2.5 s of drumming
+            last_fresh = _send_frames(sender, source.bound, clip, 60, 150, 60.0, 0)      # 2.5 s of drumming
             assert mirror.clutch == ENGAGED, mirror.status()
             assert engine.state.watchdog == "ok"
             live = mirror.live.latest().targets_deg
@@ -150,7 +154,6 @@ def test_udp_on_servo_emulator_follows_and_watchdog_holds_on_tracking_loss(biolo
             recent = [bioloid.degrees_to_positions(x) for _, x in sink.log()[-20:]]
             assert any(np.array_equal(on_bus, r) for r in recent)
             # Tracking lost (the tracker says so): hold within the watchdog time, then ease to rest.
-            t_lost = time.monotonic()
             _send_frames(sender, source.bound, clip, 0, 20, 60.0, 1000, lost=True)
             assert _wait(lambda: engine.state.watchdog == "hold", 10.0)
             held = engine.state.commanded_deg.copy()
@@ -158,7 +161,9 @@ def test_udp_on_servo_emulator_follows_and_watchdog_holds_on_tracking_loss(biolo
             if engine.state.watchdog == "hold":
                 np.testing.assert_allclose(engine.state.commanded_deg, held, atol=1e-9)
             assert _wait(lambda: engine.state.watchdog == "easing", 20.0)
-            assert time.monotonic() - t_lost >= 1.5 - 0.05       # never before watchdog + 1 s
+            # Never before watchdog + 1 s after the last fresh frame (received no earlier than it was sent;
+            # the checks above may have taken a while on a loaded machine, so that is the reference).
+            assert time.monotonic() - last_fresh >= 1.5 - 0.05
             # Silence (no packets at all) keeps it easing; tracking back blends in again.
             time.sleep(0.3)
             _send_frames(sender, source.bound, clip, 60, 60, 60.0, 2000)

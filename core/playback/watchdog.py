@@ -93,6 +93,15 @@ STALL_MIN_S = 0.25
 STALL_CPU_MIN_S = 0.1
 HANG_MIN_S = 1.0
 
+# Floor of a source step's CPU budget (s). The budget exists to stop steps that never end
+# (a schedule needing 10^298 crossings) or take seconds (10^6 knots), not to police ordinary
+# ones: a thread waiting for the GIL while other Python threads of the process compute (the
+# GUI, a spotter, a recorder) is woken hundreds of times a second, and each wake-up is kernel
+# CPU charged to it. Measured: a 0.3 ms step took 200-330 ms of wall time and 7-15 ms of the
+# engine thread's CPU with three busy threads beside it on two loaded cores, which half a
+# period (5 ms) called an overrun and stopped a show mid-loop.
+SOURCE_CPU_MIN_S = 0.05
+
 
 @dataclass(frozen=True)
 class WatchdogConfig:
@@ -102,8 +111,8 @@ class WatchdogConfig:
     (default 5 periods of CPU, at least :data:`STALL_CPU_MIN_S`); ``hang_s`` (default
     20 periods, at least :data:`HANG_MIN_S`);
     ``poll_s`` (default a quarter period, at most 2.5 ms); ``source_cpu_s``:
-    CPU budget of one source step (default half a period); ``command_cpu_s``:
-    of a motion switch inside the engine thread (default 50 ms).
+    CPU budget of one source step (default 5 periods, at least :data:`SOURCE_CPU_MIN_S`);
+    ``command_cpu_s``: of a motion switch inside the engine thread (default 100 ms).
     """
 
     stall_s: float | None = None
@@ -111,7 +120,7 @@ class WatchdogConfig:
     hang_s: float | None = None
     poll_s: float | None = None
     source_cpu_s: float | None = None
-    command_cpu_s: float = 0.05
+    command_cpu_s: float = 0.1
     realtime: bool = True
 
     def resolved(self, period: float) -> "WatchdogConfig":
@@ -120,7 +129,7 @@ class WatchdogConfig:
             stall_cpu_s=max(STALL_CPU_MIN_S, 5 * period) if self.stall_cpu_s is None else self.stall_cpu_s,
             hang_s=max(HANG_MIN_S, 20 * period) if self.hang_s is None else self.hang_s,
             poll_s=min(period / 4, 0.0025) if self.poll_s is None else self.poll_s,
-            source_cpu_s=period / 2 if self.source_cpu_s is None else self.source_cpu_s,
+            source_cpu_s=max(SOURCE_CPU_MIN_S, 5 * period) if self.source_cpu_s is None else self.source_cpu_s,
             command_cpu_s=self.command_cpu_s, realtime=self.realtime)
 
 

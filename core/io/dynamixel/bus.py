@@ -46,6 +46,13 @@ COMM_SUCCESS = dynamixel_sdk.COMM_SUCCESS
 _CORRUPT = dynamixel_sdk.COMM_RX_CORRUPT
 _PORT_ERRORS = (serial.SerialException, OSError, termios.error)
 
+# pyserial's words when select() said "readable" and read() then returned nothing: the
+# bytes were taken by another reader of the same tty (a `core estop` verifying its stop
+# beside a running `play`), or the device hung up. A port that is still there and answers
+# termios is the first; up to this many in a row are missed replies, more a lost port.
+_NO_DATA_TEXT = "returned no data"
+MAX_TAKEN_REPLIES = 10
+
 
 class ServoBus(StatusReading):
     """The servos of ``profile`` on serial port ``port``.
@@ -91,6 +98,7 @@ class ServoBus(StatusReading):
         self.statuses: dict[int, ServoStatus] = {
             j.servo_id: ServoStatus(j.servo_id, j.name) for j in profile.joints}
         self.port_lost = False
+        self.taken_replies = 0      # replies another reader of the port took, in a row (see _sdk)
         self.torque_commanded = False
         self.reads = 0              # status reads attempted (servo-reads, Sync Read counts each servo)
         self.read_misses = 0        # ... of which got no valid answer in time
@@ -153,16 +161,38 @@ class ServoBus(StatusReading):
         if self._port is None or not self._port.is_open:
             raise DynamixelError(f"{what}: port {self.port_name} is not open", kind="port_lost")
         try:
-            return fn(*args)
+            out = fn(*args)
+            self.taken_replies = 0
+            return out
         except IndexError:
             self._port.is_using = False
             if garbage is None:
                 raise DynamixelError(f"{what}: garbled reply on {self.port_name}", kind="corrupt") from None
             return garbage
+        except serial.SerialException as exc:
+            if _NO_DATA_TEXT in str(exc) and self.taken_replies < MAX_TAKEN_REPLIES and self._port_still_there():
+                self.taken_replies += 1
+                self._port.is_using = False
+                if garbage is None:
+                    raise DynamixelError(f"{what}: the reply on {self.port_name} was taken by another reader "
+                                         f"of the port ({exc})", kind="corrupt") from None
+                return garbage
+            self.port_lost = True
+            self._port.is_using = False
+            raise DynamixelError(f"{what}: port {self.port_name} lost ({exc})", kind="port_lost") from None
         except _PORT_ERRORS as exc:
             self.port_lost = True
             self._port.is_using = False
             raise DynamixelError(f"{what}: port {self.port_name} lost ({exc})", kind="port_lost") from None
+
+    def _port_still_there(self) -> bool:
+        """The device node exists and its open descriptor still answers termios (not hung up)."""
+        ser = getattr(self._port, "ser", None)
+        try:
+            termios.tcgetattr(ser.fd)
+            return os.path.exists(self.port_name)
+        except (AttributeError, TypeError, termios.error, OSError):
+            return False
 
     def _comm_error(self, what: str, result: int, servo_id: int | None) -> DynamixelError:
         text = self._ph.getTxRxResult(result)
