@@ -180,6 +180,10 @@ class GuiBench(QObject):
         model = self.window.model
         self.mode = model.engine.state.mode if model.engine is not None else "no engine"
         self.port = model.host.port
+        # The fast jobs replaced the demo motion's model: the library is "unsaved", and quitting
+        # would wait on the discard prompt forever with nobody to answer it. The bench's own
+        # changes are not the user's: shut down first (no prompt), then quit.
+        self.window.shutdown()
         QApplication.instance().quit()
 
     def _stop_busy(self) -> None:

@@ -17,6 +17,7 @@ Which person's arm drives which robot arm follows ``retarget_mode``:
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -135,7 +136,26 @@ def parse_retarget_table(table: object, joint_names: tuple[str, ...],
     return method, (frame["torso_body"], frame["forward"], frame["left"], frame["up"]), tuple(arms)
 
 
+# Per profile object: the live path asks once per tracker frame, and building the arms
+# (the MJCF path's existence, the chain lookup) cost ~0.6 ms a frame. Keyed by id with a
+# weak reference, so a profile that is gone (and its id reused) is never mistaken.
+_ARMS_OF: dict[int, tuple] = {}
+
+
 def robot_arms(profile) -> tuple[RobotArm, ...]:
+    """The profile's arms, built once per profile object (see :func:`build_robot_arms`)."""
+    hit = _ARMS_OF.get(id(profile))
+    if hit is not None and hit[0]() is profile:
+        return hit[1]
+    arms = build_robot_arms(profile)
+    try:
+        _ARMS_OF[id(profile)] = (weakref.ref(profile), arms)
+    except TypeError:            # not weak-referenceable: not cached
+        pass
+    return arms
+
+
+def build_robot_arms(profile) -> tuple[RobotArm, ...]:
     """The profile's arms as solvable chains (read from its MJCF once per profile file and mode).
 
     Raises

@@ -119,7 +119,8 @@ def test_record_train_play_estop_rearm_save_reopen(qtbot, window, robot, tmp_pat
                     timeout=WAIT_MS)
     frames_before = win.preview.frames_shown
     qtbot.waitUntil(lambda: win.preview.frames_shown > frames_before, timeout=WAIT_MS)
-    assert win.preview.image_label.pixmap() is not None and not win.preview.image_label.pixmap().isNull()
+    shown = win.preview.image_view.image()
+    assert shown is not None and not shown.isNull() and shown.width() > 0
     t, data = model.telemetry.window()
     assert np.isfinite(data[2, -10:, 0]).all()      # commanded angles are plotted
     # The amplitude slider acts live.

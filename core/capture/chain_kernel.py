@@ -328,6 +328,8 @@ def forward(axes: np.ndarray, upper0: np.ndarray, fore0: np.ndarray, n_upper: in
     """
     q = np.asarray(q, dtype=np.float64)
     n, m = q.shape
+    if n == 1:
+        return _forward_one(axes, upper0, fore0, n_upper, q[0])
     upper = np.broadcast_to(upper0, (n, 3)).copy()
     fore = np.broadcast_to(fore0, (n, 3)).copy()
     for j in range(m - 1, -1, -1):
@@ -337,3 +339,26 @@ def forward(axes: np.ndarray, upper0: np.ndarray, fore0: np.ndarray, n_upper: in
         if j < n_upper:
             upper = upper * c + np.cross(k, upper) * s + np.outer(upper @ k, k) * (1 - c)
     return upper, fore
+
+
+def _rotate(v: list, k, c: float, s: float) -> list:
+    """Rodrigues' rotation of ``v`` about unit axis ``k`` (cos ``c``, sin ``s``), plain floats."""
+    kx, ky, kz = float(k[0]), float(k[1]), float(k[2])
+    vx, vy, vz = v
+    d = (vx * kx + vy * ky + vz * kz) * (1.0 - c)
+    return [vx * c + (ky * vz - kz * vy) * s + d * kx,
+            vy * c + (kz * vx - kx * vz) * s + d * ky,
+            vz * c + (kx * vy - ky * vx) * s + d * kz]
+
+
+def _forward_one(axes: np.ndarray, upper0: np.ndarray, fore0: np.ndarray, n_upper: int,
+                 q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`forward` for one frame in plain floats: the live path (one frame per tracker
+    sample) paid ~1 ms a call in numpy's per-call overhead (np.cross, outer) for 3-vectors."""
+    upper, fore = [float(x) for x in upper0], [float(x) for x in fore0]
+    for j in range(q.shape[0] - 1, -1, -1):
+        c, s = math.cos(q[j]), math.sin(q[j])
+        fore = _rotate(fore, axes[j], c, s)
+        if j < n_upper:
+            upper = _rotate(upper, axes[j], c, s)
+    return np.array([upper]), np.array([fore])
