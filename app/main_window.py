@@ -177,8 +177,10 @@ class MainWindow(QMainWindow):
         engine = self.model.engine
         if engine is not None and self.frames % 10 == 0:
             st = engine.state
-            self.status_label.setText(f"engine {st.mode}{' ' + st.motion if st.motion else ''} | "
-                                      f"{st.tick_stats.mean_rate_hz:.0f} Hz | feed {self.model.feed.frame_rate():.0f} fps")
+            text = (f"engine {st.mode}{' ' + st.motion if st.motion else ''} | "
+                    f"{st.tick_stats.mean_rate_hz:.0f} Hz | feed {self.model.feed.frame_rate():.0f} fps")
+            if text != self.status_label.text():
+                self.status_label.setText(text)
 
     def _error(self, message: str, detail: str) -> None:
         self.statusBar().showMessage(f"Error: {message} (see the Errors panel)", 15000)

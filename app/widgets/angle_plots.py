@@ -27,6 +27,9 @@ DEFAULT_JOINTS = ("r_shoulder_pitch", "r_elbow", "l_shoulder_pitch")
 WINDOW_S = 20.0
 #: Frames between checks of the vertical range.
 RANGE_EVERY = 15
+#: Points drawn per trace at most (every k-th sample beyond): a plot is ~450 px wide, and
+#: pyqtgraph's cost per redraw grows with the points.
+MAX_POINTS = 300
 
 
 class AnglePlotsPanel(QWidget):
@@ -70,9 +73,12 @@ class AnglePlotsPanel(QWidget):
             plot.disableAutoRange()
             plot.setXRange(-WINDOW_S, 0.0, padding=0.0)
             plot.setYRange(-10.0, 10.0, padding=0.0)
-            curves = {s: plot.plot([], [], pen=_PENS[s]) for s in SERIES}
+            # Bare curve items: PlotDataItem's per-call bookkeeping (datasets, symbols, downsampling
+            # modes) was most of each redraw's cost for three short lines.
+            curves = {s: pg.PlotCurveItem(pen=_PENS[s], skipFiniteCheck=True) for s in SERIES}
             for s, curve in curves.items():
                 curve.setZValue(_Z[s])
+                plot.addItem(curve)
             row.addWidget(combo)
             row.addWidget(plot, 1)
             layout.addLayout(row, 1)
@@ -84,6 +90,10 @@ class AnglePlotsPanel(QWidget):
 
     def refresh(self) -> None:
         t, data = self._model.telemetry.window()
+        if t.size > MAX_POINTS:
+            step = -(-t.size // MAX_POINTS)
+            keep = np.arange(t.size - 1, -1, -step)[::-1]        # the newest sample is always drawn
+            t, data = t[keep], data[:, keep]
         joint_index = {n: i for i, n in enumerate(self._model.profile.joint_names)}
         check_range = self.redraws % RANGE_EVERY == 0
         for k, (combo, curves) in enumerate(zip(self.selectors, self.curves)):
@@ -94,7 +104,7 @@ class AnglePlotsPanel(QWidget):
                     continue
                 y = column[s]
                 ok = np.isfinite(y)
-                curves[series].setData(t[ok], y[ok], skipFiniteCheck=True)
+                curves[series].setData(t[ok], y[ok])
             if check_range:
                 self._fit_range(k, column)
         self.redraws += 1

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtWidgets import (QComboBox, QFileDialog, QHBoxLayout, QLabel, QLineEdit, QPushButton,
-                               QVBoxLayout, QWidget)
+                               QSizePolicy, QVBoxLayout, QWidget)
 
 from app.live_feed import SOURCE_KINDS
 
@@ -52,6 +52,10 @@ class SkeletonPanel(QWidget):
         self.browse_button = QPushButton("Browse...")
         self.use_button = QPushButton("Use source")
         self.state_label = QLabel()
+        # Its text changes with the frame rate: a fixed height and a width the layout ignores
+        # keep each change from relaying out (and repainting) the whole window.
+        self.state_label.setSizePolicy(QSizePolicy.Ignored, QSizePolicy.Fixed)
+        self.state_label.setFixedHeight(self.state_label.fontMetrics().height() + 6)
         self.front = _View("front", "left-right")
         self.side = _View("side", "depth")
         top = QHBoxLayout()
@@ -92,9 +96,10 @@ class SkeletonPanel(QWidget):
         feed = self._model.feed
         state = feed.tracking_state()
         rec = f" &nbsp; <b style='color:#c62828'>REC {feed.recorded_frames()} frames</b>" if feed.recording else ""
-        self.state_label.setText(
-            f"<b style='color:{_STATE_COLOURS[state]}'>{state}</b> &nbsp; {feed.frame_rate():.0f} fps"
-            f" &nbsp; {feed.label}{rec}")
+        text = (f"<b style='color:{_STATE_COLOURS[state]}'>{state}</b> &nbsp; {feed.frame_rate():.0f} fps"
+                f" &nbsp; {feed.label}{rec}")
+        if text != self.state_label.text():      # a new text asks the window for a new layout
+            self.state_label.setText(text)
         sample = feed.latest()
         if sample is None or sample.frame.time == self._last_time:
             return
