@@ -232,18 +232,24 @@ class LiveFeed:
     # --- feed thread -------------------------------------------------------------
     def _run(self, frames: Iterator[SkeletonFrame], stop: threading.Event) -> None:
         from core.capture.live import LiveAngleTracker
+        from core.capture.live_robot import LiveRetargeter
 
-        tracker = None
+        tracker = retargeter = tracked = None
         try:
             for frame in frames:
                 if stop.is_set():
                     break
                 if frame is None:
                     continue
-                if tracker is None:
+                if tracker is None or frame.joint_set is not tracked:
+                    tracked = frame.joint_set
                     tracker = LiveAngleTracker(frame.joint_set)
+                    # The robot's targets come from the object `mirror` uses (the arm-chain solver,
+                    # its One Euro filters and speed bound), so mirroring from the control room
+                    # sends what `python -m core mirror` would; the human angles are for the panels.
+                    retargeter = LiveRetargeter(self.profile, frame.joint_set)
                 human = tracker.update(frame)
-                robot = self.profile.retarget_frame(tracker.angles_dict(human))
+                robot = retargeter.update(frame)
                 now = time.monotonic()
                 sample = FeedSample(frame, human, robot, now)
                 with self._lock:

@@ -54,6 +54,34 @@ def test_demo_feed_tracks_records_and_retargets():
     assert feed.tracking_state() == "off"
 
 
+def test_the_feed_sends_the_robot_what_mirror_would():
+    """Mirroring from the control room and from `core mirror` must command the same angles."""
+    import itertools
+    import threading
+
+    from core.capture.live_robot import LiveRetargeter
+    from core.demo import DemoPerformer
+
+    profile = load_profile("bioloid")
+    frames = list(itertools.islice(DemoPerformer(seed=3, seconds=6).frames(), 150))
+
+    class Collect:
+        def __init__(self):
+            self.sent = []
+
+        def put(self, targets):
+            self.sent.append(np.array(targets, dtype=float))
+
+    feed = LiveFeed(profile)
+    feed.live_targets = collect = Collect()
+    feed._run(iter(frames), threading.Event())           # the feed thread's body, on these frames
+    mirror = LiveRetargeter(profile, frames[0].joint_set)
+    expected = [mirror.update(f) for f in frames]
+    expected = [e for e in expected if np.isfinite(e).any()]
+    assert len(collect.sent) == len(expected) == 150
+    np.testing.assert_allclose(np.array(collect.sent), np.array(expected), atol=1e-9)
+
+
 def test_recording_without_frames_gives_none():
     feed = LiveFeed(load_profile("bioloid"))
     feed.start_recording()
