@@ -79,7 +79,15 @@ def test_record_train_play_estop_rearm_save_reopen(qtbot, window, robot, tmp_pat
     assert not model.estop_latched
 
     # --- record a take from the demo source ----------------------------------------------
-    qtbot.waitUntil(lambda: model.feed.latest() is not None, timeout=WAIT_MS)
+    # Record once the demo performer has raised its arms (its first 2 s are rest: a take of
+    # standing still has nothing to learn, and how soon the feed starts depends on the machine).
+    pitch = model.profile.joint_names.index("r_shoulder_pitch")
+
+    def arms_up() -> bool:
+        sample = model.feed.latest()
+        return sample is not None and bool(sample.robot_deg[pitch] > 25.0)
+
+    qtbot.waitUntil(arms_up, timeout=WAIT_MS)
     qtbot.mouseClick(win.transport.record_button, Qt.LeftButton)
     assert model.feed.recording
     qtbot.waitUntil(lambda: model.feed.recorded_frames() >= 60, timeout=WAIT_MS)   # a take worth training
