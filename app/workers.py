@@ -73,6 +73,10 @@ class Worker(QObject):
 
     # --- worker thread ---------------------------------------------------------
     def _progress(self, info: Any) -> bool:
+        if info is None:
+            # A bare cancellation check: it must neither emit nor drop an info waiting for its
+            # slot (a show's "item started" was lost that way when a check took the slot).
+            return not self._cancel.is_set()
         now = time.monotonic()
         if now - self._last_emit >= self._min_interval:
             self._last_emit = now
