@@ -190,3 +190,21 @@ def test_the_first_msr_clip_learns_into_a_valid_motion_file():
     motion = fit(clip_trajectory(str(MSR_FIRST)), "fast")
     again = LearnedMotion.from_json(motion.to_json())
     assert again.joint_names == motion.joint_names
+
+
+def test_the_octave_below_is_judged_inside_the_loop_not_over_the_raise():
+    """A slow component outside the waving (what a raise leaves) must not halve the clock."""
+    from core.optim.structure import StructureSettings, octave_below
+
+    t = np.arange(0.0, 4.0, 1 / 30)
+    f = 1.8
+    inside = t >= 1.5
+    slow = np.where(inside, 0.0, np.sin(np.pi * f * t))            # at f / 2, only before the loop
+    waves = np.column_stack([np.sin(2 * np.pi * f * t) * inside + 2.0 * slow,
+                             0.5 * np.cos(2 * np.pi * f * t) * inside + 1.5 * slow])
+    s = StructureSettings()
+    omega = 2 * np.pi * f
+    # over the whole clip the octave below explains more (it fits the slow part) ...
+    assert octave_below(t, waves, omega, s) == pytest.approx(omega / 2, rel=0.05)
+    # ... inside the loop it does not: the clock stays the waving's
+    assert octave_below(t, waves, omega, s, inside.astype(float)) == omega

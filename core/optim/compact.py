@@ -25,7 +25,8 @@ from core.optim.metrics import bandpass
 from core.optim.goals import GoalSearch, JointData, floor_squared, select_goal_times
 from core.upg.limits import MIN_KNOT_SPACING_S
 from core.optim.structure import (Structure, StructureSettings, complex_envelope, goal_step_basis, harmonic_columns,
-                                  loop_envelope, loop_span, refine_frequency, shared_frequency, wave_fit_sse)
+                                  loop_envelope, loop_span, octave_below, refine_frequency, shared_frequency,
+                                  wave_fit_sse)
 
 OBSERVE_END = 1.0
 SEARCH_HARMONICS = 1
@@ -276,8 +277,24 @@ def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
     residual = _residual(search, joints, sub_basis[:, plain], sub_basis[:, 0])
     valid = np.column_stack([j.valid for j in joints if j.scored] or [j.valid for j in joints])
     waves = bandpass(residual, t, valid, (f_lo, f_hi))
-    omega = shared_frequency(t, waves, s_band)
-    loop = loop_span(t, complex_envelope(t, waves, omega), omega, s)
+    # The octave is judged where the rhythm is: over the whole clip, what a raise or a lowering
+    # leaves after the goal steps fits the octave below's odd harmonics and can pull the clock
+    # down to half the waving's frequency, where no loop is found. So the loop is found at the
+    # fundamental first and the octave below taken only if it explains more inside that loop.
+    fundamental = shared_frequency(t, waves, s_band, octave=False)
+    loop = loop_span(t, complex_envelope(t, waves, fundamental), fundamental, s)
+    if loop is not None:
+        inside = (t >= loop[0]) & (t <= (loop[1] if loop[1] is not None else t[-1]))
+        omega = octave_below(t, waves, fundamental, s_band, inside.astype(float))
+    else:
+        omega = octave_below(t, waves, fundamental, s_band)
+    if omega != fundamental:
+        lower_loop = loop_span(t, complex_envelope(t, waves, omega), omega, s)
+        # a clock that finds no steady rhythm is no better clock than one that does
+        if lower_loop is not None or loop is None:
+            loop = lower_loop
+        else:
+            omega = fundamental
     if loop is None:
         return omega, None, float("nan")
     inside = (t >= loop[0]) & (t <= (loop[1] if loop[1] is not None else t[-1]))

@@ -247,28 +247,38 @@ def wave_fit_sse(times: np.ndarray, waves: np.ndarray, omegas: np.ndarray, harmo
 
 
 def shared_frequency(times: np.ndarray, waves: np.ndarray, s: StructureSettings,
-                     weights: np.ndarray | None = None) -> float:
+                     weights: np.ndarray | None = None, octave: bool = True) -> float:
     """The clock: the frequency (rad/s) whose fundamental best explains every joint's wave together.
 
     Grid search of the fundamental alone (with all harmonics a subharmonic
-    would fit as well), refined by a parabola; then the octave below is taken
-    when H harmonics of it explain clearly more (a joint moving at twice the
-    clock, the other at the clock, is one motion at the lower frequency).
+    would fit as well), refined by a parabola; then, with ``octave``, the
+    octave below when :func:`octave_below` prefers it.
     """
     omegas = 2 * np.pi * np.geomspace(s.f_min_hz, s.f_max_hz, s.n_freq)
     sse = wave_fit_sse(times, waves, omegas, 1, weights)
     i = int(np.argmin(sse))
     omega = _parabola_vertex(np.log(omegas), sse, i)
     omega = refine_frequency(times, waves, omega, 1, weights)
+    return octave_below(times, waves, omega, s, weights) if octave else float(omega)
+
+
+def octave_below(times: np.ndarray, waves: np.ndarray, omega: float, s: StructureSettings,
+                 weights: np.ndarray | None = None) -> float:
+    """``omega``, or the octave below it when H harmonics of that explain clearly more.
+
+    A joint moving at twice the clock and another at the clock are one motion at
+    the lower frequency. The octave below must explain at least a tenth of the
+    (weighted) variance more than ``omega``'s harmonics do.
+    """
     half = omega / 2
-    if half >= 2 * np.pi * s.f_min_hz and s.max_harmonics >= 2:
-        h = s.max_harmonics
-        here = wave_fit_sse(times, waves, np.array([omega]), h, weights)[0]
-        below = wave_fit_sse(times, waves, np.array([half]), h, weights)[0]
-        total = float(np.sum(waves ** 2 * (1.0 if weights is None else weights[:, None])))
-        # the octave below must explain at least a tenth of the variance more
-        if below < here - 0.1 * total:
-            omega = refine_frequency(times, waves, half, h, weights)
+    if half < 2 * np.pi * s.f_min_hz or s.max_harmonics < 2:
+        return float(omega)
+    h = s.max_harmonics
+    here = wave_fit_sse(times, waves, np.array([omega]), h, weights)[0]
+    below = wave_fit_sse(times, waves, np.array([half]), h, weights)[0]
+    total = float(np.sum(waves ** 2 * (1.0 if weights is None else weights[:, None])))
+    if below < here - 0.1 * total:
+        return refine_frequency(times, waves, half, h, weights)
     return float(omega)
 
 
