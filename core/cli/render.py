@@ -1,9 +1,14 @@
 """``python -m core render MOTION -o OUT.png|OUT.mp4``: MuJoCo offscreen render of a playback.
 
 MOTION is a learned-motion JSON (played by the UPG motion player), a
-joint-angle trajectory CSV (``time`` then robot joint columns, degrees), or
-``demo`` (a built-in arm wave). The playback runs through the same physics
-as the live preview, at the engine rate, and frames are taken at ``--fps``.
+joint-angle trajectory CSV (``time`` then robot joint columns, degrees), a
+library motion ``LIB::NAME`` (its learned model), or ``demo`` (a built-in arm
+wave). The playback runs through the same physics as the live preview, at the
+engine rate, and frames are taken at ``--fps``.
+
+An MP4 carries a sound: the library motion's soundtrack, or ``--sound FILE``
+(WAV, FLAC, OGG, MP3), from the playback's start, cut to the video's length
+(muxed by :mod:`core.io.mp4_sound`); ``--no-sound`` leaves it silent.
 """
 
 from __future__ import annotations
@@ -107,6 +112,14 @@ def load_targets(motion: str, profile: RobotProfile, loop: bool = True):
     """
     if motion == "demo":
         return DemoTargets(profile), DEMO_SECONDS
+    from core.io.library.transfer import is_library_spec
+
+    if is_library_spec(motion):
+        library, name = _library_motion(motion)
+        learned = library.get(name).model
+        if learned is None:
+            raise UPGError(f"{motion}: the motion has no learned model yet (train it first)")
+        return MotionTargets(learned, profile, loop=loop, path=motion), float(learned.duration)
     path = Path(motion)
     if not path.exists():
         raise InputFormatError("no such file (MOTION is a learned-motion .json, a trajectory .csv, or 'demo')", path)
@@ -127,10 +140,38 @@ def load_targets(motion: str, profile: RobotProfile, loop: bool = True):
     raise InputFormatError("unknown MOTION type: expected a .json learned motion, a .csv trajectory, or 'demo'", path)
 
 
+def _library_motion(spec: str):
+    """``LIB::NAME`` -> (the loaded library, NAME); a missing motion is an error naming both."""
+    from core.io.library import Library
+    from core.io.library.transfer import parse_spec
+
+    lib_path, name = parse_spec(spec)
+    library = Library.load(lib_path)
+    if name not in library:
+        raise UPGError(f"{lib_path}: no motion {name!r} (it has: {', '.join(library.names()) or 'none'})")
+    return library, name
+
+
+def load_sound(args: argparse.Namespace):
+    """The sound an MP4 gets: ``--sound FILE``, else a library motion's soundtrack, else None."""
+    if args.no_sound or Path(args.output).suffix.lower() != ".mp4":
+        return None
+    from core.sound.soundtrack import Soundtrack
+
+    if args.sound is not None:
+        return Soundtrack.from_file(args.sound)
+    from core.io.library.transfer import is_library_spec
+
+    if is_library_spec(args.motion):
+        library, name = _library_motion(args.motion)
+        return library.sounds.get(name)
+    return None
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("render", help="render a motion offscreen with MuJoCo to PNG or MP4",
                               description=__doc__.splitlines()[0])
-    p.add_argument("motion", metavar="MOTION", help="learned-motion .json, trajectory .csv, or 'demo'")
+    p.add_argument("motion", metavar="MOTION", help="learned-motion .json, trajectory .csv, LIB::NAME, or 'demo'")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="OUT.png (last frame or --sheet) or OUT.mp4")
     p.add_argument("--seconds", type=float, default=None, help="playback length (default: the motion's length)")
     p.add_argument("--width", type=int, default=320)
@@ -143,6 +184,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--once", action="store_true", help="learned motion: play once, then hold (default: loop)")
     p.add_argument("--no-physics", action="store_true", help="pose the model kinematically (no servo lag or sag)")
     p.add_argument("--shadows", action="store_true", help="draw shadows and reflections (slower)")
+    p.add_argument("--sound", metavar="FILE", default=None,
+                   help="MP4: mux this sound file (WAV, FLAC, OGG, MP3) from the start (default: a library "
+                        "motion's own soundtrack, if it has one)")
+    p.add_argument("--no-sound", action="store_true", help="MP4: no sound, even for a motion that has one")
     p.set_defaults(func=run)
 
 
@@ -156,6 +201,7 @@ def run(args: argparse.Namespace) -> int:
             raise UPGError(f"--{name} must be a positive number, got {value}")
     profile = load_profile(args.robot)
     source, natural = load_targets(args.motion, profile, loop=not args.once)
+    sound = load_sound(args)        # checked before the render starts: a bad file costs no render
     seconds = args.seconds if args.seconds is not None else natural
     from core.io.mujoco_preview import MujocoPreview
     from core.io.mujoco_render import render_to_file
@@ -165,7 +211,8 @@ def run(args: argparse.Namespace) -> int:
                        camera=args.camera, shadows=args.shadows, reflections=args.shadows,
                        multisample=4) as preview:
         info = render_to_file(out, preview, source.step, seconds, fps=args.fps, rate_hz=args.rate,
-                              sheet=args.sheet)
+                              sheet=args.sheet, sound=sound)
+    with_sound = f", with sound ({sound.filename or 'soundtrack'})" if info.get("sound") else ""
     print(f"wrote {info['path']}: {info['frames']} frame(s), {info['width']}x{info['height']}, "
-          f"{seconds:.2f} s of playback in {time.perf_counter() - started:.1f} s")
+          f"{seconds:.2f} s of playback{with_sound} in {time.perf_counter() - started:.1f} s")
     return 0

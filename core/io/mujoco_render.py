@@ -184,7 +184,7 @@ class Mp4Writer:
 
 
 def render_to_file(path: str | Path, preview: MujocoPreview, step_targets: TargetStepper, seconds: float,
-                   fps: float = 30.0, rate_hz: float = 100.0, sheet: int = 0) -> dict:
+                   fps: float = 30.0, rate_hz: float = 100.0, sheet: int = 0, sound=None) -> dict:
     """Render a playback to ``path``: ``.mp4`` video, or ``.png`` image.
 
     Parameters
@@ -199,6 +199,9 @@ def render_to_file(path: str | Path, preview: MujocoPreview, step_targets: Targe
         Video frame rate.
     sheet : int
         Number of tiles of a PNG contact sheet (0 or 1: a single frame).
+    sound : core.sound.soundtrack.Soundtrack, optional
+        ``.mp4``: muxed in from the playback's start, cut to the video's length
+        (:mod:`core.io.mp4_sound`). Ignored for ``.png``.
 
     Returns
     -------
@@ -210,9 +213,20 @@ def render_to_file(path: str | Path, preview: MujocoPreview, step_targets: Targe
     if suffix == ".mp4":
         n = int(np.floor(seconds * fps + 1e-9)) + 1
         times = [k / fps for k in range(n)]
-        with Mp4Writer(path, preview.width, preview.height, fps) as video:
-            for _, frame in iter_frames(preview, step_targets, seconds, times, rate_hz):
-                video.write(frame)
+        # With a sound the frames go to a silent video beside the output first; the mux writes the
+        # output atomically from it, so a failure anywhere leaves an existing output as it was.
+        target = path if sound is None else path.with_name(f".{path.stem}.video.mp4")
+        try:
+            with Mp4Writer(target, preview.width, preview.height, fps) as video:
+                for _, frame in iter_frames(preview, step_targets, seconds, times, rate_hz):
+                    video.write(frame)
+            if sound is not None:
+                from core.io.mp4_sound import mux_sound
+
+                mux_sound(target, sound.data, f".{sound.extension}", path, n / fps)
+        finally:
+            if sound is not None and target.exists():
+                target.unlink()
         count = video.frames
         width, height = preview.width, preview.height
     elif suffix == ".png":
@@ -228,4 +242,5 @@ def render_to_file(path: str | Path, preview: MujocoPreview, step_targets: Targe
         height, width = image.shape[:2]
     else:
         raise RenderError(f"{path}: output must end in .png or .mp4")
-    return {"path": str(path), "frames": count, "width": width, "height": height, "seconds": seconds}
+    return {"path": str(path), "frames": count, "width": width, "height": height, "seconds": seconds,
+            "sound": sound is not None and suffix == ".mp4"}
