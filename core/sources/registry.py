@@ -8,6 +8,7 @@ address                                                     source
 ``udp://HOST:PORT[?capacity=256]``                          one JSON frame per datagram (docs/sources.md)
 ``osc://HOST:PORT[?format=osceleton|nimate|dpkinect&...]``  OSC skeleton trackers (python-osc)
 ``camera://INDEX?model=PATH``                               OpenCV + MediaPipe pose landmarker
+``mjpeg://HOST:PORT/PATH?model=PATH``                       a phone's HTTP MJPEG stream, the same way
 =========================================================== ===========================================
 
 A bare path (no ``scheme://``) is taken as ``file://PATH``. The source is
@@ -22,7 +23,7 @@ from core.sources.base import DEFAULT_CAPACITY, SkeletonSource, SourceError
 from core.sources.urls import SourceAddress
 
 DEFAULT_SOURCE = "demo://"
-SCHEMES: tuple[str, ...] = ("demo", "file", "udp", "osc", "camera")
+SCHEMES: tuple[str, ...] = ("demo", "file", "udp", "osc", "camera", "mjpeg")
 
 
 def _builder(scheme: str) -> Callable[[SourceAddress, int], SkeletonSource]:
@@ -39,7 +40,7 @@ def _builder(scheme: str) -> Callable[[SourceAddress, int], SkeletonSource]:
     if scheme == "osc":
         from core.sources.osc import open_osc_source
         return open_osc_source
-    if scheme == "camera":
+    if scheme in ("camera", "mjpeg"):
         from core.sources.camera import open_camera_source
         return open_camera_source
     raise SourceError(f"unknown source scheme {scheme + '://'!r}; use one of "
