@@ -4,6 +4,11 @@ OUT is a skeleton CSV (``.csv``), MSR text (``.txt``, Kinect v1 sources) or
 ``LIB::NAME`` (a motion in library LIB, created if missing, with its human
 angles). Lost tracking stays in the recording as invalid frames and is
 listed in the clip's ``meta["lost_spans"]``.
+
+``--audio-input mic|mic:DEVICE|file:PATH|http://PHONE:PORT/audio.wav`` records
+the sound beside the skeleton, aligned to it on the host clock
+(:mod:`core.sound.take_audio`): the library motion's soundtrack, or ``OUT.wav``
+next to a file.
 """
 
 from __future__ import annotations
@@ -12,6 +17,9 @@ import argparse
 import time
 
 from core.sources.base import SourceError
+
+#: How long the audio input keeps running after the last frame (a block or two of input latency).
+AUDIO_LINGER_S = 0.15
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -22,6 +30,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "osc://HOST:PORT[?format=osceleton|nimate|dpkinect], camera://INDEX?model=PATH")
     p.add_argument("--seconds", type=float, required=True, help="how long to record (a play-once file may end sooner)")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="OUT.csv, OUT.txt (MSR) or LIB::NAME")
+    p.add_argument("--audio-input", default=None, metavar="SRC",
+                   help="also record sound: mic, mic:DEVICE, file:PATH or http://PHONE:PORT/audio.wav (a phone "
+                        "head's WAV stream); stored as the motion's soundtrack (LIB::NAME) or as OUT.wav")
     p.add_argument("--autosave-dir", default=None, metavar="DIR",
                    help="keep a crash-safe copy in DIR while recording (removed once saved)")
     p.set_defaults(func=run)
@@ -33,20 +44,45 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.seconds > 0:
         raise SourceError("--seconds must be positive")
+    audio = take = None
+    if args.audio_input:
+        from core.sound.take_audio import AudioTake, open_audio_input
+
+        audio = open_audio_input(args.audio_input)       # a bad input fails before anything is recorded
+        take = AudioTake(audio.samplerate)
+        audio.add_listener(take.listener)
     source = open_source(args.source)
     name = args.output.rpartition("::")[2] if "::" in args.output else "recording"
     recorder = Recorder(source, autosave_dir=args.autosave_dir, name=name)
+    sound = None
     try:
+        if audio is not None:
+            audio.start()
         recorder.start()
-        print(f"recording {args.source} for {args.seconds:g} s ...", flush=True)
+        print(f"recording {args.source}{' and ' + audio.name if audio is not None else ''} for "
+              f"{args.seconds:g} s ...", flush=True)
         end = time.monotonic() + args.seconds
         while time.monotonic() < end and not recorder.wait_finished(min(0.1, max(0.0, end - time.monotonic()))):
             pass
         clip = recorder.stop()
+        if audio is not None:
+            time.sleep(AUDIO_LINGER_S)     # the blocks holding the take's last moments are still on their way
+            audio.stop()
+            audio.join()
+            if audio.error:
+                print(f"warning: the audio input failed ({audio.error}); the take is kept without sound", flush=True)
+            else:
+                sound = take.finish(recorder.t0, clip.duration + 1.0 / max(clip.frame_rate, 1.0))
     finally:
         source.close()
+        if audio is not None:
+            audio.stop()
     source.raise_if_failed()
-    where = _save(clip, args.output)
+    try:
+        where = _save(clip, args.output, sound)
+    finally:
+        if take is not None:
+            take.close()
     recorder.discard_autosave()
     spans = clip.meta["lost_spans"]
     print(f"{clip.n_frames} frames, {clip.duration:.2f} s, {len(clip.meta['lost_frames'])} lost in "
@@ -54,15 +90,15 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _save(clip, output: str) -> str:
+def _save(clip, output: str, sound=None) -> str:
     """Save the take; a ``LIB::NAME`` target is loaded, added to and saved under LIB's advisory lock."""
     from core.sources.recorder import save_recording
 
     if "::" not in output:
-        return save_recording(clip, output)
+        return save_recording(clip, output, sound=sound)
     from core.cli.library import say_waiting
     from core.io.library.lock import library_lock
     from core.io.library.transfer import parse_spec
 
     with library_lock(parse_spec(output)[0], on_wait=say_waiting):
-        return save_recording(clip, output)
+        return save_recording(clip, output, sound=sound)

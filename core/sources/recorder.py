@@ -162,6 +162,11 @@ class Recorder:
             self.autosaver.flush()
         return self.clip()
 
+    @property
+    def t0(self) -> float | None:
+        """Arrival time (``time.monotonic``) of the first recorded frame: the take's time 0."""
+        return self._t0
+
     def wait_finished(self, timeout: float | None) -> bool:
         """Wait for a play-once source to end (True) or ``timeout``."""
         if self._thread is None:
@@ -195,9 +200,13 @@ class Recorder:
             self.autosaver.discard()
 
 
-def save_recording(clip: SkeletonClip, out: str, name: str | None = None) -> str:
+def save_recording(clip: SkeletonClip, out: str, name: str | None = None, sound=None) -> str:
     """Write a recording: ``.csv`` skeleton CSV, ``.txt`` MSR (Kinect v1 only),
     or ``LIB::NAME`` into a motion library (created if missing; a taken name gets a suffix).
+
+    ``sound`` (a ``core.sound.soundtrack.Soundtrack`` recorded beside the take,
+    aligned to it) becomes the library motion's soundtrack, or is written next
+    to a file output as ``OUT.wav`` (atomically, as the recording is).
 
     Returns
     -------
@@ -224,6 +233,8 @@ def save_recording(clip: SkeletonClip, out: str, name: str | None = None) -> str
         except (UPGError, ValueError, KeyError):
             pass   # a skeleton without arms (or all lost): stored as a recording alone
         final = library.add(motion, on_clash="rename")
+        if sound is not None:
+            library.set_sound(final, sound)
         library.save()
         return f"{lib_path}::{final}"
     path = Path(out)
@@ -241,9 +252,13 @@ def save_recording(clip: SkeletonClip, out: str, name: str | None = None) -> str
 
     try:
         save_skeleton(clip, path)
+        if sound is not None:
+            from core.io.atomic import atomic_write_bytes
+
+            atomic_write_bytes(path.with_suffix(".wav"), sound.data)
     except (OSError, ValueError) as exc:
         raise RecordError(f"{out}: cannot write the recording ({exc})") from None
-    return str(path)
+    return str(path) if sound is None else f"{path} (sound: {path.with_suffix('.wav')})"
 
 
 __all__ = ["Recorder", "RecordError", "save_recording", "lost_spans"]
