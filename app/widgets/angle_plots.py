@@ -12,10 +12,14 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtWidgets import QCheckBox, QComboBox, QHBoxLayout, QLabel, QVBoxLayout, QWidget
 
+from app.widgets.plot_items import FixedBoundsCurve
+
+# One pixel wide: Qt strokes a wider line as a polygon, which cost 40 % more per redraw of three
+# traces (1.5 vs 0.9 ms a plot, 90 redraws a second); the colours are darker to make up for it.
 _PENS = {
-    "demonstration": pg.mkPen("#9e9e9e", width=2, style=pg.QtCore.Qt.DashLine),
-    "learned": pg.mkPen("#42a5f5", width=2),
-    "commanded": pg.mkPen("#ef5350", width=1),
+    "demonstration": pg.mkPen("#616161", width=1, style=pg.QtCore.Qt.DashLine),
+    "learned": pg.mkPen("#1e88e5", width=1),
+    "commanded": pg.mkPen("#e53935", width=1),
 }
 #: Drawing order (higher on top): commanded underneath, the demonstration's dashes on top.
 _Z = {"commanded": 0, "learned": 1, "demonstration": 2}
@@ -30,6 +34,11 @@ RANGE_EVERY = 15
 #: Points drawn per trace at most (every k-th sample beyond): a plot is ~450 px wide, and
 #: pyqtgraph's cost per redraw grows with the points.
 MAX_POINTS = 300
+
+
+def _bounds(lo: float, hi: float) -> tuple[float, float, float, float]:
+    """The plot's view (the last WINDOW_S seconds, ``lo`` to ``hi`` degrees) as (x, y, width, height)."""
+    return (-WINDOW_S, lo, WINDOW_S, hi - lo)
 
 
 class AnglePlotsPanel(QWidget):
@@ -75,7 +84,7 @@ class AnglePlotsPanel(QWidget):
             plot.setYRange(-10.0, 10.0, padding=0.0)
             # Bare curve items: PlotDataItem's per-call bookkeeping (datasets, symbols, downsampling
             # modes) was most of each redraw's cost for three short lines.
-            curves = {s: pg.PlotCurveItem(pen=_PENS[s], skipFiniteCheck=True) for s in SERIES}
+            curves = {s: FixedBoundsCurve(_bounds(-10.0, 10.0), pen=_PENS[s], skipFiniteCheck=True) for s in SERIES}
             for s, curve in curves.items():
                 curve.setZValue(_Z[s])
                 plot.addItem(curve)
@@ -143,3 +152,5 @@ class AnglePlotsPanel(QWidget):
         new = (lo - 0.1 * span, hi + 0.1 * span)
         self._ranges[k] = new
         self.plots[k].setYRange(*new, padding=0.0)
+        for curve in self.curves[k].values():
+            curve.set_bounds(_bounds(*new))

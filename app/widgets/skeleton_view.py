@@ -8,8 +8,14 @@ from PySide6.QtWidgets import (QComboBox, QFileDialog, QHBoxLayout, QLabel, QLin
                                QSizePolicy, QVBoxLayout, QWidget)
 
 from app.live_feed import SOURCE_KINDS
+from app.widgets.plot_items import FixedBoundsCurve
 
 _STATE_COLOURS = {"tracking": "#2e7d32", "lost": "#ef6c00", "stalled": "#c62828", "off": "#757575"}
+
+
+#: What a view can show at most, metres (x, y, width, height): its range is about 2 x 2.1 m,
+#: widened by the locked aspect ratio in a wide panel.
+VIEW_BOUNDS = (-4.0, -4.0, 8.0, 8.0)
 
 
 class _View:
@@ -22,15 +28,20 @@ class _View:
         self.widget.setLabel("left", "up", units="m")
         self.widget.setMouseEnabled(False, False)
         self.widget.setMinimumHeight(160)
-        self.bones = self.widget.plot([], [], pen=pg.mkPen("#1565c0", width=3), connect="pairs")
-        self.joints = self.widget.plot([], [], pen=None, symbol="o", symbolSize=7, symbolBrush="#0d47a1")
+        # Bare items with their style set once: PlotDataItem rebuilt pens, brushes and symbols
+        # on every update (the panel refreshes 15 times a second).
+        self.bones = FixedBoundsCurve(VIEW_BOUNDS, pen=pg.mkPen("#1565c0", width=3), connect="pairs",
+                                      skipFiniteCheck=True)
+        self.joints = pg.ScatterPlotItem(pen=None, symbol="o", size=7, brush=pg.mkBrush("#0d47a1"))
+        self.widget.addItem(self.bones)
+        self.widget.addItem(self.joints)
         self.widget.disableAutoRange()
         self.widget.setXRange(-1.0, 1.0)
         self.widget.setYRange(-1.1, 1.0)
 
     def set(self, x: np.ndarray, y: np.ndarray, pairs: np.ndarray) -> None:
         ok = np.isfinite(x) & np.isfinite(y)
-        self.joints.setData(x[ok], y[ok])
+        self.joints.setData(x=x[ok], y=y[ok])
         if pairs.size:
             good = ok[pairs[:, 0]] & ok[pairs[:, 1]]
             p = pairs[good].reshape(-1)

@@ -31,6 +31,9 @@ SAMPLE_HZ = 30.0
 _SECTION_BRUSHES = {"intro": (46, 125, 50, 40), "loop": (21, 101, 192, 40), "outro": (239, 108, 0, 45)}
 
 
+#: The playhead moves on every PLAYHEAD_EVERY-th frame of the window's 30 Hz timer.
+PLAYHEAD_EVERY = 2
+
 class TimelinePanel(QWidget):
     """Shows ``model.selected_motion()``; trims go through ``model.set_trim``."""
 
@@ -230,7 +233,9 @@ class TimelinePanel(QWidget):
 
     # --- playhead (frame timer) -------------------------------------------------------------
     def refresh(self, frame: int = 0) -> None:
-        if not self.isVisible():
+        # 15 moves a second: each move redraws every trace the line crosses (18 joints over the
+        # whole motion), a sixth of the window's idle CPU at 30 a second.
+        if not self.isVisible() or frame % PLAYHEAD_EVERY:
             return
         engine = self._model.engine
         st = engine.state if engine is not None else None
