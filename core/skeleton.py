@@ -82,6 +82,15 @@ class JointSet:
     canonical: Mapping[str, str]
     parents: tuple[int, ...] = ()
 
+    @property
+    def rig_key(self) -> tuple:
+        """What makes two joint sets the same rig (hashable): equal keys, interchangeable clips.
+
+        Every BVH file read builds its own JointSet; clips of files with the same rig
+        are batched together by this key instead of by identity.
+        """
+        return (self.name, self.joints, tuple(sorted(self.canonical.items())), self.parents)
+
     def __post_init__(self) -> None:
         if len(set(self.joints)) != len(self.joints):
             raise ValueError(f"joint set {self.name!r}: duplicate joint names")

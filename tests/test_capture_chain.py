@@ -202,3 +202,24 @@ def test_human_reference_chain_reproduces_the_human_angles() -> None:
 def test_unknown_method_is_refused(profile) -> None:
     with pytest.raises(ValueError, match="geometric"):
         clips_to_robot([DemoPerformer(seed=0).clip()], profile, method="ik")
+
+
+def test_clips_of_equal_rigs_are_batched_together_with_the_same_result(monkeypatch):
+    """Each file read has its own JointSet; equal rigs share one batch (and give what one by one gives)."""
+    import dataclasses
+
+    import core.capture.retarget as retarget
+
+    a = DemoPerformer(seed=1, seconds=3.0).clip()
+    b = DemoPerformer(seed=2, seconds=2.0).clip()
+    b = dataclasses.replace(b, joint_set=dataclasses.replace(b.joint_set))     # another object, the same rig
+    assert b.joint_set is not a.joint_set and b.joint_set.rig_key == a.joint_set.rig_key
+    alone = [clips_to_robot([c])[0] for c in (a, b)]
+    calls = []
+    original = retarget._group_to_robot
+    monkeypatch.setattr(retarget, "_group_to_robot", lambda group, *rest: calls.append(len(group)) or original(group, *rest))
+    together = clips_to_robot([a, b])
+    assert calls == [2]
+    for x, y in zip(together, alone):
+        np.testing.assert_array_equal(x.angles, y.angles)
+        np.testing.assert_array_equal(x.valid, y.valid)

@@ -100,7 +100,7 @@ def clips_to_angles(clips: Sequence[SkeletonClip], smooth: bool = True, repair: 
     if method not in METHODS:
         raise ValueError(f"unknown angle method {method!r}; choose one of {', '.join(METHODS)}")
     out: list[JointTrajectory | None] = [None] * len(clips)
-    groups: dict[tuple[int, bool], list[int]] = {}
+    groups: dict[tuple, list[int]] = {}
     for i, c in enumerate(clips):
         if c.n_frames == 0:  # stacked arrays assume no empty segment
             out[i] = JointTrajectory(times=np.zeros(0), angles=np.zeros((0, len(HUMAN_ANGLES))),
@@ -108,7 +108,7 @@ def clips_to_angles(clips: Sequence[SkeletonClip], smooth: bool = True, repair: 
                                      meta={"lost_frames": 0, "repaired_frames": 0, "smoothed": bool(smooth),
                                            "cutoff_hz": float(cutoff_hz) if smooth else None, "method": method})
             continue
-        groups.setdefault((id(c.joint_set), c.orientations is not None), []).append(i)
+        groups.setdefault((c.joint_set.rig_key, c.orientations is not None), []).append(i)
     for members in groups.values():
         group = [clips[i] for i in members]
         for i, traj in zip(members, _group_to_angles(group, smooth, repair, cutoff_hz, settings, method,

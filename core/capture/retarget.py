@@ -78,9 +78,11 @@ def clips_to_robot(clips: Sequence[SkeletonClip], profile: RobotProfile | str = 
             out.append(robot)
         return out
     result: list[JointTrajectory | None] = [None] * len(clips)
-    groups: dict[int, list[int]] = {}
+    groups: dict[tuple, list[int]] = {}
     for i, c in enumerate(clips):
-        groups.setdefault(id(c.joint_set), []).append(i)
+        # by rig, not by object: each BVH file read has its own JointSet, and per-clip
+        # batches cost more in numpy overhead than the solver itself
+        groups.setdefault(c.joint_set.rig_key, []).append(i)
     for members in groups.values():
         group = [clips[i] for i in members]
         for i, traj in zip(members, _group_to_robot(group, profile, smooth, repair, cutoff_hz, settings,
