@@ -186,6 +186,7 @@ class LiveFeed:
     def start_recording(self) -> None:
         with self._lock:
             self._recording = []
+            self.recording_t0: float | None = None   # host time (time.monotonic) the first frame arrived
 
     @property
     def recording(self) -> bool:
@@ -256,6 +257,8 @@ class LiveFeed:
                     self._latest = sample  # one reference assignment: readers never see half a sample
                     self._arrivals.append(now)
                     if self._recording is not None:
+                        if not self._recording:
+                            self.recording_t0 = now
                         self._recording.append(frame)
                 live = self.live_targets
                 if live is not None and np.isfinite(robot).any():

@@ -2,6 +2,12 @@
 
 The skeleton-to-angles work (about a second per take) runs in a worker; the
 motion joins the library document, selected, when it is done.
+
+With :attr:`Recorder.audio_input` set (``mic``, ``mic:DEVICE``, ``file:PATH``
+or a phone's ``http://.../audio.wav``), a take also records the sound, on the
+host clock, aligned to the take's first frame (:mod:`core.sound.take_audio`,
+as ``core record --audio-input`` does); it becomes the motion's soundtrack.
+An input that cannot be opened is reported and the take goes on without sound.
 """
 
 from __future__ import annotations
@@ -28,6 +34,10 @@ class Recorder(QObject):
         self._hub = hub
         self.profile = profile
         self.feed = feed
+        #: Sound recorded beside each take (None: none); see the module docstring.
+        self.audio_input: str | None = None
+        self._audio = None
+        self._take = None
         self.document = document
 
     @property
@@ -35,15 +45,49 @@ class Recorder(QObject):
         return bool(self.feed.recording)
 
     def start_recording(self) -> None:
+        heard = ""
+        if self.audio_input:
+            heard = self._start_audio(self.audio_input)
         self.feed.start_recording()
         self.recordingChanged.emit(True)
-        self._hub.statusMessage.emit(f"recording from {self.feed.label}")
+        self._hub.statusMessage.emit(f"recording from {self.feed.label}{heard}")
+
+    def _start_audio(self, spec: str) -> str:
+        from core.sound.take_audio import AudioTake, open_audio_input
+
+        try:
+            audio = open_audio_input(spec)
+            take = AudioTake(audio.samplerate)
+            audio.add_listener(take.listener)
+            audio.start()
+        except Exception as exc:  # noqa: BLE001 - any input that fails to open: said, the take goes on
+            self._hub.report_error(f"record: the sound input {spec!r} cannot be opened ({exc}); "
+                                   "recording the skeleton without sound")
+            return ""
+        self._audio, self._take = audio, take
+        return f" and {audio.name}"
+
+    def _stop_audio(self):
+        """Stop the sound input; (take, input error or None), or (None, None) without sound."""
+        audio, take = self._audio, self._take
+        self._audio = self._take = None
+        if audio is None:
+            return None, None
+        audio.stop()
+        audio.join()
+        return take, audio.error
 
     def stop_recording(self) -> None:
         """End the take; its angles are computed in a worker, then it joins the library."""
+        t0 = getattr(self.feed, "recording_t0", None)
         clip = self.feed.stop_recording()
+        take, audio_error = self._stop_audio()
         self.recordingChanged.emit(False)
+        if audio_error:
+            self._hub.report_error(f"record: the sound input failed ({audio_error}); the take has no sound")
         if clip is None:
+            if take is not None:
+                take.close()
             self._hub.report_error("record: the take has fewer than 2 frames (is the source running?)")
             return
         taken = set(self.document.library.names())
@@ -59,9 +103,24 @@ class Recorder(QObject):
             motion = Motion(name=name, recording=clip, robot_profile=profile.name, tags=["recorded"])
             motion.trajectories["human"] = human
             motion.trajectories["robot"] = profile.retarget(human)
-            return motion
+            sound = None
+            if take is not None and not audio_error and t0 is not None:
+                try:
+                    sound = take.finish(t0, clip.duration + 1.0 / max(clip.frame_rate, 1.0))
+                finally:
+                    take.close()
+            elif take is not None:
+                take.close()
+            return motion, sound
 
-        self._hub.run_worker(job, f"record {name}", self.document.add_motion)
+        def done(result):
+            motion, sound = result
+            final = self.document.add_motion(motion)
+            if sound is not None:
+                self.document.library.set_sound(final, sound)
+                self.document.libraryChanged.emit()
+
+        self._hub.run_worker(job, f"record {name}", done)
 
     def import_file(self, path: str | Path) -> None:
         """Import a recording (MSR, BVH, skeleton CSV) in a worker (the angles take a second)."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import (QComboBox, QGridLayout, QLabel, QPushButton, QSlider, QToolButton, QVBoxLayout,
+from PySide6.QtWidgets import (QComboBox, QGridLayout, QHBoxLayout, QLabel, QPushButton, QSlider, QToolButton, QVBoxLayout,
                                QWidget)
 
 #: slider name -> (minimum, maximum, default, scale to the engine's unit, unit text)
@@ -20,6 +20,9 @@ SLIDERS = {
     "offset": (-30, 30, 0, 1.0, "deg"),
 }
 
+
+#: The sound selector's "record no sound" entry.
+NO_SOUND = "no sound"
 
 class TransportBar(QWidget):
     """Buttons call the model; sliders act live through ``model.set_modulation``."""
@@ -83,13 +86,24 @@ class TransportBar(QWidget):
         grid.addWidget(self.reset_offsets_button, row, 2, 1, 2)
         self.offsets_label = QLabel()
         self.offsets_label.setWordWrap(True)
+        # Sound recorded with each take (the microphone, a file, a phone's WAV stream).
+        self.sound_input = QComboBox()
+        self.sound_input.setEditable(True)
+        self.sound_input.addItems([NO_SOUND, "mic"])
+        self.sound_input.setToolTip("record sound with each take: mic, mic:DEVICE, file:PATH or "
+                                    "http://PHONE:PORT/audio.wav (it becomes the take's soundtrack)")
+        sound_row = QHBoxLayout()
+        sound_row.addWidget(QLabel("record sound"))
+        sound_row.addWidget(self.sound_input, 1)
         layout = QVBoxLayout(self)
         layout.addLayout(self.buttons)
+        layout.addLayout(sound_row)
         layout.addWidget(self.section_label)
         layout.addLayout(grid)
         layout.addWidget(self.offsets_label)
         layout.addStretch(1)
         self.record_button.toggled.connect(self._record)
+        self.sound_input.currentTextChanged.connect(self._sound_chosen)
         self.train_button.clicked.connect(train_callback)
         self.play_once_button.clicked.connect(lambda: model.play_selected(loop=False))
         self.loop_button.clicked.connect(lambda: model.play_selected(loop=True))
@@ -196,6 +210,10 @@ class TransportBar(QWidget):
             self._prefs.setValue(f"transport/offset/{joint}", float(v))
 
     # --- recording ------------------------------------------------------------------------------
+    def _sound_chosen(self, text: str) -> None:
+        text = text.strip()
+        self._model.recorder.audio_input = None if not text or text == NO_SOUND else text
+
     def _record(self, on: bool) -> None:
         if on and not self._model.feed.recording:
             self._model.start_recording()
