@@ -6,6 +6,13 @@ temporary FLAC, never whole in memory), so nothing slow happens between items.
 :func:`run_show` is a generator (one step per item, cancellable) that plays
 each prepared item through :func:`~core.sound.sync.play_with_sound` and waits
 for its end (motion and sound both over, or the item's ``seconds``).
+
+Sections between items (issue 9): an item whose motion has a loop and that
+must last longer than the motion (its ``seconds``, or a soundtrack longer than
+the motion) holds the loop (it keeps waving, on the sound's clock) and leaves
+it in time for the outro to end when the item ends: the next item then starts
+from the outro's final pose with the engine's smooth switching, not from the
+middle of a wave.
 """
 
 from __future__ import annotations
@@ -35,6 +42,24 @@ class PreparedItem:
     sound: Soundtrack | None
     seconds: float | None
     warning: str | None = None
+
+    def sustain_until(self) -> float | None:
+        """Seconds into the item at which its motion should end, when its loop must be held to get there.
+
+        None when the motion has no loop or is long enough by itself.
+        """
+        if not getattr(self.model, "has_loop", False):
+            return None
+        duration = float(getattr(self.model, "duration", 0.0))
+        want = self.seconds if self.seconds is not None else (self.sound.info.duration if self.sound else None)
+        if want is None or want <= duration:
+            return None
+        return float(want)
+
+    def outro_s(self) -> float:
+        """Length of the motion's outro (0 without one)."""
+        outro = self.model.section("outro") if hasattr(self.model, "section") else None
+        return float(outro.end - outro.start) if outro is not None else 0.0
 
     @property
     def expected_s(self) -> float:
@@ -112,19 +137,47 @@ def run_show(engine, items: list[PreparedItem], output: Any | None, clock: Calla
             return
         if item.warning and on_warning is not None:
             on_warning(item.warning)
-        fut = play_with_sound(engine, item.model, item.sound, output, loop=False, name=item.name, clock=clock,
-                              on_warning=on_warning, envelope_mappings=envelope_mappings if item.sound else None)
-        fut.result(10)
-        yield i, item.name
-        started = clock()
-        while not cancelled():
-            st = engine.state
-            if st.estop_latched:
+        until = item.sustain_until()
+        engine.hold_loop(until is not None).result(10)
+        try:
+            fut = play_with_sound(engine, item.model, item.sound, output, loop=False, name=item.name, clock=clock,
+                                  on_warning=on_warning, envelope_mappings=envelope_mappings if item.sound else None)
+            fut.result(10)
+            yield i, item.name
+            if not _wait_item(engine, item, until, clock, cancelled, poll_s):
                 return
-            if item.seconds is not None and clock() - started >= item.seconds:
-                break
-            if st.mode == Mode.HOLD:         # motion and sound over: the engine holds (or was told to)
-                break
-            if st.mode != Mode.PLAY:         # stopped or mirroring from elsewhere: the show ends
-                return
-            time.sleep(poll_s)
+        finally:
+            if until is not None:
+                _release_hold(engine)
+
+
+def _wait_item(engine, item: PreparedItem, until: float | None, clock, cancelled, poll_s: float) -> bool:
+    """Until the item is over (True), or the show must end (False: an e-stop, a stop, another source)."""
+    started = clock()
+    finish_at = None if until is None else max(0.0, until - item.outro_s())
+    # a held item ends with its outro; the hard limit only bounds an outro that does not end
+    limit = None if item.seconds is None else item.seconds + (item.outro_s() + 1.0 if until else 0.0)
+    while not cancelled():
+        st = engine.state
+        if st.estop_latched:
+            return False
+        elapsed = clock() - started
+        if finish_at is not None and elapsed >= finish_at:
+            engine.finish().result(10)    # leave the loop at its phase: the outro ends the item
+            finish_at = None
+        if limit is not None and elapsed >= limit:
+            return True
+        if st.mode == Mode.HOLD:         # motion and sound over: the engine holds (or was told to)
+            return True
+        if st.mode != Mode.PLAY:         # stopped or mirroring from elsewhere: the show ends
+            return False
+        time.sleep(poll_s)
+    return False
+
+
+def _release_hold(engine) -> None:
+    """The show's hold request must not outlive its item (the next play by hand would hold its loop)."""
+    try:
+        engine.hold_loop(False).result(10)
+    except Exception:  # noqa: BLE001 - an engine already shut down or latched: nothing is held
+        pass

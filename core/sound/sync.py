@@ -96,6 +96,24 @@ class SoundtrackPlayer:
     def time(self) -> float:
         return float(getattr(self.player, "time", self.motion_elapsed))
 
+    # Sections (issue 9): holding and finishing act on the motion's player; the audio clock
+    # still advances it, so a held loop keeps waving in time with the sound.
+    @property
+    def section(self) -> str | None:
+        return getattr(self.player, "section", None)
+
+    @property
+    def holding(self) -> bool:
+        return bool(getattr(self.player, "holding", False))
+
+    def hold_loop(self, on: bool = True) -> None:
+        if hasattr(self.player, "hold_loop"):
+            self.player.hold_loop(on)
+
+    def finish(self) -> None:
+        if hasattr(self.player, "finish"):
+            self.player.finish()
+
     def step(self, dt: float) -> np.ndarray:
         """Advance the motion to where the sound is (or by ``dt`` without a sound); targets (n_joints,)."""
         now = self.clock()
