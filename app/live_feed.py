@@ -151,6 +151,8 @@ class LiveFeed:
         self._lock = threading.Lock()
         self._latest: FeedSample | None = None
         self._recording: list[SkeletonFrame] | None = None
+        #: Host time (time.monotonic) the take's first frame arrived (None before it).
+        self.recording_t0: float | None = None
         self._arrivals: deque[float] = deque(maxlen=120)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -186,7 +188,7 @@ class LiveFeed:
     def start_recording(self) -> None:
         with self._lock:
             self._recording = []
-            self.recording_t0: float | None = None   # host time (time.monotonic) the first frame arrived
+            self.recording_t0 = None
 
     @property
     def recording(self) -> bool:

@@ -12,6 +12,7 @@ An input that cannot be opened is reported and the take goes on without sound.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 from PySide6.QtCore import QObject, Signal
@@ -53,7 +54,8 @@ class Recorder(QObject):
         self._hub.statusMessage.emit(f"recording from {self.feed.label}{heard}")
 
     def _start_audio(self, spec: str) -> str:
-        from core.sound.take_audio import AudioTake, open_audio_input
+        from core.sound.inputs import open_audio_input
+        from core.sound.take_audio import AudioTake
 
         try:
             audio = open_audio_input(spec)
@@ -67,26 +69,16 @@ class Recorder(QObject):
         self._audio, self._take = audio, take
         return f" and {audio.name}"
 
-    def _stop_audio(self):
-        """Stop the sound input; (take, input error or None), or (None, None) without sound."""
-        audio, take = self._audio, self._take
-        self._audio = self._take = None
-        if audio is None:
-            return None, None
-        audio.stop()
-        audio.join()
-        return take, audio.error
-
     def stop_recording(self) -> None:
         """End the take; its angles are computed in a worker, then it joins the library."""
-        t0 = getattr(self.feed, "recording_t0", None)
+        t0 = self.feed.recording_t0
         clip = self.feed.stop_recording()
-        take, audio_error = self._stop_audio()
+        audio, take = self._audio, self._take
+        self._audio = self._take = None
         self.recordingChanged.emit(False)
-        if audio_error:
-            self._hub.report_error(f"record: the sound input failed ({audio_error}); the take has no sound")
         if clip is None:
-            if take is not None:
+            if audio is not None:
+                audio.stop()
                 take.close()
             self._hub.report_error("record: the take has fewer than 2 frames (is the source running?)")
             return
@@ -99,22 +91,18 @@ class Recorder(QObject):
         def job(progress):
             from core.capture.pipeline import clip_to_angles
 
+            # the sound first: its input is stopped a moment after the last frame, not after the angles
+            heard = _finish_sound(audio, take, t0, clip.duration + 1.0 / max(clip.frame_rate, 1.0))
             human = clip_to_angles(clip)
             motion = Motion(name=name, recording=clip, robot_profile=profile.name, tags=["recorded"])
             motion.trajectories["human"] = human
             motion.trajectories["robot"] = profile.retarget(human)
-            sound = None
-            if take is not None and not audio_error and t0 is not None:
-                try:
-                    sound = take.finish(t0, clip.duration + 1.0 / max(clip.frame_rate, 1.0))
-                finally:
-                    take.close()
-            elif take is not None:
-                take.close()
-            return motion, sound
+            return motion, heard
 
         def done(result):
-            motion, sound = result
+            motion, (sound, audio_error) = result
+            if audio_error:
+                self._hub.report_error(f"record: the sound input failed ({audio_error}); the take has no sound")
             final = self.document.add_motion(motion)
             if sound is not None:
                 self.document.library.set_sound(final, sound)
@@ -136,3 +124,23 @@ class Recorder(QObject):
             return motion
 
         self._hub.run_worker(job, f"import {Path(str(path)).name}", self.document.add_motion)
+
+
+def _finish_sound(audio, take, t0: float | None, seconds: float):
+    """Worker thread: stop the take's sound input a moment after its last frame and align it.
+
+    Returns (soundtrack or None, the input's error or None).
+    """
+    if audio is None:
+        return None, None
+    from core.sound.take_audio import AUDIO_LINGER_S
+
+    try:
+        time.sleep(AUDIO_LINGER_S)       # off the GUI thread: the last blocks are still on their way
+        audio.stop()
+        audio.join()
+        if audio.error or t0 is None:
+            return None, audio.error
+        return take.finish(t0, seconds), None
+    finally:
+        take.close()

@@ -37,4 +37,3 @@ class FixedBoundsCurve(pg.PlotCurveItem):
 
     def boundingRect(self) -> QRectF:  # noqa: N802 - Qt's name
         return self._fixed
-

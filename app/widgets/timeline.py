@@ -34,6 +34,7 @@ _SECTION_BRUSHES = {"intro": (46, 125, 50, 40), "loop": (21, 101, 192, 40), "out
 #: The playhead moves on every PLAYHEAD_EVERY-th frame of the window's 30 Hz timer.
 PLAYHEAD_EVERY = 2
 
+
 class TimelinePanel(QWidget):
     """Shows ``model.selected_motion()``; trims go through ``model.set_trim``."""
 

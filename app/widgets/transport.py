@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import (QComboBox, QGridLayout, QHBoxLayout, QLabel, QPushButton, QSlider, QToolButton, QVBoxLayout,
-                               QWidget)
+from PySide6.QtWidgets import (QComboBox, QGridLayout, QHBoxLayout, QLabel, QPushButton, QSlider, QToolButton,
+                               QVBoxLayout, QWidget)
 
 #: slider name -> (minimum, maximum, default, scale to the engine's unit, unit text)
 SLIDERS = {
@@ -23,6 +23,7 @@ SLIDERS = {
 
 #: The sound selector's "record no sound" entry.
 NO_SOUND = "no sound"
+
 
 class TransportBar(QWidget):
     """Buttons call the model; sliders act live through ``model.set_modulation``."""

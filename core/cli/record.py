@@ -18,9 +18,6 @@ import time
 
 from core.sources.base import SourceError
 
-#: How long the audio input keeps running after the last frame (a block or two of input latency).
-AUDIO_LINGER_S = 0.15
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("record", help="record a live skeleton source to a file or a library",
@@ -46,7 +43,8 @@ def run(args: argparse.Namespace) -> int:
         raise SourceError("--seconds must be positive")
     audio = take = None
     if args.audio_input:
-        from core.sound.take_audio import AudioTake, open_audio_input
+        from core.sound.inputs import open_audio_input
+        from core.sound.take_audio import AudioTake
 
         audio = open_audio_input(args.audio_input)       # a bad input fails before anything is recorded
         take = AudioTake(audio.samplerate)
@@ -66,7 +64,9 @@ def run(args: argparse.Namespace) -> int:
             pass
         clip = recorder.stop()
         if audio is not None:
-            time.sleep(AUDIO_LINGER_S)     # the blocks holding the take's last moments are still on their way
+            from core.sound.take_audio import AUDIO_LINGER_S
+
+            time.sleep(AUDIO_LINGER_S)
             audio.stop()
             audio.join()
             if audio.error:

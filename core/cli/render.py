@@ -102,7 +102,7 @@ class MotionTargets:
         return np.asarray(self.player.step(dt), dtype=np.float64)
 
 
-def load_targets(motion: str, profile: RobotProfile, loop: bool = True):
+def load_targets(motion: str, profile: RobotProfile, loop: bool = True, library=None):
     """MOTION argument -> (target stepper with ``step(dt) -> (n_joints,)`` degrees, natural length in s).
 
     Raises
@@ -115,7 +115,7 @@ def load_targets(motion: str, profile: RobotProfile, loop: bool = True):
     from core.io.library.transfer import is_library_spec
 
     if is_library_spec(motion):
-        library, name = _library_motion(motion)
+        library, name = library or _library_motion(motion)
         learned = library.get(name).model
         if learned is None:
             raise UPGError(f"{motion}: the motion has no learned model yet (train it first)")
@@ -152,19 +152,20 @@ def _library_motion(spec: str):
     return library, name
 
 
-def load_sound(args: argparse.Namespace):
-    """The sound an MP4 gets: ``--sound FILE``, else a library motion's soundtrack, else None."""
+def load_sound(args: argparse.Namespace, library=None):
+    """The sound an MP4 gets: ``--sound FILE``, else a library motion's soundtrack, else None.
+
+    ``library``: ``(Library, name)`` of a ``LIB::NAME`` MOTION, already loaded.
+    """
     if args.no_sound or Path(args.output).suffix.lower() != ".mp4":
         return None
     from core.sound.soundtrack import Soundtrack
 
     if args.sound is not None:
         return Soundtrack.from_file(args.sound)
-    from core.io.library.transfer import is_library_spec
-
-    if is_library_spec(args.motion):
-        library, name = _library_motion(args.motion)
-        return library.sounds.get(name)
+    if library is not None:
+        lib, name = library
+        return lib.sounds.get(name)
     return None
 
 
@@ -200,8 +201,11 @@ def run(args: argparse.Namespace) -> int:
         if value is not None and not (math.isfinite(value) and value > 0):
             raise UPGError(f"--{name} must be a positive number, got {value}")
     profile = load_profile(args.robot)
-    source, natural = load_targets(args.motion, profile, loop=not args.once)
-    sound = load_sound(args)        # checked before the render starts: a bad file costs no render
+    from core.io.library.transfer import is_library_spec
+
+    library = _library_motion(args.motion) if is_library_spec(args.motion) else None   # read once
+    source, natural = load_targets(args.motion, profile, loop=not args.once, library=library)
+    sound = load_sound(args, library)   # checked before the render starts: a bad file costs no render
     seconds = args.seconds if args.seconds is not None else natural
     from core.io.mujoco_preview import MujocoPreview
     from core.io.mujoco_render import render_to_file

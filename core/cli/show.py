@@ -179,18 +179,14 @@ def _play(args, lib, name: str) -> int:
 
 
 def _start_voice(args, engine, lib):
-    from core.sound.http_stream import HttpWavInput
-    from core.sound.inputs import FileInput, MicInput
+    from core.sound.inputs import open_audio_input
     from core.sound.sync import play_with_sound
     from core.sound.voice import VoiceCommands
 
-    kind, _, rest = args.voice_input.partition(":")
-    if kind in ("http", "https"):
-        src = HttpWavInput(args.voice_input).open()
-    else:
-        src = FileInput(rest) if kind == "file" else MicInput(rest or None) if kind == "mic" else None
-    if src is None:
-        raise UPGError(f"--voice-input {args.voice_input!r}: expected mic, mic:DEVICE, file:PATH or http://...")
+    try:
+        src = open_audio_input(args.voice_input)
+    except UPGError as exc:
+        raise UPGError(f"--voice-input: {exc}") from None
     motions = {m.name: m for m in lib if m.model is not None and all(w.isalpha() for w in m.name.split())}
     voice = VoiceCommands(engine, motions, src.samplerate, stop_words=(args.stop_word,),
                           play=lambda n, m: play_with_sound(engine, m.model, lib.sounds.get(n), None, loop=False,

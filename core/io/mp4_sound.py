@@ -19,6 +19,7 @@ import tempfile
 from pathlib import Path
 
 from core.errors import UPGError
+from core.io.atomic import _target_mode
 
 #: How long ffmpeg may take (a render of minutes muxes in seconds).
 MUX_TIMEOUT_S = 300.0
@@ -92,8 +93,7 @@ def mux_sound(video: str | Path, sound_bytes: bytes, sound_extension: str, out: 
             raise MuxError(f"{out}: ffmpeg could not mux the sound (exit {proc.returncode}: {tail or 'no output'})")
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
-        mode = out.stat().st_mode & 0o777 if out.exists() else 0o666 & ~_umask()
-        os.chmod(tmp, mode)
+        os.chmod(tmp, _target_mode(out))       # as every atomic write here: the old file's, or the umask's
         os.replace(tmp, out)
     finally:
         for path in (audio, tmp):
@@ -102,8 +102,3 @@ def mux_sound(video: str | Path, sound_bytes: bytes, sound_extension: str, out: 
             except FileNotFoundError:
                 pass
 
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask

@@ -167,3 +167,23 @@ class MicInput(_Input):
     @property
     def running(self) -> bool:
         return self._stream is not None and bool(self._stream.active)
+
+
+def open_audio_input(spec: str):
+    """``mic``, ``mic:DEVICE``, ``file:PATH`` or ``http(s)://...`` (a phone's WAV stream) -> an input, not started.
+
+    Raises
+    ------
+    SoundError
+        An unknown kind, or an input that cannot be opened (named).
+    """
+    from core.sound.http_stream import HttpWavInput   # it builds on this module
+
+    kind, _, rest = spec.partition(":")
+    if kind in ("http", "https"):
+        return HttpWavInput(spec).open()
+    if kind == "file" and rest:
+        return FileInput(rest)
+    if kind == "mic":
+        return MicInput(rest or None)
+    raise SoundError(f"audio input {spec!r}: expected mic, mic:DEVICE, file:PATH or http://PHONE:PORT/audio.wav")

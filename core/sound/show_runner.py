@@ -138,7 +138,8 @@ def run_show(engine, items: list[PreparedItem], output: Any | None, clock: Calla
         if item.warning and on_warning is not None:
             on_warning(item.warning)
         until = item.sustain_until()
-        engine.hold_loop(until is not None).result(10)
+        if until is not None:
+            engine.hold_loop(True).result(10)
         try:
             fut = play_with_sound(engine, item.model, item.sound, output, loop=False, name=item.name, clock=clock,
                                   on_warning=on_warning, envelope_mappings=envelope_mappings if item.sound else None)

@@ -25,6 +25,9 @@ from core.sound.soundtrack import SoundError, Soundtrack
 
 #: Frames copied at a time when aligning.
 COPY_BLOCK = 16384
+#: How long an input keeps running after a take's last frame before it is stopped: the blocks
+#: holding the take's last moments are still on their way (a block or two of input latency).
+AUDIO_LINGER_S = 0.15
 
 
 class AudioTake:
@@ -124,25 +127,4 @@ class AudioTake:
         self._dir.cleanup()
 
 
-def open_audio_input(spec: str):
-    """``mic``, ``mic:DEVICE``, ``file:PATH`` or ``http(s)://...`` (a phone's WAV stream) -> an input, not started.
-
-    Raises
-    ------
-    SoundError
-        An unknown kind, or an input that cannot be opened (named).
-    """
-    from core.sound.http_stream import HttpWavInput
-    from core.sound.inputs import FileInput, MicInput
-
-    kind, _, rest = spec.partition(":")
-    if kind in ("http", "https"):
-        return HttpWavInput(spec).open()
-    if kind == "file" and rest:
-        return FileInput(rest)
-    if kind == "mic":
-        return MicInput(rest or None)
-    raise SoundError(f"audio input {spec!r}: expected mic, mic:DEVICE, file:PATH or http://PHONE:PORT/audio.wav")
-
-
-__all__ = ["AudioTake", "open_audio_input"]
+__all__ = ["AUDIO_LINGER_S", "AudioTake"]
