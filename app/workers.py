@@ -10,6 +10,7 @@ traceback text; the app model routes every worker's errors to one handler.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 import traceback
@@ -45,7 +46,9 @@ class Worker(QObject):
         self._fn = fn
         self._cancel = threading.Event()
         self._min_interval = 1.0 / max_rate_hz
-        self._last_emit = 0.0
+        # -inf, not 0: time.monotonic() may start near 0 (a freshly booted machine), and the
+        # first info must always be emitted at once.
+        self._last_emit = -math.inf
         self._pending: Any = None
         #: "running", then "finished", "cancelled" or "failed" (set before the signal is emitted).
         self.outcome = "running"
