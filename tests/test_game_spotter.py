@@ -41,3 +41,13 @@ def test_spotter_needs_a_null_class():
     vocab.null_takes.clear()
     with pytest.raises(ValueError, match="null class"):
         GestureSpotter(GestureRecogniser().fit(vocab.training_takes()), (1.0,))
+
+
+def test_the_null_stream_script_holds_idle_and_random_motion_only():
+    from core.game.demo_gestures import FILLERS
+    from core.game.spot_bench import filler_script
+
+    script = filler_script(120.0, seed=2)
+    assert {kind for kind, _ in script} <= set(FILLERS) and {kind for kind, _ in script} == set(FILLERS)
+    assert sum(d for _, d in script) >= 120.0 and all(2.0 <= d <= 6.0 for _, d in script)
+    assert filler_script(120.0, seed=2) == script          # seeded: the benchmark's stream is fixed

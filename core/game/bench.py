@@ -101,7 +101,8 @@ def run_recognize_bench(args: argparse.Namespace) -> int:
         from core.game.spot_bench import spotting_figures
 
         figures = spotting_figures(print_fn=print)
-        out["spotting"] = {k: figures[k] for k in ("detected", "missed", "false_per_min", "latency_ms_median")}
+        out["spotting"] = {k: figures[k] for k in ("detected", "missed", "false_per_min", "latency_ms_median",
+                                                   "null_false", "null_minutes")}
     if args.json is not None:
         from core.io.atomic import atomic_write_text
 
