@@ -67,17 +67,19 @@ def test_profile_retarget_table_errors_name_the_field() -> None:
             profile_from_dict(bad, "bioloid.toml")
 
 
-def test_solver_finds_the_least_squares_optimum_within_the_limits(right_arm) -> None:
+@pytest.mark.parametrize("upper_weight", [1.0, 2.0])
+def test_solver_finds_the_least_squares_optimum_within_the_limits(right_arm, upper_weight) -> None:
     chain = right_arm.chain
     rng = np.random.default_rng(3)
     ups, fores = _unit(rng.normal(size=(20, 3))), _unit(rng.normal(size=(20, 3)))
-    q, cost = chain.solve_frames(ups, fores, np.zeros((20, 3)), refit=0.0, margin=0.0)
+    q, cost = chain.solve_frames(ups, fores, np.zeros((20, 3)), refit=0.0, margin=0.0, upper_weight=upper_weight)
     lo, hi = np.radians(chain.min_deg), np.radians(chain.max_deg)
     assert np.all(q >= chain.min_deg - 1e-6) and np.all(q <= chain.max_deg + 1e-6)
+    share = 2.0 * upper_weight / (upper_weight + 1.0)     # the kernels' normalised weights: share, 2 - share
 
     def residual(x, a, f):
         u, w = chain.forward(np.degrees(x)[None])
-        return np.concatenate([u[0] - a, w[0] - f])
+        return np.concatenate([np.sqrt(share) * (u[0] - a), np.sqrt(2.0 - share) * (w[0] - f)])
 
     worse = 0
     for k in range(len(ups)):

@@ -29,9 +29,14 @@ def test_a_one_frame_lurch_while_the_person_is_still_is_an_artefact(demo, bioloi
     assert clean.clips == 1 and clean.frames == clip.n_frames
     assert clean.artefact_frames == 0 and clean.max_jump_deg < 20
     k = bioloid_module.joint_names.index("r_shoulder_pitch")
-    # The person's arm turns slowly at some frame; the robot jumps 40 degrees there and comes back.
-    arm = robot.angles[:, k]
-    frame = int(np.argmin(np.abs(np.diff(arm))[10:-10])) + 11
+    # The person's right arm turns slowest at some frame (and the next); the robot jumps 40 degrees there
+    # and comes back.
+    from core.capture.chain import arm_directions, limb_turn
+
+    up, fore = arm_directions(clip.positions, clip.joint_set)["right"]
+    turn = limb_turn(up, fore)
+    slow = np.nan_to_num(np.maximum(turn[:-1], turn[1:]), nan=np.inf)    # frame and the next: there and back
+    frame = int(np.argmin(slow[10:-10])) + 10
     angles = robot.angles.copy()
     angles[frame, k] += 40.0
     bad = type(robot)(times=robot.times, angles=angles, joints=robot.joints, valid=robot.valid,

@@ -62,6 +62,15 @@ class ChainSettings:
         ... or at this speed (degrees per second), whichever is more. Half an
         AX-12A's no-load speed: where the fit jumps while the arm barely
         moves, the robot follows at a speed it has in hand.
+    upper_weight : float
+        Weight of the upper arm's squared direction error against the
+        forearm's (the cost is normalised so that equal errors on both
+        segments cost what they cost at weight 1). 2: what matching the
+        elbow's and the hand's positions counts (an upper-arm error moves
+        both, a forearm error the hand only). At 1 a 3-joint arm, which has
+        no upper-arm twist, swings its whole upper arm to aim the forearm
+        when the person waves the forearm alone, and jumps between two such
+        compromises during a raise (``docs/angles.md``).
     """
 
     stiffness_s: float = 0.0017
@@ -69,11 +78,17 @@ class ChainSettings:
     reset_s: float = 0.5
     speed_ratio: float = 2.0
     catch_up_dps: float = 177.0
+    upper_weight: float = 2.0
+
+    @property
+    def upper_share(self) -> float:
+        """The upper arm's share of 2 in the kernels' direction cost."""
+        return 2.0 * self.upper_weight / (self.upper_weight + 1.0)
 
     def params(self) -> np.ndarray:
         """The kernel's settings array (``chain_track.PARAM_*``)."""
         return np.array([self.stiffness_s, 1.0 / 30.0, self.reset_s, self.refit, self.speed_ratio,
-                         np.radians(self.catch_up_dps)])
+                         np.radians(self.catch_up_dps), self.upper_share])
 
 
 DEFAULT_CHAIN_SETTINGS = ChainSettings()
@@ -177,14 +192,18 @@ class ArmChain:
         return np.degrees(q), cost
 
     def solve_frames(self, ups: np.ndarray, fores: np.ndarray, seeds_deg: np.ndarray, refit: float = 0.3,
-                     margin: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
-        """Joints of each frame on its own, started from ``seeds_deg`` (n, m); see ``solve_independent``."""
+                     margin: float = 0.01, upper_weight: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Joints of each frame on its own, started from ``seeds_deg`` (n, m); see ``solve_independent``.
+
+        ``upper_weight``: :attr:`ChainSettings.upper_weight` (None: the default settings').
+        """
+        weight = DEFAULT_CHAIN_SETTINGS.upper_weight if upper_weight is None else float(upper_weight)
         n = ups.shape[0]
         q = np.empty((n, self.n_joints))
         cost = np.empty(n)
         chain_solve.solve_independent(self.axes, self.upper_rest, self.fore_rest, self.n_upper, self._lo, self._hi,
                                        _c3(ups), _c3(fores), np.ascontiguousarray(np.radians(seeds_deg)),
-                                       float(refit), float(margin), q, cost)
+                                       float(refit), float(margin), 2.0 * weight / (weight + 1.0), q, cost)
         return np.degrees(q), cost
 
     def tracker_args(self) -> tuple:

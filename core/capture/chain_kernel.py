@@ -118,10 +118,11 @@ def _pose(axes, upper0, fore0, n_upper, q, rots, kw, up, fo, cum):  # pragma: no
         fo[r] = cum[r, 0] * fore0[0] + cum[r, 1] * fore0[1] + cum[r, 2] * fore0[2]
 
 
-def _cost(a, f, use_f, up, fo, q, prior, lam):  # pragma: no cover - compiled
+def _cost(a, f, use_f, up, fo, q, prior, lam, wa):  # pragma: no cover - compiled
+    # wa: the upper arm's share of 2 (the forearm has 2 - wa): equal errors cost what they did unweighted
     c = (up[0] - a[0]) ** 2 + (up[1] - a[1]) ** 2 + (up[2] - a[2]) ** 2
     if use_f:
-        c += (fo[0] - f[0]) ** 2 + (fo[1] - f[1]) ** 2 + (fo[2] - f[2]) ** 2
+        c = wa * c + (2.0 - wa) * ((fo[0] - f[0]) ** 2 + (fo[1] - f[1]) ** 2 + (fo[2] - f[2]) ** 2)
     if lam > 0.0:
         for i in range(q.shape[0]):
             c += lam * (q[i] - prior[i]) ** 2
@@ -201,8 +202,10 @@ def _solve_spd(h, g, free, mu, out, low, z, idx):  # pragma: no cover - compiled
     return True
 
 
-def _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam, q, posed, rots, vec, mat, row):  # pragma: no cover
+def _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam, wa, q, posed, rots, vec, mat, row):  # pragma: no cover
     """Damped Newton from ``q`` (in place) inside the limits; returns the total cost.
+
+    ``wa``: the upper arm's share of the direction cost (see :func:`_cost`).
 
     Scratch (see :func:`make_scratch`): ``rots`` (m, 3, 3), ``vec`` (10 + 3m, 3), ``mat`` (2m, m), ``row`` (12, m);
     ``posed``: it already holds the pose at ``q`` (rotations, world axes, directions). On return it
@@ -224,7 +227,8 @@ def _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam, q, p
             if lo[i] > -1e300:
                 q[i] = min(max(q[i], lo[i]), hi[i])
         _pose(axes, upper0, fore0, n_upper, q, rots, kw, up, fo, cum)
-    cost = _cost(a, f, use_f, up, fo, q, prior, lam)
+    wu, wf = (wa, 2.0 - wa) if use_f else (1.0, 0.0)
+    cost = _cost(a, f, use_f, up, fo, q, prior, lam, wa)
     at_q = True
     mu = 0.0
     for _ in range(_MAX_ITER):
@@ -242,9 +246,9 @@ def _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam, q, p
         adot = a[0] * up[0] + a[1] * up[1] + a[2] * up[2]
         fdot = f[0] * fo[0] + f[1] * fo[1] + f[2] * fo[2]
         for i in range(m):
-            gi = ja[i, 0] * (up[0] - a[0]) + ja[i, 1] * (up[1] - a[1]) + ja[i, 2] * (up[2] - a[2])
+            gi = wu * (ja[i, 0] * (up[0] - a[0]) + ja[i, 1] * (up[1] - a[1]) + ja[i, 2] * (up[2] - a[2]))
             if use_f:
-                gi += jf[i, 0] * (fo[0] - f[0]) + jf[i, 1] * (fo[1] - f[1]) + jf[i, 2] * (fo[2] - f[2])
+                gi += wf * (jf[i, 0] * (fo[0] - f[0]) + jf[i, 1] * (fo[1] - f[1]) + jf[i, 2] * (fo[2] - f[2]))
             g[i] = gi + lam * (q[i] - prior[i])
             # Exact Hessian: d2(a)/dq_j dq_i = kw_j x (kw_i x a) for j <= i, and
             # a*.(x (y x a)) = (a*.y)(x.a) - (a*.a)(x.y).
@@ -252,11 +256,11 @@ def _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam, q, p
                 kk = kw[j, 0] * kw[i, 0] + kw[j, 1] * kw[i, 1] + kw[j, 2] * kw[i, 2]
                 hij = 0.0
                 if i < n_upper:
-                    hij -= ((a[0] * kw[i, 0] + a[1] * kw[i, 1] + a[2] * kw[i, 2])
-                            * (kw[j, 0] * up[0] + kw[j, 1] * up[1] + kw[j, 2] * up[2]) - adot * kk)
+                    hij -= wu * ((a[0] * kw[i, 0] + a[1] * kw[i, 1] + a[2] * kw[i, 2])
+                                 * (kw[j, 0] * up[0] + kw[j, 1] * up[1] + kw[j, 2] * up[2]) - adot * kk)
                 if use_f:
-                    hij -= ((f[0] * kw[i, 0] + f[1] * kw[i, 1] + f[2] * kw[i, 2])
-                            * (kw[j, 0] * fo[0] + kw[j, 1] * fo[1] + kw[j, 2] * fo[2]) - fdot * kk)
+                    hij -= wf * ((f[0] * kw[i, 0] + f[1] * kw[i, 1] + f[2] * kw[i, 2])
+                                 * (kw[j, 0] * fo[0] + kw[j, 1] * fo[1] + kw[j, 2] * fo[2]) - fdot * kk)
                 h[i, j] = hij
                 h[j, i] = hij
             h[i, i] += lam
@@ -282,7 +286,7 @@ def _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam, q, p
             if biggest < _TOL:
                 break
             _pose(axes, upper0, fore0, n_upper, trial, rots, kw, up, fo, cum)
-            new = _cost(a, f, use_f, up, fo, trial, prior, lam)
+            new = _cost(a, f, use_f, up, fo, trial, prior, lam, wa)
             if new <= cost:
                 for i in range(m):
                     q[i] = trial[i]

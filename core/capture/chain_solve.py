@@ -54,9 +54,11 @@ def _one_axis(k, px, py, pz, qx, qy, qz):  # pragma: no cover - compiled
     return math.atan2(cross, dot)
 
 
-def solve_frame(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, seed, has_seed, lam, refit, q_out, rots, vec,
+def solve_frame(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, seed, has_seed, lam, refit, wa, q_out, rots, vec,
                 mat, row, posed):
-    """Solve one frame into ``q_out``; returns the direction cost ``|a - a*|^2 (+ |f - f*|^2)``.
+    """Solve one frame into ``q_out``; returns the direction cost ``wa |a - a*|^2 + (2 - wa) |f - f*|^2``.
+
+    (Without the forearm, ``|a - a*|^2``.)
 
     Parameters
     ----------
@@ -79,6 +81,8 @@ def solve_frame(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, seed, has_see
         Stiffness per rad^2 of joint step from the seed (0: none).
     refit : float
         Direction cost of the seeded solution above which the analytic starts are tried as well.
+    wa : float
+        The upper arm's share of the direction cost (0 .. 2; 1: the two segments count alike).
     q_out : ndarray, shape (m,)
     rots, vec, mat, row : ndarray
         Scratch from :func:`make_scratch`; ``vec[9 + 3m, 0]`` counts solver iterations (diagnostics).
@@ -99,7 +103,7 @@ def solve_frame(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, seed, has_see
     if has_seed:
         for i in range(m):
             cand[i] = seed[i]
-        best_total = _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam_used, cand, posed, rots,
+        best_total = _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam_used, wa, cand, posed, rots,
                               vec, mat, row)
         direction = best_total
         for i in range(m):
@@ -143,7 +147,7 @@ def solve_frame(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, seed, has_see
                 cand[i] = v
             elif has_seed:  # a joint without limits starts on the seed's turn
                 cand[i] += _TWO_PI * math.floor((seed[i] - cand[i]) / _TWO_PI + 0.5)
-        total = _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam_used, cand, False, rots, vec,
+        total = _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam_used, wa, cand, False, rots, vec,
                          mat, row)
         last_is_best = total < best_total - 1e-12
         if last_is_best:
@@ -159,7 +163,7 @@ def solve_frame(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, seed, has_see
     return direction
 
 
-def solve_independent(axes, upper0, fore0, n_upper, lo, hi, ups, fores, seeds, refit, margin, q_out, cost_out):
+def solve_independent(axes, upper0, fore0, n_upper, lo, hi, ups, fores, seeds, refit, margin, wa, q_out, cost_out):
     """Solve frames on their own, each from its ``seeds`` row (no stiffness); NaN rows stay NaN.
 
     A fresh analytic start replaces the seeded solution only when it fits
@@ -184,10 +188,10 @@ def solve_independent(axes, upper0, fore0, n_upper, lo, hi, ups, fores, seeds, r
             cost_out[r] = math.nan
             continue
         use_f = math.isfinite(f[0]) and math.isfinite(f[1]) and math.isfinite(f[2])
-        cost = solve_frame(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, seed, True, 0.0, 1e300, out, rots, vec,
+        cost = solve_frame(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, seed, True, 0.0, 1e300, wa, out, rots, vec,
                            mat, row, False)
         if cost > refit:
-            other = solve_frame(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, seed, False, 0.0, 0.0, fresh,
+            other = solve_frame(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, seed, False, 0.0, 0.0, wa, fresh,
                                 rots, vec, mat, row, False)
             if other < cost - margin:
                 cost = other

@@ -19,7 +19,7 @@ from core.capture.chain_solve import solve_frame
 STATE_HAVE, STATE_T, STATE_UP, STATE_FORE, STATE_Q = 0, 1, 2, 5, 8
 #: Layout of the settings array: stiffness (s), reference frame time (s), reset gap (s), refit cost,
 #: speed ratio (robot joint / person's limb), catch-up speed (rad/s).
-PARAM_STIFFNESS, PARAM_DT_REF, PARAM_RESET, PARAM_REFIT, PARAM_RATIO, PARAM_CATCH_UP = 0, 1, 2, 3, 4, 5
+PARAM_STIFFNESS, PARAM_DT_REF, PARAM_RESET, PARAM_REFIT, PARAM_RATIO, PARAM_CATCH_UP, PARAM_UPPER_SHARE = 0, 1, 2, 3, 4, 5, 6
 
 
 def _angle_between(u, v):  # pragma: no cover - compiled
@@ -83,7 +83,8 @@ def track_frame(axes, upper0, fore0, n_upper, lo, hi, vmax, a, f, t, params, sta
     dt = t - state[STATE_T]
     seeded = state[STATE_HAVE] > 0.5 and dt <= params[PARAM_RESET] and dt > 0.0
     lam = params[PARAM_STIFFNESS] / max(dt, 0.25 * params[PARAM_DT_REF]) if seeded else 0.0
-    cost = solve_frame(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prev, seeded, lam, params[PARAM_REFIT],
+    wa = params[PARAM_UPPER_SHARE]
+    cost = solve_frame(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prev, seeded, lam, params[PARAM_REFIT], wa,
                        q_out, rots, vec, mat, row, seeded)
     if seeded:
         turned = _angle_between(a, state[STATE_UP:STATE_UP + 3])
@@ -95,7 +96,7 @@ def track_frame(axes, upper0, fore0, n_upper, lo, hi, vmax, a, f, t, params, sta
             for i in range(m):
                 q_out[i] = prev[i] + scale * (q_out[i] - prev[i])
             _pose(axes, upper0, fore0, n_upper, q_out, rots, vec[3:3 + m], vec[0], vec[1], vec[10 + 3 * m:13 + 3 * m])
-            cost = _cost(a, f, use_f, vec[0], vec[1], q_out, prev, 0.0)
+            cost = _cost(a, f, use_f, vec[0], vec[1], q_out, prev, 0.0, wa)
     state[STATE_HAVE] = 1.0
     state[STATE_T] = t
     for i in range(3):
