@@ -202,10 +202,11 @@ def _solve_spd(h, g, free, mu, out, low, z, idx):  # pragma: no cover - compiled
     return True
 
 
-def _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam, wa, q, posed, rots, vec, mat, row):  # pragma: no cover
+def _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam, wa, q, posed, rots, vec, mat, row,
+             max_iter):  # pragma: no cover
     """Damped Newton from ``q`` (in place) inside the limits; returns the total cost.
 
-    ``wa``: the upper arm's share of the direction cost (see :func:`_cost`).
+    ``wa``: the upper arm's share of the direction cost (see :func:`_cost`); at most ``max_iter`` iterations.
 
     Scratch (see :func:`make_scratch`): ``rots`` (m, 3, 3), ``vec`` (10 + 3m, 3), ``mat`` (2m, m), ``row`` (12, m);
     ``posed``: it already holds the pose at ``q`` (rotations, world axes, directions). On return it
@@ -231,7 +232,7 @@ def _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam, wa, 
     cost = _cost(a, f, use_f, up, fo, q, prior, lam, wa)
     at_q = True
     mu = 0.0
-    for _ in range(_MAX_ITER):
+    for _ in range(max_iter):
         stats[0] += 1.0
         for i in range(m):  # d(up)/dq_i = kw_i x up for shoulder joints, d(fo)/dq_i = kw_i x fo
             k = kw[i]

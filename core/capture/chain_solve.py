@@ -9,7 +9,12 @@ import math
 
 import numpy as np
 
-from core.capture.chain_kernel import _TWO_PI, _compile, _descend, _pose, make_scratch
+from core.capture.chain_kernel import _MAX_ITER, _TWO_PI, _compile, _descend, _pose, make_scratch
+
+#: Iterations each analytic start gets before only the best two are descended to the end: most
+#: starts lead to a worse minimum, and descending every one of them to the end made the frames
+#: that restart the slowest 1 % of the live path.
+PROBE_ITER = 6
 
 
 def _two_axis_starts(k1, k2, p, target, out):  # pragma: no cover - compiled
@@ -104,7 +109,7 @@ def solve_frame(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, seed, has_see
         for i in range(m):
             cand[i] = seed[i]
         best_total = _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam_used, wa, cand, posed, rots,
-                              vec, mat, row)
+                              vec, mat, row, _MAX_ITER)
         direction = best_total
         for i in range(m):
             best[i] = cand[i]
@@ -131,7 +136,9 @@ def solve_frame(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, seed, has_see
         starts[1, 0] = _one_axis(axes[0], upper0[0], upper0[1], upper0[2], a[0], a[1], a[2])
         starts[1, 1] = 0.0
         n_starts = 2
-    last_is_best = False
+    # Every start a few iterations (probe), then the best two to the end.
+    first, second = row[9], row[10]
+    c_first, c_second = 1e300, 1e300
     for k in range(n_starts):
         for i in range(m):
             cand[i] = starts[k, i] if i < 2 else 0.0
@@ -147,8 +154,27 @@ def solve_frame(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, seed, has_see
                 cand[i] = v
             elif has_seed:  # a joint without limits starts on the seed's turn
                 cand[i] += _TWO_PI * math.floor((seed[i] - cand[i]) / _TWO_PI + 0.5)
+        probe = _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam_used, wa, cand, False, rots, vec,
+                         mat, row, PROBE_ITER)
+        if probe < c_first:
+            c_second = c_first
+            c_first = probe
+            for i in range(m):
+                second[i] = first[i]
+                first[i] = cand[i]
+        elif probe < c_second:
+            c_second = probe
+            for i in range(m):
+                second[i] = cand[i]
+    last_is_best = False
+    for pick in range(2):
+        if (c_first if pick == 0 else c_second) >= 1e300:
+            break
+        src = first if pick == 0 else second
+        for i in range(m):
+            cand[i] = src[i]
         total = _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam_used, wa, cand, False, rots, vec,
-                         mat, row)
+                         mat, row, _MAX_ITER)
         last_is_best = total < best_total - 1e-12
         if last_is_best:
             best_total = total
