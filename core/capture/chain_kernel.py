@@ -10,10 +10,11 @@ given in the torso frame at the zero pose,
 
 and a frame is solved by minimising
 
-    |a(q) - a*|^2 + |f(q) - f*|^2 + lam * sum_i (q_i - p_i)^2
+    wa |a(q) - a*|^2 + (2 - wa) |f(q) - f*|^2 + lam * sum_i (q_i - p_i)^2
 
 (``a*``, ``f*`` the person's unit directions, ``p`` the previous frame's
-joints): least squares on the directions, plus a stiffness on each joint's
+joints, ``wa`` the upper arm's share, ``ChainSettings.upper_share``):
+weighted least squares on the directions, plus a stiffness on each joint's
 step. The stiffness is what makes the solution continuous: among equivalent
 solutions the one nearest the previous frame wins, and a joint the
 directions barely observe (the shoulder pitch when the upper arm lies along
@@ -45,9 +46,63 @@ least-squares solver costs about 100 us a call. Tested against
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+from pathlib import Path
 
 import numpy as np
+
+#: The kernel modules, which call each other's compiled functions.
+KERNEL_MODULES = ("chain_kernel", "chain_solve", "chain_track")
+
+
+def drop_stale_cache(package_dir: Path | None = None, cache_dir: Path | None = None) -> bool:
+    """Delete the kernels' numba cache when any kernel module's source changed; True if it did.
+
+    numba checks a cached function against the source file it lives in only,
+    and these kernels call each other across :data:`KERNEL_MODULES`: after a
+    change to ``chain_kernel.py`` alone, ``chain_solve``'s cached code (with the
+    old ``_descend`` compiled in) was loaded and run as if nothing had changed.
+    So the three sources are hashed together and the cache is dropped when the
+    hash differs from the one stamped beside it.
+
+    Parameters
+    ----------
+    package_dir : Path, optional
+        Where the kernel modules are (default: this file's folder).
+    cache_dir : Path, optional
+        Where numba caches them (default: ``$NUMBA_CACHE_DIR`` if set, else the
+        package's ``__pycache__``).
+    """
+    here = Path(package_dir) if package_dir is not None else Path(__file__).resolve().parent
+    if cache_dir is None:
+        env = os.environ.get("NUMBA_CACHE_DIR")
+        cache_dir = Path(env) if env else here / "__pycache__"
+    digest = hashlib.sha1()
+    for name in KERNEL_MODULES:
+        try:
+            digest.update((here / f"{name}.py").read_bytes())
+        except OSError:
+            digest.update(name.encode())
+    stamp = Path(cache_dir) / "chain_kernels.sha1"
+    try:
+        if stamp.read_text() == digest.hexdigest():
+            return False
+    except OSError:
+        pass
+    try:
+        for name in KERNEL_MODULES:
+            for f in Path(cache_dir).rglob(f"{name}.*.nb[ic]"):
+                f.unlink(missing_ok=True)
+        stamp.parent.mkdir(parents=True, exist_ok=True)
+        tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}.tmp")
+        tmp.write_text(digest.hexdigest())
+        os.replace(tmp, stamp)
+    except OSError:  # a read-only install: numba falls back to its own cache rules
+        return False
+    return True
+
 
 try:
     from numba import njit as _njit
@@ -56,6 +111,7 @@ try:
         return _njit(cache=True, nogil=True, inline="always" if inline else "never")(func)
 
     HAVE_NUMBA = True
+    drop_stale_cache()
 except ImportError:  # pragma: no cover - exercised where numba is absent
     def _compile(func, inline: bool = False):
         return func
@@ -86,8 +142,15 @@ def _rotation(k, angle, out):  # pragma: no cover - compiled
     out[2, 2] = c + z * z * v
 
 
-def make_scratch(m):
-    """Scratch arrays of the solver for an ``m``-joint chain: (rots, vec, mat, row)."""
+def scratch_arrays(m):
+    """Scratch arrays of the solver for an ``m``-joint chain: (rots, vec, mat, row).
+
+    Python callers use this plain function; the kernels call its compiled twin
+    :func:`make_scratch`. No compiled function hands arrays back to Python: after
+    the module's source changed, numba's cache reloaded such a function without
+    its arrays' dtypes ("'descr' is NULL"), and importing the live path failed
+    until ``__pycache__`` was deleted.
+    """
     return np.zeros((m, 3, 3)), np.zeros((13 + 3 * m, 3)), np.zeros((2 * m, m)), np.zeros((12, m))
 
 
@@ -306,7 +369,7 @@ def _descend(axes, upper0, fore0, n_upper, lo, hi, a, f, use_f, prior, lam, wa, 
     return cost
 
 
-make_scratch = _compile(make_scratch)
+make_scratch = _compile(scratch_arrays)
 _rotation = _compile(_rotation, inline=True)
 _pose = _compile(_pose, inline=True)
 _cost = _compile(_cost, inline=True)

@@ -154,7 +154,7 @@ class ArmsTracker:
         self._params = settings.params()
         k = len(chains)
         self._state = np.zeros((k, 8 + m))
-        scratch = [chain_kernel.make_scratch(m) for _ in chains]
+        scratch = [chain_kernel.scratch_arrays(m) for _ in chains]
         self._scratch = tuple(np.ascontiguousarray(np.stack([s[i] for s in scratch])) for i in range(4))
         self._q = np.empty((k, m))
         #: The person's directions of the last frame: (2 sides left/right, upper/forearm, 3).
