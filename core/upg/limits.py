@@ -151,7 +151,7 @@ def check_motion_bounds(motion: Any) -> None:
                              f"{MAX_OSCILLATORS_PER_JOINT}")
         if n_osc and float(rhy.freq_ratio.max()) * float(motion.omega) > MAX_OSCILLATOR_OMEGA * (1 + 1e-12):
             raise ValueError(f"{where}field 'freq_ratio': an oscillator at {rhy.freq_ratio.max():.6g} x omega "
-                             f"runs at {rhy.freq_ratio.max() * motion.omega / (2 * math.pi):.4g} Hz; at most "
+                             f"runs at {float(rhy.freq_ratio.max()) * float(motion.omega) / (2 * math.pi):.4g} Hz; at most "
                              f"{MAX_OSCILLATOR_OMEGA / (2 * math.pi):g} Hz")
         most_osc = max(most_osc, n_osc)
         ramps = getattr(disc, "ramps", None)
