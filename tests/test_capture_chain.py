@@ -75,7 +75,9 @@ def test_solver_finds_the_least_squares_optimum_within_the_limits(right_arm, upp
     q, cost = chain.solve_frames(ups, fores, np.zeros((20, 3)), refit=0.0, margin=0.0, upper_weight=upper_weight)
     lo, hi = np.radians(chain.min_deg), np.radians(chain.max_deg)
     assert np.all(q >= chain.min_deg - 1e-6) and np.all(q <= chain.max_deg + 1e-6)
-    share = 2.0 * upper_weight / (upper_weight + 1.0)     # the kernels' normalised weights: share, 2 - share
+    from core.capture.chain import upper_share
+
+    share = upper_share(upper_weight)                     # the kernels' normalised weights: share, 2 - share
 
     def residual(x, a, f):
         u, w = chain.forward(np.degrees(x)[None])

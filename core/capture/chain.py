@@ -82,13 +82,18 @@ class ChainSettings:
 
     @property
     def upper_share(self) -> float:
-        """The upper arm's share of 2 in the kernels' direction cost."""
-        return 2.0 * self.upper_weight / (self.upper_weight + 1.0)
+        """The upper arm's share of 2 in the kernels' direction cost (:func:`upper_share`)."""
+        return upper_share(self.upper_weight)
 
     def params(self) -> np.ndarray:
         """The kernel's settings array (``chain_track.PARAM_*``)."""
         return np.array([self.stiffness_s, 1.0 / 30.0, self.reset_s, self.refit, self.speed_ratio,
                          np.radians(self.catch_up_dps), self.upper_share])
+
+
+def upper_share(upper_weight: float) -> float:
+    """The kernels' normalised upper-arm weight: ``2 w / (w + 1)`` (the forearm's is 2 minus it)."""
+    return 2.0 * float(upper_weight) / (float(upper_weight) + 1.0)
 
 
 DEFAULT_CHAIN_SETTINGS = ChainSettings()
@@ -197,13 +202,13 @@ class ArmChain:
 
         ``upper_weight``: :attr:`ChainSettings.upper_weight` (None: the default settings').
         """
-        weight = DEFAULT_CHAIN_SETTINGS.upper_weight if upper_weight is None else float(upper_weight)
+        share = DEFAULT_CHAIN_SETTINGS.upper_share if upper_weight is None else upper_share(upper_weight)
         n = ups.shape[0]
         q = np.empty((n, self.n_joints))
         cost = np.empty(n)
         chain_solve.solve_independent(self.axes, self.upper_rest, self.fore_rest, self.n_upper, self._lo, self._hi,
                                        _c3(ups), _c3(fores), np.ascontiguousarray(np.radians(seeds_deg)),
-                                       float(refit), float(margin), 2.0 * weight / (weight + 1.0), q, cost)
+                                       float(refit), float(margin), share, q, cost)
         return np.degrees(q), cost
 
     def tracker_args(self) -> tuple:

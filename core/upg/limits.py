@@ -150,8 +150,10 @@ def check_motion_bounds(motion: Any) -> None:
             raise ValueError(f"{where}field 'freq_ratio' lists {n_osc} oscillators; at most "
                              f"{MAX_OSCILLATORS_PER_JOINT}")
         if n_osc and float(rhy.freq_ratio.max()) * float(motion.omega) > MAX_OSCILLATOR_OMEGA * (1 + 1e-12):
+            # in Python floats: an overflow gives inf, not a numpy warning
+            fastest_hz = float(rhy.freq_ratio.max()) * float(motion.omega) / (2 * math.pi)
             raise ValueError(f"{where}field 'freq_ratio': an oscillator at {rhy.freq_ratio.max():.6g} x omega "
-                             f"runs at {float(rhy.freq_ratio.max()) * float(motion.omega) / (2 * math.pi):.4g} Hz; at most "
+                             f"runs at {fastest_hz:.4g} Hz; at most "
                              f"{MAX_OSCILLATOR_OMEGA / (2 * math.pi):g} Hz")
         most_osc = max(most_osc, n_osc)
         ramps = getattr(disc, "ramps", None)
