@@ -93,3 +93,17 @@ def test_voice_stop_from_a_file_input_stops_the_show(tmp_path):
         r = core("show", f"{lib_path}::wave", "--sink", "mujoco", "--audio", f"wav:{tmp_path / 'o.wav'}",
                  "--no-realtime", "--status-every", "0", "--voice-input", server.url)
     assert r.returncode == 1 and "voice: 'stop'" in r.stdout + r.stderr, r.stdout + r.stderr
+
+
+def test_a_bad_stop_threshold_is_refused_before_the_show_starts(tmp_path):
+    lib_path = tmp_path / "l.upglib"
+    lib = Library(path=lib_path)
+    lib.add(Motion.from_model("wave", wave()))
+    lib.save()
+    write_tone(tmp_path / "v.wav", seconds=0.5)
+    r = core("show", f"{lib_path}::wave", "--sink", "mujoco", "--audio", f"wav:{tmp_path / 'o.wav'}",
+             "--no-realtime", "--status-every", "0", "--voice-input", f"file:{tmp_path / 'v.wav'}",
+             "--stop-word", "robot stop", "--stop-threshold", "5")
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "keyword 'robot stop': threshold 5.0 must lie between 0 and 1" in r.stdout + r.stderr
+    assert "show 'wave'" not in r.stdout                   # refused before anything played

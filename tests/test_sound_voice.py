@@ -68,6 +68,28 @@ def test_stop_in_synthesised_speech_latches_the_emergency_stop(tmp_path, engine,
     assert engine.state.estop_reason == "voice: 'stop'" and engine.state.mode == Mode.ESTOP
 
 
+def test_a_two_word_stop_phrase_with_its_own_threshold(tmp_path, engine):
+    path = utterance(tmp_path, "phrase", "okay robot stop now", "en-us", 160)
+    src = FileInput(path, realtime=False)
+    # spelled as a user might type it: case and spaces do not matter
+    vc = VoiceCommands(engine, {}, src.samplerate, stop_words=("Robot  Stop",), thresholds={"robot stop ": 1e-40})
+    src.add_listener(vc.listener)
+    src.run()
+    assert vc.wait_ack(vc._seq, timeout=120) is not None
+    vc.close()
+    assert [e.action for e in vc.events] == ["estop"]
+    assert engine.wait_until(lambda s: s.estop_latched, 10)
+    assert engine.state.estop_reason == "voice: 'robot stop'"
+
+
+def test_a_threshold_outside_0_1_is_refused_with_the_keyword_named(engine):
+    for bad in (0.0, 1.0, 2.5, float("nan"), -1e-20):
+        with pytest.raises(KeywordError, match="keyword 'stop': threshold .* must lie between 0 and 1"):
+            KeywordSpotter({"stop": bad}, 16000)
+    with pytest.raises(KeywordError, match="voice commands: keyword 'robot stop': threshold 3"):
+        VoiceCommands(engine, {}, 16000, stop_words=("robot stop",), thresholds={"robot stop": 3})
+
+
 def test_a_motion_name_starts_it_only_when_armed(tmp_path, engine):
     path = utterance(tmp_path, "dance", "please dance", "en-us", 150)
     engine.emergency_stop("test").result(5)

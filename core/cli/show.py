@@ -36,7 +36,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--voice-input", metavar="SRC",
                    help="listen for voice commands: mic, mic:DEVICE, file:PATH or http://PHONE:PORT/audio.wav "
                         "(a phone's WAV stream)")
-    p.add_argument("--stop-word", default="stop", help="word that latches the emergency stop (default stop)")
+    p.add_argument("--stop-word", default="stop",
+                   help="word or phrase that latches the emergency stop (default stop; a two-word phrase such as "
+                        "'robot stop' misfires far less, see docs/sound.md)")
+    p.add_argument("--stop-threshold", type=float, metavar="T",
+                   help="keyword threshold of the stop phrase, between 0 and 1 (smaller spots more and misfires "
+                        "more; default by the phrase's length, e.g. 1e-20 for 'stop', 1e-30 for 'robot stop')")
     p.add_argument("--envelope", metavar="JOINT[,gain=G][,offset=O][,min=A][,max=B]",
                    help="drive JOINT from the soundtrack's envelope (degrees: offset + gain x RMS)")
     p.add_argument("--robot", default="bioloid", help="robot profile name or TOML path (default bioloid)")
@@ -188,7 +193,8 @@ def _start_voice(args, engine, lib):
     except UPGError as exc:
         raise UPGError(f"--voice-input: {exc}") from None
     motions = {m.name: m for m in lib if m.model is not None and all(w.isalpha() for w in m.name.split())}
-    voice = VoiceCommands(engine, motions, src.samplerate, stop_words=(args.stop_word,),
+    thresholds = {args.stop_word: args.stop_threshold} if args.stop_threshold is not None else None
+    voice = VoiceCommands(engine, motions, src.samplerate, stop_words=(args.stop_word,), thresholds=thresholds,
                           play=lambda n, m: play_with_sound(engine, m.model, lib.sounds.get(n), None, loop=False,
                                                             name=n))
     src.add_listener(voice.listener)

@@ -78,6 +78,9 @@ class KeywordSpotter:
                 phones += len(pron.split())
             if threshold is None:
                 threshold = next(t for n, t in DEFAULT_THRESHOLDS if phones <= n)
+            elif not (isinstance(threshold, (int, float)) and 0.0 < float(threshold) < 1.0):
+                raise KeywordError(f"keyword {phrase!r}: threshold {threshold!r} must lie between 0 and 1 "
+                                   "(smaller spots more and misfires more: 1e-40 to 1e-5 is the usual range)")
             text = " ".join(words)
             self.keywords.append(text)
             lines.append(f"{text} /{threshold:.0e}/")

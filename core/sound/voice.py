@@ -64,12 +64,14 @@ class VoiceCommands:
                  on_event: Callable[[VoiceEvent], None] | None = None,
                  thresholds: Mapping[str, float] | None = None):
         self.engine = engine
-        self.motions = {k.lower(): v for k, v in motions.items()}
-        self.stop_words = tuple(w.lower() for w in stop_words)
+        # Phrases are compared with what the spotter reports: lower case, words joined by one space.
+        self.motions = {_phrase(k): v for k, v in motions.items()}
+        self.stop_words = tuple(_phrase(w) for w in stop_words)
         clash = set(self.stop_words) & set(self.motions)
         if clash:
             raise ValueError(f"{sorted(clash)[0]!r} is both a stop word and a motion name")
-        words = {w: (thresholds or {}).get(w) for w in (*self.stop_words, *self.motions)}
+        given = {_phrase(k): v for k, v in (thresholds or {}).items()}
+        words = {w: given.get(w) for w in (*self.stop_words, *self.motions)}
         self._play = play or (lambda name, motion: engine.play(motion, name=name))
         self._on_event = on_event
         self.events: list[VoiceEvent] = []
@@ -176,6 +178,10 @@ class VoiceCommands:
         self._thread.join(2.0)
         self._to_child.close()
         self._from_child.close()
+
+
+def _phrase(text: str) -> str:
+    return " ".join(text.lower().split())
 
 
 def _recogniser(conn_in, conn_out, words: dict, samplerate: int) -> None:
