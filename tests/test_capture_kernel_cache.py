@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from core.capture.chain_kernel import HAVE_NUMBA, KERNEL_MODULES, drop_stale_cache
+from core.capture.chain_kernel import HAVE_NUMBA, KERNEL_MODULES, drop_stale_cache, numba_cache_subpath
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -37,6 +37,28 @@ def test_the_cache_is_dropped_when_any_kernel_source_changes(tmp_path):
     (pkg / "chain_kernel.py").write_text("# chain_kernel, changed\n")
     assert drop_stale_cache(pkg, cache) is True                  # one module changed: all of them dropped
     assert not list(cache.glob("chain_*.nb?"))
+
+
+def test_checkouts_sharing_one_numba_cache_dir_keep_each_others_cache(tmp_path, monkeypatch):
+    shared = tmp_path / "numba-cache"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(shared))
+    checkouts = [tmp_path / "a" / "capture", tmp_path / "b" / "capture"]
+    for i, pkg in enumerate(checkouts):
+        pkg.mkdir(parents=True)
+        for name in KERNEL_MODULES:
+            (pkg / f"{name}.py").write_text(f"# {name}, checkout {i}\n")   # different sources
+    folders = [shared / numba_cache_subpath(pkg) for pkg in checkouts]
+    assert folders[0] != folders[1] and folders[0].name.startswith("capture_")
+    for folder in folders:
+        folder.mkdir(parents=True)
+        (folder / "chain_solve.solve_frame-57.py311.nbi").write_bytes(b"index")
+    assert drop_stale_cache(checkouts[0]) is True and drop_stale_cache(checkouts[1]) is True
+    for folder in folders:                                        # each stamped its own folder
+        (folder / "chain_solve.solve_frame-57.py311.nbi").write_bytes(b"index")
+    # alternate runs of the two checkouts keep both caches (one stamp at the root dropped them every time)
+    for _ in range(2):
+        assert drop_stale_cache(checkouts[0]) is False and drop_stale_cache(checkouts[1]) is False
+    assert all((f / "chain_solve.solve_frame-57.py311.nbi").exists() for f in folders)
 
 
 PROBE = """

@@ -57,6 +57,22 @@ import numpy as np
 KERNEL_MODULES = ("chain_kernel", "chain_solve", "chain_track")
 
 
+def numba_cache_subpath(package_dir: Path) -> str:
+    """The folder numba gives a source folder inside ``$NUMBA_CACHE_DIR``: its name, ``_``, sha1 of its path.
+
+    Two checkouts sharing one ``NUMBA_CACHE_DIR`` get two folders, so each
+    keeps its own stamp and drops only its own cache (a stamp at the root made
+    them drop each other's on every alternate run).
+    """
+    folder = os.path.abspath(package_dir)
+    try:
+        from numba.core.caching import _CacheLocator
+
+        return _CacheLocator.get_suitable_cache_subpath(os.path.join(folder, "chain_kernel.py"))
+    except (ImportError, AttributeError):   # numba's layout (0.5x-0.6x), for a numba that moved it
+        return f"{os.path.basename(folder)}_{hashlib.sha1(folder.encode()).hexdigest()}"
+
+
 def drop_stale_cache(package_dir: Path | None = None, cache_dir: Path | None = None) -> bool:
     """Delete the kernels' numba cache when any kernel module's source changed; True if it did.
 
@@ -72,13 +88,13 @@ def drop_stale_cache(package_dir: Path | None = None, cache_dir: Path | None = N
     package_dir : Path, optional
         Where the kernel modules are (default: this file's folder).
     cache_dir : Path, optional
-        Where numba caches them (default: ``$NUMBA_CACHE_DIR`` if set, else the
-        package's ``__pycache__``).
+        Where numba caches them (default: this package's folder inside
+        ``$NUMBA_CACHE_DIR`` if set, else the package's ``__pycache__``).
     """
     here = Path(package_dir) if package_dir is not None else Path(__file__).resolve().parent
     if cache_dir is None:
         env = os.environ.get("NUMBA_CACHE_DIR")
-        cache_dir = Path(env) if env else here / "__pycache__"
+        cache_dir = Path(env) / numba_cache_subpath(here) if env else here / "__pycache__"
     digest = hashlib.sha1()
     for name in KERNEL_MODULES:
         try:
