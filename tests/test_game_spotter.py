@@ -28,6 +28,23 @@ def test_spotter_reports_each_scripted_gesture_once_after_it_ends(spotter_parts)
         assert 0.0 <= e.confidence <= 1.0 and e.start < e.end <= e.emitted_at
 
 
+def test_a_held_gesture_is_spotted_not_swallowed_by_the_null_class(spotter_parts):
+    # halt (raise, hold, lower): half of it carries most of its shape, so while the null class held gesture
+    # halves it took nearly every halt (1 of these 9 spotted); onsets and endings alone do not
+    recogniser, lengths = spotter_parts
+    script = [("idle", 2.0), ("halt", 1.5), ("idle", 2.5), ("punch", 1.2), ("idle", 2.0), ("halt", 1.4),
+              ("random", 3.0), ("halt", 1.6), ("idle", 2.0)]
+    spotted = 0
+    for seed in (5, 7, 8):
+        performer = GesturePerformer(script, seed=seed)
+        truth = performer.events()
+        for e in spot_clip(GestureSpotter(recogniser, lengths), performer.clip()):
+            during = [t for t in truth if t.start < e.emitted_at <= t.end + 1.0]
+            assert during, f"event {e.name} at {e.emitted_at:.1f} s outside every gesture"
+            spotted += e.name == "halt" and during[0].name == "halt"
+    assert spotted >= 5, spotted
+
+
 def test_spotter_stays_silent_while_the_player_is_idle_or_moving_at_random(spotter_parts):
     recogniser, lengths = spotter_parts
     performer = GesturePerformer([("idle", 3.0), ("random", 5.0), ("idle", 2.0), ("random", 5.0)], seed=6)

@@ -9,9 +9,9 @@ candidate's score has been at or above :data:`THRESHOLD` and has not improved
 for :data:`PATIENCE` hops (or has fallen below the threshold). So the spotter
 waits one or two hops after the gesture's end, never for a fixed long delay.
 
-Rejection is a learned null class (idle, random arm motion, and the first or
-last halves of gesture takes, so a window on half a gesture counts as "no
-gesture yet") plus the threshold. After an event, windows that overlap it are
+Rejection is a learned null class (idle, random arm motion, and the first and
+last fifths of gesture takes, so a window on a gesture's onset or ending
+alone counts as "no gesture yet") plus the threshold. After an event, windows that overlap it are
 ignored (the same motion is not reported twice).
 
 All times are the source's frame clock (``SkeletonFrame.time``), so the
@@ -40,6 +40,11 @@ PATIENCE = 2
 MERGE_S = 0.3
 #: Least frames a window must hold to be classified.
 MIN_FRAMES = 6
+#: Share of a gesture take cut from its start and from its end as a null-class example. Until 24 Dec these
+#: were halves, but half of a held gesture (``halt``: raise, hold, lower) carries most of its shape, so the
+#: null class took most halts. Chosen on streams of seeds the benchmark does not use (teacher 200, players
+#: 3, 4, 6; 115 gestures): halves 94 detected / 0 false, 0.4: 101 / 0, 0.3: 105 / 0, 0.2: 111 / 0, none: 107 / 1.
+PARTIAL_FRACTION = 0.2
 
 
 @dataclass(frozen=True)
@@ -88,14 +93,16 @@ def vocabulary_window_lengths(takes: list[tuple[str, SkeletonClip]]) -> tuple[fl
 
 def null_windows(takes: list[tuple[str, SkeletonClip]], lengths: tuple[float, ...],
                  rng: np.random.Generator | None = None) -> list[SkeletonClip]:
-    """Extra null-class takes: half gestures, and windows of each spotter length cut from the null takes."""
+    """Extra null-class takes: each gesture's onset and ending (:data:`PARTIAL_FRACTION` of it), and windows
+    of each spotter length cut from the null takes."""
     rng = rng or np.random.default_rng(0)
     out = []
     for name, clip in takes:
         n = clip.n_frames
         if name != NULL_CLASS:
-            if n >= 2 * MIN_FRAMES:
-                out += [_cut(clip, 0, n // 2), _cut(clip, n // 2, n)]
+            k = int(round(PARTIAL_FRACTION * n))
+            if k >= MIN_FRAMES:
+                out += [_cut(clip, 0, k), _cut(clip, n - k, n)]
             continue
         for length in lengths:
             k = int(round(length * clip.frame_rate)) if clip.frame_rate > 0 else 0
