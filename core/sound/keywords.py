@@ -18,6 +18,7 @@ threshold: name motions that voice should start with longer words or phrases
 
 from __future__ import annotations
 
+import numbers
 import os
 import tempfile
 from collections.abc import Iterable, Mapping
@@ -78,7 +79,7 @@ class KeywordSpotter:
                 phones += len(pron.split())
             if threshold is None:
                 threshold = next(t for n, t in DEFAULT_THRESHOLDS if phones <= n)
-            elif not (isinstance(threshold, (int, float)) and 0.0 < float(threshold) < 1.0):
+            elif not (isinstance(threshold, numbers.Real) and 0.0 < float(threshold) < 1.0):
                 raise KeywordError(f"keyword {phrase!r}: threshold {threshold!r} must lie between 0 and 1 "
                                    "(smaller spots more and misfires more: 1e-40 to 1e-5 is the usual range)")
             text = " ".join(words)
