@@ -45,6 +45,16 @@ def test_a_held_gesture_is_spotted_not_swallowed_by_the_null_class(spotter_parts
     assert spotted >= 5, spotted
 
 
+def test_onsets_and_endings_are_null_examples_at_a_low_frame_rate_too():
+    from core.game.spotter import MIN_FRAMES, PARTIAL_FRACTION, null_windows
+
+    clip = GesturePerformer([("halt", 1.5)], seed=3, fps=15.0).clip()    # 22 frames: a fifth is 4
+    assert int(round(PARTIAL_FRACTION * clip.n_frames)) < MIN_FRAMES
+    onset, ending = null_windows([("halt", clip)], (1.5,))
+    assert onset.n_frames == ending.n_frames == MIN_FRAMES
+    assert onset.times[0] == clip.times[0] and ending.times[-1] == clip.times[-1]
+
+
 def test_spotter_stays_silent_while_the_player_is_idle_or_moving_at_random(spotter_parts):
     recogniser, lengths = spotter_parts
     performer = GesturePerformer([("idle", 3.0), ("random", 5.0), ("idle", 2.0), ("random", 5.0)], seed=6)

@@ -11,8 +11,8 @@ waits one or two hops after the gesture's end, never for a fixed long delay.
 
 Rejection is a learned null class (idle, random arm motion, and the first and
 last fifths of gesture takes, so a window on a gesture's onset or ending
-alone counts as "no gesture yet") plus the threshold. After an event, windows that overlap it are
-ignored (the same motion is not reported twice).
+alone counts as "no gesture yet") plus the threshold. After an event,
+windows that overlap it are ignored (the same motion is not reported twice).
 
 All times are the source's frame clock (``SkeletonFrame.time``), so the
 spotter can be fed a recording as fast as it is read (tests, benchmarks) or
@@ -100,8 +100,9 @@ def null_windows(takes: list[tuple[str, SkeletonClip]], lengths: tuple[float, ..
     for name, clip in takes:
         n = clip.n_frames
         if name != NULL_CLASS:
-            k = int(round(PARTIAL_FRACTION * n))
-            if k >= MIN_FRAMES:
+            # at least a classifiable window: at 15 fps a fifth of a 1.5 s take is 4 frames
+            k = max(MIN_FRAMES, int(round(PARTIAL_FRACTION * n)))
+            if 2 * k <= n:
                 out += [_cut(clip, 0, k), _cut(clip, n - k, n)]
             continue
         for length in lengths:
