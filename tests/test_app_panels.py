@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -93,6 +94,26 @@ def test_training_panel_thins_long_runs(qtbot):
     assert len(panel.losses) <= MAX_POINTS and panel.iterations[-1] == 3 * MAX_POINTS
     xs, ys = panel.series[("f", "r_elbow", 0)]
     assert len(xs) == len(ys) <= MAX_POINTS and xs[-1] == 3 * MAX_POINTS
+    assert all(it.opts["symbol"] is None for it in panel.freq_plot.listDataItems())  # long runs: lines only
+
+
+def test_training_panel_shows_a_one_report_run_as_dots(qtbot):
+    # The fast learner reports once: drawn as a line alone, its one point was invisible.
+    model = _TrainingModel()
+    panel = TrainingPanel(model)
+    qtbot.addWidget(panel)
+    model.trainingStarted.emit("fast")
+    model.trainingProgress.emit(_info(0, ["r_elbow", "l_elbow"]))
+    _redraw(panel)
+    assert panel.loss_curve.opts["symbol"] == "o" and len(panel.loss_curve.xData) == 1
+    for plot in (panel.freq_plot, panel.amp_plot):
+        drawn = [it for it in plot.listDataItems() if it.xData is not None and len(it.xData)]
+        assert drawn and all(it.opts["symbol"] == "o" for it in drawn)
+        lo, hi = plot.getViewBox().viewRange()[1]
+        ys = np.concatenate([it.yData for it in drawn])
+        assert lo <= np.nanmin(ys) and np.nanmax(ys) <= hi
+    model.trainingFinished.emit(SimpleNamespace(optimizer="fast", seconds=0.034, scores=[]))
+    assert panel.title_label.text().startswith("fast: trained in 34 ms")
 
 
 @pytest.fixture

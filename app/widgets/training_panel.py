@@ -29,6 +29,9 @@ MAX_POINTS = 400
 REDRAW_S = 0.25
 #: Readable at the default window size (issue 16: the four plots were about 10 px tall).
 PLOT_MIN_HEIGHT = 120
+#: Runs of at most this many iterations are drawn as dots too: the fast learner reports once,
+#: and one point drawn with a line alone is invisible (its plots looked empty after training).
+MARKER_MAX_POINTS = 3
 _COLOURS = ["#1565c0", "#c62828", "#2e7d32", "#ef6c00", "#6a1b9a", "#00838f", "#5d4037", "#ad1457"]
 
 
@@ -36,6 +39,18 @@ def _thin(values: list) -> list:
     """Keep every second point of the older half (the recent half stays dense)."""
     half = len(values) // 2
     return values[:half:2] + values[half:]
+
+
+def _duration(seconds: float) -> str:
+    """A training time as people read it: the fast learner's 30 ms is not "0.0 s"."""
+    return f"{seconds * 1000:.0f} ms" if seconds < 1.0 else f"{seconds:.1f} s"
+
+
+def _markers(n_points: int, colour: str) -> dict:
+    """``setData`` options: dots on short runs (see :data:`MARKER_MAX_POINTS`), none on long ones (cost)."""
+    if 0 < n_points <= MARKER_MAX_POINTS:
+        return {"symbol": "o", "symbolSize": 7, "symbolBrush": colour, "symbolPen": None}
+    return {"symbol": None}
 
 
 def _plot(title: str, left: str) -> pg.PlotWidget:
@@ -176,7 +191,7 @@ class TrainingPanel(QWidget):
         scores = result.scores
         self._dirty = False  # the final title below must not be overwritten by a pending refresh
         self.title_label.setText(
-            f"{result.optimizer}: trained in {result.seconds:.1f} s, mean error "
+            f"{result.optimizer}: trained in {_duration(result.seconds)}, mean error "
             f"{np.mean([s.nrmse for s in scores]) if scores else float('nan'):.2f} %")
         self._to_draw = []
         for part in ("loss", "f", "a"):
@@ -235,7 +250,7 @@ class TrainingPanel(QWidget):
         if part == "loss":
             x = np.asarray(self.iterations, dtype=float)
             y = np.asarray(self.losses, dtype=float)
-            self.loss_curve.setData(x, y)
+            self.loss_curve.setData(x, y, **_markers(x.size, "#c62828"))
             if x.size:
                 self._ranges["loss"].fit(x[-1], y)
             return
@@ -249,10 +264,10 @@ class TrainingPanel(QWidget):
             xs_by_colour[c] += [np.asarray(sx, dtype=float), gap]
             ys_by_colour[c] += [np.asarray(sy, dtype=float), gap]
         all_y = []
-        for curve, cx, cy in zip(self._colour_curves[part], xs_by_colour, ys_by_colour):
+        for curve, colour, cx, cy in zip(self._colour_curves[part], _COLOURS, xs_by_colour, ys_by_colour):
             if cx:
                 cy_arr = np.concatenate(cy)
-                curve.setData(np.concatenate(cx), cy_arr, connect="finite")
+                curve.setData(np.concatenate(cx), cy_arr, connect="finite", **_markers(self._k, colour))
                 all_y.append(cy_arr)
             elif curve.xData is not None and len(curve.xData):
                 curve.setData([], [])
