@@ -64,6 +64,7 @@ def test_a_motion_whose_sound_is_missing_plays_silently_and_says_so(tmp_path):
              "--no-realtime", "--status-every", "0")
     assert r.returncode == 0, r.stderr
     assert "warning: motion 'wave' has no soundtrack: it plays silently" in r.stderr
+    assert r.stderr.count("silently") == 1, r.stderr          # said once, naming the motion
     bad = core("show", f"{lib_path}::nothing", "--sink", "mujoco", "--audio", "none")
     assert bad.returncode == 2 and "no show or motion 'nothing'" in bad.stderr
 
@@ -107,3 +108,20 @@ def test_a_bad_stop_threshold_is_refused_before_the_show_starts(tmp_path):
     assert r.returncode == 2, r.stdout + r.stderr
     assert "keyword 'robot stop': threshold 5.0 must lie between 0 and 1" in r.stdout + r.stderr
     assert "show 'wave'" not in r.stdout                   # refused before anything played
+
+
+def test_edit_flags_that_would_be_ignored_are_refused_and_nothing_changes(tmp_path):
+    lib_path = tmp_path / "l.upglib"
+    lib = Library(path=lib_path)
+    lib.add(Motion.from_model("wave", wave()))
+    lib.save()
+    write_tone(tmp_path / "t.wav", seconds=0.5)
+    before = lib_path.read_bytes()
+    for args, message in (
+            (["--say", "1:0.5:hello"], "--say belongs to --define"),
+            (["--set-sound", tmp_path / "t.wav", "--define", "wave"], "--set-sound and --define cannot be combined"),
+            (["--set-sound", tmp_path / "t.wav", "--remove-sound"], "cannot be combined"),
+            (["--set-sound", tmp_path / "t.wav", "--sink", "mujoco"], "--set-sound edits the library and exits")):
+        r = core("show", f"{lib_path}::wave", *args)
+        assert r.returncode == 2 and message in r.stderr, (args, r.stderr)
+        assert lib_path.read_bytes() == before and r.stdout == ""

@@ -120,7 +120,7 @@ def test_a_missing_sound_plays_silently_with_a_warning(tmp_path):
     for _ in range(50):
         host.t += 0.01
         engine.tick_once()
-    assert warnings == ["the motion's soundtrack is missing: playing it silently"]
+    assert warnings == ["no soundtrack: the motion plays silently"]
     assert engine._source.player.motion_elapsed == pytest.approx(0.5)
     assert not (tmp_path / "o.wav").exists()
     fut = engine.set_tempo(1.5)       # no sound: tempo works as usual

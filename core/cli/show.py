@@ -85,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if not args.target:
         raise UPGError("give LIB::NAME (or --list-devices)")
+    _check_edit_flags(args)
     from core.io.library import parse_spec
     from core.io.library.lock import library_lock
     from core.io.library.library import Library
@@ -117,6 +118,23 @@ def run(args: argparse.Namespace) -> int:
         print(f"{name!r}: {what} ({path} saved)")
         return 0
     return _play(args, Library.load(path), name)
+
+
+def _check_edit_flags(args: argparse.Namespace) -> None:
+    """Refuse flag combinations of which one part would be ignored without a word.
+
+    An edit (``--set-sound``, ``--remove-sound``, ``--define``) saves the library and exits: it does one thing,
+    and a ``--sink`` beside it would not play.
+    """
+    edits = [flag for flag, on in (("--set-sound", args.set_sound), ("--remove-sound", args.remove_sound),
+                                   ("--define", args.define)) if on]
+    if len(edits) > 1:
+        raise UPGError(f"{' and '.join(edits)} cannot be combined: run one edit at a time")
+    if args.say and not args.define:
+        raise UPGError("--say belongs to --define (it stores speech in a show's item): "
+                       "--define MOTION [MOTION ...] --say N:AT:TEXT")
+    if edits and args.sink:
+        raise UPGError(f"{edits[0]} edits the library and exits; run the show again without it to play (--sink)")
 
 
 def _play(args, lib, name: str) -> int:

@@ -142,7 +142,8 @@ def run_show(engine, items: list[PreparedItem], output: Any | None, clock: Calla
             engine.hold_loop(True).result(10)
         try:
             fut = play_with_sound(engine, item.model, item.sound, output, loop=False, name=item.name, clock=clock,
-                                  on_warning=on_warning, envelope_mappings=envelope_mappings if item.sound else None)
+                                  on_warning=on_warning, envelope_mappings=envelope_mappings if item.sound else None,
+                                  warn_silent=item.warning is None)
             fut.result(10)
             yield i, item.name
             if not _wait_item(engine, item, until, clock, cancelled, poll_s):

@@ -46,7 +46,7 @@ class SoundtrackPlayer:
     player : object
         The motion's player (``step(dt) -> (n_joints,)``, ``finished``, optional setters).
     sound : Soundtrack or None
-        None: the motion's sound is missing; it plays on the engine's clock (a warning says so).
+        None: no soundtrack (none, or missing); it plays on the engine's clock (a warning says so).
     output : AudioOutput or None
         Where the sound is played (:class:`~core.sound.outputs.WavFileOutput`, PortAudio).
     clock : callable
@@ -57,11 +57,13 @@ class SoundtrackPlayer:
         Audio-driven joints (:func:`core.sound.envelope.precompute_envelope`): the
         joint's target is the mapping's angle of the level at the motion's
         sound position (silence after the sound's end), in place of the motion's.
+    warn_silent : bool
+        Warn when ``sound`` is None (default); False where the caller has warned already.
     """
 
     def __init__(self, player: Any, sound: Soundtrack | None, output: Any | None,
                  clock: Callable[[], float] = time.monotonic, on_warning: Callable[[str], None] | None = None,
-                 envelopes: list | None = None):
+                 envelopes: list | None = None, warn_silent: bool = True):
         self.player = player
         self.envelopes = list(envelopes or [])
         self.sound = sound
@@ -75,7 +77,8 @@ class SoundtrackPlayer:
         self._released = False
         self.warnings: list[str] = []
         if sound is None:
-            self._warning("the motion's soundtrack is missing: playing it silently")
+            if warn_silent:   # False where the caller has said it already, naming the motion (shows)
+                self._warning("no soundtrack: the motion plays silently")
         elif output is None:
             self._warning("no audio output: playing the motion without its soundtrack")
 
@@ -198,8 +201,10 @@ class SoundtrackPlayer:
 
 def play_with_sound(engine: Any, motion: Any, sound: Soundtrack | None, output: Any | None, loop: bool = True,
                     name: str | None = None, clock: Callable[[], float] = time.monotonic,
-                    on_warning: Callable[[str], None] | None = None, envelope_mappings: list | None = None):
-    """``engine.play`` a learned motion with its soundtrack (sound None: silently, with a warning).
+                    on_warning: Callable[[str], None] | None = None, envelope_mappings: list | None = None,
+                    warn_silent: bool = True):
+    """``engine.play`` a learned motion with its soundtrack (sound None: silently, with a warning
+    unless ``warn_silent`` is False).
 
     The motion's player (and the envelopes of ``envelope_mappings``, a list of
     :class:`~core.sound.envelope.EnvelopeMapping`) are built here, in the
@@ -217,6 +222,7 @@ def play_with_sound(engine: Any, motion: Any, sound: Soundtrack | None, output: 
             times, levels = precompute_envelope(sound, mapping)
             envelopes.append((list(engine.profile.joint_names).index(mapping.joint), mapping, times, levels))
     factory = getattr(engine, "_player_factory", default_player_factory)
-    player = SoundtrackPlayer(factory(motion, engine.profile, loop), sound, output, clock, on_warning, envelopes)
+    player = SoundtrackPlayer(factory(motion, engine.profile, loop), sound, output, clock, on_warning, envelopes,
+                              warn_silent=warn_silent)
     label = name or (getattr(motion, "meta", {}) or {}).get("name") or "motion"
     return engine.play(player, loop=loop, name=label)
