@@ -51,7 +51,7 @@ _FORWARD = {
     "trainer": ("training", "training_settings", "last_result", "training_outcome", "training_process",
                 "is_training", "train", "compare", "cancel_training", "wait_training", "seed_demo_motion",
                 "trainingStarted", "trainingProgress", "trainingFinished", "trainingEnded", "comparisonRow"),
-    "recorder": ("start_recording", "stop_recording", "import_file", "recordingChanged"),
+    "recorder": ("start_recording", "stop_recording", "import_file", "recordingChanged", "rigNotRecognised"),
 }
 
 

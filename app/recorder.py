@@ -26,9 +26,13 @@ class Recorder(QObject):
     Signals
     -------
     recordingChanged(bool)
+    rigNotRecognised(str, str)
+        An imported BVH's arm joints were not recognised: the file and what was found
+        (the joints, the nearest candidates per role). The library panel offers a joint map.
     """
 
     recordingChanged = Signal(bool)
+    rigNotRecognised = Signal(str, str)
 
     def __init__(self, hub, profile, feed, document, parent: QObject | None = None) -> None:
         super().__init__(parent)
@@ -110,20 +114,47 @@ class Recorder(QObject):
 
         self._hub.run_worker(job, f"record {name}", done)
 
-    def import_file(self, path: str | Path) -> None:
-        """Import a recording (MSR, BVH, skeleton CSV) in a worker (the angles take a second)."""
+    def import_file(self, path: str | Path, joint_map: str | Path | None = None) -> None:
+        """Import a recording (MSR, BVH, skeleton CSV) in a worker (the angles take a second).
+
+        ``joint_map``: a TOML joint map for a BVH rig the name matching does not know
+        (``role = "JointName"`` lines, as ``angles --joint-map``). A rig that does not
+        match emits :attr:`rigNotRecognised` instead of an error; a bad joint map or
+        recording is reported as an error naming the file. The library changes only
+        when the import succeeds.
+        """
         from core.io.library import import_recording
+        from core.joint_roles import JointRoleError, load_joint_map
 
         profile = self.profile
 
         def job(progress):
+            mapping = load_joint_map(joint_map) if joint_map else None
             scratch = Library()
-            motion = import_recording(scratch, path)
+            try:
+                motion = import_recording(scratch, path, joint_map=mapping, require_angles=True)
+            except JointRoleError as exc:
+                return _RigNotRecognised(str(path), str(exc))
             motion.trajectories["robot"] = profile.retarget(motion.trajectories["human"])
             motion.robot_profile = profile.name
             return motion
 
-        self._hub.run_worker(job, f"import {Path(str(path)).name}", self.document.add_motion)
+        def done(result) -> None:
+            if isinstance(result, _RigNotRecognised):
+                self._hub.statusMessage.emit(f"import {Path(result.path).name}: its joints were not recognised")
+                self.rigNotRecognised.emit(result.path, result.message)
+            else:
+                self.document.add_motion(result)
+
+        self._hub.run_worker(job, f"import {Path(str(path)).name}", done)
+
+
+class _RigNotRecognised:
+    """A worker's answer: the recording's arm joints were not recognised (not an error: the user can map them)."""
+
+    def __init__(self, path: str, message: str) -> None:
+        self.path = path
+        self.message = message
 
 
 def _finish_sound(audio, take, t0: float | None, seconds: float):

@@ -215,6 +215,12 @@ DIALOGS = {
     "Delete motion": (
         True, lambda win: QTest.mouseClick(win.library.buttons["delete"], Qt.LeftButton), QMessageBox,
         lambda win, names: _library_names(win) == names),
+    "Import: rig not recognised": (
+        True, lambda win: win.library._rig_not_recognised(str(APP_DIR / "rig.bvh"), "  joints found: Hips"),
+        QMessageBox, lambda win, names: _library_names(win) == names),
+    "Import: joint map file": (
+        True, lambda win: win.library.pick_joint_map_file(str(APP_DIR / "rig.bvh")), QFileDialog,
+        lambda win, names: _library_names(win) == names),
     "Skeleton file": (
         True, lambda win: QTest.mouseClick(win.skeleton.browse_button, Qt.LeftButton), QFileDialog,
         lambda win, names: win.skeleton.argument_edit.text() == ""),
@@ -322,13 +328,14 @@ def test_every_dialog_call_in_the_app_is_covered():
                                  r"QFileDialog\.get\w+|QInputDialog\.get\w+|QDialog\(|\.exec\(\))", line):
                 calls.append((path.relative_to(APP_DIR).as_posix(), m.group(1)))
     # library_panel: the unsaved-changes question and its Save-as, Open, Save as, Import,
-    # Rename, Delete; skeleton_view: Browse; show_panel: a motion's soundtrack; __main__: the application's own event loop.
+    # Rename, Delete, the unknown-rig question and its joint-map file; skeleton_view: Browse; show_panel: a motion's soundtrack; __main__: the application's own event loop.
     assert sorted(calls) == sorted([
         ("__main__.py", ".exec()"), ("__main__.py", ".exec()"),
         ("widgets/library_panel.py", "QMessageBox.question"), ("widgets/library_panel.py", "QFileDialog.getSaveFileName"),
         ("widgets/library_panel.py", "QFileDialog.getOpenFileName"), ("widgets/library_panel.py", "QFileDialog.getSaveFileName"),
         ("widgets/library_panel.py", "QFileDialog.getOpenFileName"), ("widgets/library_panel.py", "QInputDialog.getText"),
         ("widgets/library_panel.py", "QMessageBox.question"),
+        ("widgets/library_panel.py", ".exec()"), ("widgets/library_panel.py", "QFileDialog.getOpenFileName"),
         ("widgets/skeleton_view.py", "QFileDialog.getOpenFileName"),
         ("widgets/show_panel.py", "QFileDialog.getOpenFileName"),
     ]), "a dialog was added or removed in app/: add it to DIALOGS in this file"

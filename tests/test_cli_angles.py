@@ -13,6 +13,7 @@ import pytest
 
 from core.robot import load_profile
 from core.trajectory import HUMAN_ANGLES
+from core.upg.model import LearnedMotion
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -178,3 +179,32 @@ def test_method_flag_chooses_the_robot_chain_or_the_papers_angles(tmp_path: Path
     _, rows_g = read_rows(geometric)
     k = head.index("r_shoulder_roll")
     assert any(a[k] != b[k] for a, b in zip(rows_c, rows_g))
+
+
+def test_train_takes_the_same_rig_options_and_an_angle_csv(tmp_path: Path) -> None:
+    from tests.test_io_bvh_rigs import MMD_NAMES, _mmd_file
+
+    src = _mmd_file(tmp_path)
+    proc = run_core("train", str(src), "-o", str(tmp_path / "no.json"))
+    assert proc.returncode != 0 and "--joint-map" in proc.stderr and not (tmp_path / "no.json").exists()
+    jm = tmp_path / "mmd.toml"
+    jm.write_text("".join(f'{role} = "{name}"\n' for name, role in MMD_NAMES.items()), encoding="utf-8")
+    proc = run_core("train", str(src), "--joint-map", str(jm), "--up", "y", "-o", str(tmp_path / "mmd.json"))
+    assert proc.returncode == 0, proc.stderr
+    # The robot angles `angles` writes (perhaps edited) are learned as they are.
+    angles_csv = tmp_path / "demo.csv"
+    assert run_core("angles", "demo://?seconds=6", "-o", str(angles_csv)).returncode == 0
+    out = tmp_path / "demo.json"
+    proc = run_core("train", str(angles_csv), "-o", str(out))
+    assert proc.returncode == 0, proc.stderr
+    motion = LearnedMotion.from_json(out.read_text())
+    header, rows = read_rows(angles_csv)
+    assert set(motion.joint_names) <= set(header[1:]) and "r_shoulder_pitch" in motion.joint_names
+    assert "NRMSE" in proc.stdout
+    proc = run_core("train", str(angles_csv), "--up", "z", "-o", str(tmp_path / "x.json"))
+    assert proc.returncode == 2 and "apply to skeleton recordings" in proc.stderr
+    human = tmp_path / "human.csv"
+    assert run_core("angles", "demo://?seconds=2", "--human", "-o", str(human)).returncode == 0
+    proc = run_core("train", str(human), "-o", str(tmp_path / "x.json"))
+    assert proc.returncode == 2 and "human.csv, line 1: unknown joint" in proc.stderr
+    assert not (tmp_path / "x.json").exists()

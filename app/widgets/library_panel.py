@@ -11,6 +11,7 @@ from PySide6.QtWidgets import (QFileDialog, QGridLayout, QHeaderView, QInputDial
 COLUMNS = ("name", "tags", "learner", "error %", "length s", "model")
 LIBRARY_FILTER = "Motion libraries (*.upglib *.zip *.json);;All files (*)"
 RECORDING_FILTER = "Recordings (*.txt *.bvh *.csv);;All files (*)"
+JOINT_MAP_FILTER = "Joint maps (*.toml);;All files (*)"
 
 
 def start_dir(model) -> str:
@@ -75,6 +76,7 @@ class LibraryPanel(QWidget):
         self.table.itemSelectionChanged.connect(self._selected)
         model.libraryChanged.connect(self.reload)
         model.selectionChanged.connect(self._show_selection)
+        model.rigNotRecognised.connect(self._rig_not_recognised)
         self.reload()
 
     # --- view ------------------------------------------------------------------
@@ -134,6 +136,35 @@ class LibraryPanel(QWidget):
         path, _ = QFileDialog.getOpenFileName(self, "Import recording", start_dir(self._model), RECORDING_FILTER)
         if path:
             self._model.import_file(path)
+
+    def _rig_not_recognised(self, path: str, message: str) -> None:
+        """An imported rig's arm joints were not recognised: offer a joint map, then import again with it."""
+        joint_map = self.choose_joint_map(path, message)
+        if joint_map:
+            self._model.import_file(path, joint_map=joint_map)
+
+    def choose_joint_map(self, path: str, message: str) -> str | None:
+        """Ask for a joint map (what was found is in the details); the chosen file, or None."""
+        return self.pick_joint_map_file(path) if self.ask_for_joint_map(path, message) else None
+
+    def ask_for_joint_map(self, path: str, message: str) -> bool:
+        """The question: True when the user wants to choose a joint map."""
+        box = QMessageBox(QMessageBox.Warning, "Joints not recognised",
+                          f"{Path(path).name}: the arm joints of this rig were not recognised, so no "
+                          "angles can be computed. Nothing was imported.", QMessageBox.Cancel, self)
+        box.setInformativeText('Choose a joint map: a TOML file with one line per role, such as\n'
+                               'left_elbow = "Elbow_Lft"\n(roles and examples: docs/formats.md; the details '
+                               'list the joints found and the nearest names per role).')
+        box.setDetailedText(message)
+        choose = box.addButton("Choose joint map...", QMessageBox.AcceptRole)
+        box.exec()
+        return box.clickedButton() is choose
+
+    def pick_joint_map_file(self, path: str) -> str | None:
+        """The file dialog for a joint map, opened beside the recording; the file, or None."""
+        chosen, _ = QFileDialog.getOpenFileName(self, "Joint map for " + Path(path).name, str(Path(path).parent),
+                                                JOINT_MAP_FILTER)
+        return chosen or None
 
     def rename(self) -> None:
         old = self._model.selected

@@ -1,5 +1,7 @@
 """``python -m core play MOTION --sink ...``: play a learned motion on the preview and/or the robot.
 
+MOTION is a learned-motion JSON file or ``LIB::NAME``, a motion of a library.
+
 Every tick goes through the playback engine's safety layer (limits, velocity
 clamps, e-stop latch, fault path). Ctrl-C is an emergency stop (then exit);
 the end of ``--seconds`` eases the robot to its rest pose before closing
@@ -84,21 +86,40 @@ def build_sink(spec: str, profile: RobotProfile):
 
 
 def load_motion(path_text: str, profile: RobotProfile):
-    """Read a learned-motion JSON (size, encoding, nesting and playback bounds checked) for the robot."""
+    """A learned motion for the robot: a JSON file (size, encoding, nesting and playback bounds checked)
+    or ``LIB::NAME``, a motion of a library (what ``train -o LIB::NAME`` writes)."""
+    from core.io.library.transfer import is_library_spec, load_library_motion
     from core.io.motion_json import read_motion_json
 
-    path = Path(path_text)
-    motion = read_motion_json(path)
+    if is_library_spec(path_text):
+        library, name = load_library_motion(path_text)
+        motion = library.get(name).model
+        if motion is None:
+            raise UPGError(f"{path_text}: the motion has no learned model yet (train it first)")
+        if name in library.sounds:
+            print(f"note: {path_text} has a soundtrack; play does not play sound "
+                  f"(`python -m core show {path_text} --sink ...` plays both)", flush=True)
+        where = path_text
+    else:
+        where = Path(path_text)
+        motion = read_motion_json(where)
     unknown = [n for n in motion.joint_names if n not in profile.joint_names]
     if unknown:
-        raise InputFormatError(f"motion joints {', '.join(unknown)} are not joints of robot {profile.name!r}", path)
+        raise InputFormatError(f"motion joints {', '.join(unknown)} are not joints of robot {profile.name!r}", where)
     return motion
+
+
+def motion_label(spec: str) -> str:
+    """What the engine calls the motion: NAME of ``LIB::NAME``, else the file's stem."""
+    from core.io.library.transfer import is_library_spec, parse_spec
+
+    return parse_spec(spec)[1] if is_library_spec(spec) else Path(spec).stem
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("play", help="play a learned motion on the MuJoCo preview and/or the robot",
                               description=__doc__.splitlines()[0].split(": ", 1)[1])
-    p.add_argument("motion", metavar="MOTION", help="learned-motion JSON file")
+    p.add_argument("motion", metavar="MOTION", help="learned-motion JSON file, or LIB::NAME (a library motion)")
     p.add_argument("--sink", action="append", required=True, metavar="SPEC",
                    help="mujoco | dynamixel:PORT[,protocol=1|2][,baudrate=N][,latency_ms=X] (X: extra slack "
                         "on servo reply timeouts for slow adapters or loaded machines); repeat for several")
@@ -148,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
         if args.sustain is not None:
             await_engine(engine, engine.hold_loop(True), "hold the loop")
         await_engine(engine, engine.play(motion, loop=not args.once and args.sustain is None,
-                                         name=Path(args.motion).stem), "play")
+                                         name=motion_label(args.motion)), "play")
         print(f"playing {args.motion} on {', '.join(s.name for s in sinks)} at {args.rate:g} Hz "
               f"(Ctrl-C: emergency stop)", flush=True)
         print(f"  real-time scheduling: {describe_realtime(engine)}", flush=True)

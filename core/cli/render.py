@@ -112,10 +112,10 @@ def load_targets(motion: str, profile: RobotProfile, loop: bool = True, library=
     """
     if motion == "demo":
         return DemoTargets(profile), DEMO_SECONDS
-    from core.io.library.transfer import is_library_spec
+    from core.io.library.transfer import is_library_spec, load_library_motion
 
     if is_library_spec(motion):
-        library, name = library or _library_motion(motion)
+        library, name = library or load_library_motion(motion)
         learned = library.get(name).model
         if learned is None:
             raise UPGError(f"{motion}: the motion has no learned model yet (train it first)")
@@ -138,18 +138,6 @@ def load_targets(motion: str, profile: RobotProfile, loop: bool = True, library=
         learned = read_motion_json(path)
         return MotionTargets(learned, profile, loop=loop, path=path), float(learned.duration)
     raise InputFormatError("unknown MOTION type: expected a .json learned motion, a .csv trajectory, or 'demo'", path)
-
-
-def _library_motion(spec: str):
-    """``LIB::NAME`` -> (the loaded library, NAME); a missing motion is an error naming both."""
-    from core.io.library import Library
-    from core.io.library.transfer import parse_spec
-
-    lib_path, name = parse_spec(spec)
-    library = Library.load(lib_path)
-    if name not in library:
-        raise UPGError(f"{lib_path}: no motion {name!r} (it has: {', '.join(library.names()) or 'none'})")
-    return library, name
 
 
 def load_sound(args: argparse.Namespace, library=None):
@@ -201,9 +189,9 @@ def run(args: argparse.Namespace) -> int:
         if value is not None and not (math.isfinite(value) and value > 0):
             raise UPGError(f"--{name} must be a positive number, got {value}")
     profile = load_profile(args.robot)
-    from core.io.library.transfer import is_library_spec
+    from core.io.library.transfer import is_library_spec, load_library_motion
 
-    library = _library_motion(args.motion) if is_library_spec(args.motion) else None   # read once
+    library = load_library_motion(args.motion) if is_library_spec(args.motion) else None   # read once
     source, natural = load_targets(args.motion, profile, loop=not args.once, library=library)
     sound = load_sound(args, library)   # checked before the render starts: a bad file costs no render
     seconds = args.seconds if args.seconds is not None else natural

@@ -1,9 +1,13 @@
 """``python -m core train INPUT -o MOTION.json``: learn one clip as a UPG network motion.
 
 INPUT is a skeleton file (MSR text, BVH, skeleton CSV; read by
-``core.io.formats.load_skeleton``) or ``demo://``. The clip goes through the
-capture pipeline (angles, glitch repair, retargeting to the robot), then the
-chosen learner fits every joint that has valid samples. Per-joint NRMSE% (of
+``core.io.formats.load_skeleton``, with ``--joint-map`` and ``--up`` for BVH
+rigs the name matching does not know, as for ``angles``) or ``demo://``. The
+clip goes through the capture pipeline (angles, glitch repair, retargeting to
+the robot), then the chosen learner fits every joint that has valid samples.
+INPUT may also be a robot joint-angle CSV (``time`` plus robot joint columns,
+what ``angles`` writes, perhaps edited by hand or exported from another tool):
+it is learned as it is, without the capture pipeline. Per-joint NRMSE% (of
 the integrated rollout, metrics.md) and the training time are printed. The
 motion JSON is written atomically; ``-o LIB::NAME`` stores it in a motion
 library instead (created if missing).
@@ -21,7 +25,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("train", help="learn a motion (UPG network) from one recording",
                               description=__doc__.splitlines()[0].split(": ", 1)[1],
                               epilog="Learners, settings and benchmark figures: docs/learning.md.")
-    p.add_argument("input", metavar="INPUT", help="skeleton file (MSR .txt, .bvh, skeleton .csv) or demo://")
+    p.add_argument("input", metavar="INPUT",
+                   help="skeleton file (MSR .txt, .bvh, skeleton .csv), demo://, or a robot joint-angle .csv "
+                        "(what `angles` writes)")
+    p.add_argument("--joint-map", metavar="FILE.toml", default=None,
+                   help="BVH: which joint plays which role, lines like left_elbow = \"Elbow_Lft\" "
+                        "(overrides the name matching; roles: docs/formats.md)")
+    p.add_argument("--up", choices=("auto", "y", "z"), default="auto",
+                   help="BVH: the file's up axis (default: detected from the pose; z for Blender exports)")
     p.add_argument("--optimizer", default="fast", choices=sorted(learners()), help="learner (default: fast)")
     p.add_argument("--robot", default="bioloid", metavar="bioloid|PATH", help="robot profile (default: bioloid)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
@@ -37,12 +48,24 @@ def run(args: argparse.Namespace) -> int:
     from core.optim.data import load_skeleton_file
     from core.optim.metrics import score_motion
     from core.optim.threads import limit_blas_threads
+    from core.errors import InputFormatError, UPGError
+    from core.io.trajectory_csv import read_trajectory_csv
+    from core.joint_roles import load_joint_map
     from core.robot import load_profile
 
     limit_blas_threads(1)
     profile = load_profile(args.robot)
-    clip = load_skeleton_file(args.input)
-    robot = clip_to_robot(clip, profile)
+    if is_angle_csv(args.input):
+        if args.joint_map or args.up != "auto":
+            raise UPGError(f"{args.input}: --joint-map and --up apply to skeleton recordings, not to joint angles")
+        clip = None
+        robot = read_trajectory_csv(args.input, joints=profile.joint_names)
+        if robot.n_frames < 2:
+            raise InputFormatError("a joint-angle CSV needs at least 2 rows to learn from", args.input)
+    else:
+        joint_map = load_joint_map(args.joint_map) if args.joint_map else None
+        clip = load_skeleton_file(args.input, joint_map=joint_map, up=args.up)
+        robot = clip_to_robot(clip, profile)
     t0 = time.perf_counter()
     motion = fit(robot, args.optimizer, seed=args.seed)
     elapsed = time.perf_counter() - t0
@@ -68,6 +91,26 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_text(args.output, motion.to_json())
     print(f"wrote {args.output}")
     return 0
+
+
+def is_angle_csv(path_text: str) -> bool:
+    """Whether INPUT is a joint-angle CSV: a ``.csv`` whose columns are not ``<joint>_x/_y/_z`` position triples.
+
+    Only the header is read; a malformed file is left to the reader that
+    raises with its line.
+    """
+    from pathlib import Path
+
+    from core.errors import InputFormatError
+    from core.io.trajectory_csv import read_csv_table
+
+    if Path(path_text).suffix.lower() != ".csv" or not Path(path_text).is_file():
+        return False
+    try:
+        columns = read_csv_table(path_text).columns
+    except InputFormatError:
+        return False
+    return bool(columns) and not any(c.endswith(("_x", "_y", "_z")) for c in columns)
 
 
 def _save_to_library(spec: str, motion, robot, clip) -> None:

@@ -129,12 +129,15 @@ def clip_trajectory(path: str | Path, robot: str = "bioloid") -> JointTrajectory
     return clip_to_robot(clip, profile)
 
 
-def load_skeleton_file(path: str | Path):
-    """A SkeletonClip from a file: ``core.io.formats.load_skeleton`` if present, else ``read_msr``."""
+def load_skeleton_file(path: str | Path, joint_map: dict[str, str] | None = None, up: str = "auto"):
+    """A SkeletonClip from a file: ``core.io.formats.load_skeleton`` if present, else ``read_msr``.
+
+    ``joint_map`` and ``up`` are passed on (BVH rigs; see ``load_skeleton``).
+    """
     try:
         from core.io.formats import load_skeleton
     except ModuleNotFoundError:
         from core.io.msr import read_msr
 
         return read_msr(path)
-    return load_skeleton(path)
+    return load_skeleton(path, joint_map=joint_map, up=up)

@@ -24,11 +24,13 @@ from core.upg.model import LearnedMotion
 SPEC_SEPARATOR = "::"
 
 
-def read_recording(path: str | Path) -> SkeletonClip:
+def read_recording(path: str | Path, joint_map: Mapping[str, str] | None = None, up: str = "auto") -> SkeletonClip:
     """Read a skeleton recording (MSR text, BVH, skeleton CSV, ``demo://`` address).
 
     Uses ``core.io.formats.load_skeleton`` (format detected from the content);
     without that module, reads MSR ``.txt`` and skeleton ``.csv`` files directly.
+    ``joint_map`` (role -> joint name) and ``up`` apply to BVH files, as for
+    ``angles --joint-map / --up``.
 
     Raises
     ------
@@ -44,7 +46,7 @@ def read_recording(path: str | Path) -> SkeletonClip:
         formats = None
     try:
         if formats is not None:
-            return formats.load_skeleton(path)
+            return formats.load_skeleton(path, joint_map=dict(joint_map) if joint_map else None, up=up)
         path = Path(path)
         if not path.is_file():
             raise LibraryError(f"{path}: no such recording")
@@ -71,7 +73,8 @@ def human_angles(clip: SkeletonClip) -> JointTrajectory:
 
 
 def import_recording(library: Library, path: str | Path, name: str | None = None, angles: bool = True,
-                     on_clash: str = "rename") -> Motion:
+                     on_clash: str = "rename", joint_map: Mapping[str, str] | None = None, up: str = "auto",
+                     require_angles: bool = False) -> Motion:
     """Add a recording file to ``library`` as a new motion.
 
     Parameters
@@ -88,19 +91,32 @@ def import_recording(library: Library, path: str | Path, name: str | None = None
         and a warning is issued.
     on_clash : str
         See :meth:`Library.add`; by default a taken name gets a suffix.
+    joint_map, up
+        BVH rigs: see :func:`read_recording`.
+    require_angles : bool
+        Fail instead of warning when the angles cannot be computed; a rig whose
+        arm joints are not recognised raises :class:`~core.joint_roles.JointRoleError`
+        (the joints found and the nearest candidates per role) and the library is unchanged.
 
     Returns
     -------
     Motion
         The motion added (its ``name`` is the one it got).
     """
-    clip = read_recording(path)
+    from core.joint_roles import require_roles
+
+    clip = read_recording(path, joint_map=joint_map, up=up)
+    if angles and require_angles:
+        require_roles(clip.joint_set, path)
     base = name if name is not None else _default_name(Path(str(path)))
     motion = Motion(name=base, recording=clip)
     if angles:
         try:
             motion.trajectories["human"] = human_angles(clip)
         except (UPGError, ValueError, KeyError) as exc:
+            if require_angles:
+                raise LibraryError(f"{path}: no joint angles could be computed from this recording ({exc})") \
+                    from None
             warnings.warn(f"{path}: recording stored without angles ({exc})", stacklevel=2)
     library.add(motion, on_clash=on_clash)
     return motion
@@ -177,6 +193,21 @@ def parse_spec(spec: str) -> tuple[Path, str]:
 def is_library_spec(text: str) -> bool:
     """Whether an ``-o`` argument names a library target (``LIB::NAME``)."""
     return SPEC_SEPARATOR in text
+
+
+def load_library_motion(spec: str) -> tuple[Library, str]:
+    """``"LIB::NAME"`` -> (the loaded library, NAME); a missing library or motion is an error naming both.
+
+    Raises
+    ------
+    LibraryError
+        Malformed spec, unreadable library, or no motion NAME in it (the message lists the names it has).
+    """
+    lib_path, name = parse_spec(spec)
+    library = Library.load(lib_path)
+    if name not in library:
+        raise LibraryError(f"{lib_path}: no motion {name!r} (it has: {', '.join(library.names()) or 'none'})")
+    return library, name
 
 
 def save_motion_to_library(spec: str, motion: LearnedMotion,

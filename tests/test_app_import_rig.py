@@ -1,0 +1,61 @@
+"""Importing a BVH whose rig the name matching does not know: the control room says what it found and offers a
+joint map (the GUI's ``--joint-map``); nothing is added until the import succeeds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("pytestqt")
+
+from app.model import AppModel  # noqa: E402
+from app.widgets.library_panel import LibraryPanel  # noqa: E402
+from tests.test_io_bvh_rigs import MMD_NAMES, _mmd_file  # noqa: E402
+
+WAIT_MS = 60000
+
+
+@pytest.fixture
+def model():
+    m = AppModel("bioloid", preview=False)
+    yield m
+    m.shutdown()
+
+
+def _joint_map(tmp_path: Path) -> Path:
+    path = tmp_path / "mmd.toml"
+    path.write_text("".join(f'{role} = "{name}"\n' for name, role in MMD_NAMES.items()), encoding="utf-8")
+    return path
+
+
+def test_an_unknown_rig_asks_for_a_joint_map_and_imports_with_it(qtbot, model, tmp_path):
+    panel = LibraryPanel(model)
+    qtbot.addWidget(panel)
+    src = _mmd_file(tmp_path)
+    asked = []
+    panel.choose_joint_map = lambda path, message: asked.append((path, message)) or str(_joint_map(tmp_path))
+    model.import_file(str(src))
+    qtbot.waitUntil(lambda: len(model.library) == 1, timeout=WAIT_MS)
+    assert len(asked) == 1 and asked[0][0] == str(src)
+    assert "joints found:" in asked[0][1] and "左腕" in asked[0][1]          # what the rig has, for the user
+    motion = model.library.get(model.library.names()[0])
+    assert {"human", "robot"} <= set(motion.trajectories)
+    assert not model.errors.entries                                       # a question, not an error
+
+
+def test_declining_the_joint_map_or_a_bad_one_imports_nothing(qtbot, model, tmp_path):
+    panel = LibraryPanel(model)
+    qtbot.addWidget(panel)
+    src = _mmd_file(tmp_path)
+    panel.choose_joint_map = lambda path, message: None
+    with qtbot.waitSignal(model.rigNotRecognised, timeout=WAIT_MS):
+        model.import_file(str(src))
+    qtbot.wait(200)
+    assert len(model.library) == 0 and not model.library.dirty
+    bad = tmp_path / "bad.toml"
+    bad.write_text("left_elbow = \n", encoding="utf-8")
+    with qtbot.waitSignal(model.errorRaised, timeout=WAIT_MS) as blocker:
+        model.import_file(str(src), joint_map=str(bad))
+    assert "bad.toml" in blocker.args[0] and "TOML" in blocker.args[0]
+    assert len(model.library) == 0
