@@ -126,3 +126,20 @@ def test_bad_train_targets(tmp_path, target):
     with pytest.raises(LibraryError, match="LIB::NAME"):
         save_motion_to_library(str(tmp_path / target) if target == "show.upglib" else target,
                                synthetic_model(np.random.default_rng(0)))
+
+
+def test_add_a_bvh_rig_with_a_joint_map(tmp_path):
+    from tests.test_io_bvh_rigs import MMD_NAMES, _mmd_file
+
+    src = _mmd_file(tmp_path)
+    jm = tmp_path / "mmd.toml"
+    jm.write_text("".join(f'{role} = "{name}"\n' for name, role in MMD_NAMES.items()), encoding="utf-8")
+    lib = tmp_path / "rigs.upglib"
+    out = cli(lib, "add", src, "--name", "plain")
+    assert out.returncode == 0 and "warning:" in out.stdout and "--joint-map" in out.stdout   # stored without angles
+    out = cli(lib, "add", src, "--name", "mapped", "--joint-map", jm)
+    assert out.returncode == 0, out.stderr
+    assert "human angles" in out.stdout and "warning" not in out.stdout
+    assert "human" in Library.load(lib).get("mapped").trajectories
+    out = cli(lib, "add", src, "--joint-map", tmp_path / "absent.toml")
+    assert out.returncode == 2 and "absent.toml" in out.stderr

@@ -23,6 +23,7 @@ from core.io.library import (CLASH_POLICIES, Library, export_angles_csv, export_
 from core.io.library.codec import encode_joint_set
 from core.io.library.lock import library_lock
 from core.io.library.motion import Motion
+from core.joint_roles import load_joint_map
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -43,6 +44,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     a.add_argument("--name", help="motion name (default: the file name)")
     a.add_argument("--no-angles", action="store_true", help="store the recording without human angles")
     a.add_argument("--tag", action="append", default=[], help="tag to give the motion (repeatable)")
+    a.add_argument("--joint-map", metavar="FILE.toml", default=None,
+                   help="BVH: which joint plays which role (as for `angles`; docs/formats.md)")
+    a.add_argument("--up", choices=("auto", "y", "z"), default="auto", help="BVH: the file's up axis (default: detected)")
     a.set_defaults(func=_add)
     a = actions.add_parser("remove", help="remove a motion")
     a.add_argument("name")
@@ -172,11 +176,15 @@ def _add(args) -> int:
     # The file is read and its angles computed before the lock is taken (they take a while).
     scratch = Library()
     if args.file.suffix.lower() == ".json":
+        if args.joint_map or args.up != "auto":
+            raise LibraryError(f"{args.file}: --joint-map and --up apply to BVH recordings, not to a model")
         motion = import_model_json(scratch, args.file, name=args.name)
     else:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            motion = import_recording(scratch, args.file, name=args.name, angles=not args.no_angles)
+            joint_map = load_joint_map(args.joint_map) if args.joint_map else None
+            motion = import_recording(scratch, args.file, name=args.name, angles=not args.no_angles,
+                                      joint_map=joint_map, up=args.up)
         for w in caught:
             print(f"warning: {w.message}")
     with _editing(args, create=True) as lib:
