@@ -96,7 +96,8 @@ def open_source(kind: str, argument: str = "") -> tuple[Iterator[SkeletonFrame],
     kind : str
         One of :data:`SOURCE_KINDS`.
     argument : str
-        ``demo``: a ``demo://`` URL (optional); ``file``: the skeleton file path;
+        ``demo``: a ``demo://`` URL (optional); ``file``: the skeleton file path, or a
+        ``file://PATH?joint_map=MAP.toml&up=z`` address (options as for the core's sources);
         ``osc`` / ``udp``: ``host:port``; ``camera``: device index.
 
     Raises
@@ -116,7 +117,17 @@ def open_source(kind: str, argument: str = "") -> tuple[Iterator[SkeletonFrame],
             raise SourceUnavailable("file source: choose a skeleton file first")
         from core.io.formats import load_skeleton
 
-        clip = load_skeleton(argument)
+        if argument.startswith("file://"):
+            # The core's address, with its options (joint_map, up for BVH rigs; docs/sources.md).
+            from core.sources.file import open_file_source
+            from core.sources.registry import parse_source
+
+            try:
+                clip = open_file_source(parse_source(argument)).clip
+            except UPGError as exc:
+                raise SourceUnavailable(str(exc)) from None
+        else:
+            clip = load_skeleton(argument)
         return _replay(clip), str(argument)
     if kind in ("osc", "udp", "camera"):
         try:

@@ -153,7 +153,8 @@ def missing_roles_message(joint_set: JointSet, roles: Sequence[str] | None = Non
                      f"(usual names: {usual})")
     example = next((f'{r} = "{c[0]}"' for r in missing if (c := nearest_candidates(r, joint_set))),
                    f'{missing[0]} = "JointName"')
-    lines.append(f"  give the roles with --joint-map FILE.toml, one line per role, e.g. {example}")
+    lines.append(f"  give the roles with --joint-map FILE.toml (a replayed file: file://PATH?joint_map=FILE.toml), "
+                 f"one line per role, e.g. {example}")
     return "\n".join(lines)
 
 

@@ -10,7 +10,9 @@ the end of ``--seconds`` eases to rest before the sinks close.
 from __future__ import annotations
 
 import argparse
+import sys
 
+from core.errors import UPGError
 from core.sources.base import SourceError
 
 
@@ -76,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
         result = drive_engine(
             engine, args.seconds, args.status_every,
             lambda st: f"{st.summary()} | clutch {mirror.clutch} | {source.stats().summary()}",
-            before_rest=mirror.stop)
+            before_rest=mirror.stop, poll=lambda st: mirror.error is not None)
     finally:
         mirror.stop()
         source.close()
@@ -88,4 +90,13 @@ def run(args: argparse.Namespace) -> int:
     if result.interrupted:
         return 130
     source.raise_if_failed()
-    return result.exit_code()
+    return mirror_failed(mirror) or result.exit_code()
+
+
+def mirror_failed(mirror) -> int:
+    """0 when the mirror ran to the end; else print why it stopped: 2 for bad input (a rig it cannot
+    track), 1 for any other failure."""
+    if mirror.error is None:
+        return 0
+    print(f"error: mirroring stopped: {mirror.error}", file=sys.stderr, flush=True)
+    return 2 if isinstance(mirror.error, UPGError) else 1

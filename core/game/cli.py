@@ -214,6 +214,7 @@ def _run_copy(args, lib) -> int:
 
 def _run_free(args, lib) -> int:
     from core.cli._engine_run import drive_engine, print_summary
+    from core.cli.mirror import mirror_failed
     from core.sources.mirror import Mirror
     from core.sources.registry import open_source
 
@@ -225,9 +226,9 @@ def _run_free(args, lib) -> int:
         mirror.start(engage=True)
         print(f"free mode: mirroring {args.source} (Ctrl-C: emergency stop)", flush=True)
         result = drive_engine(engine, args.seconds, 1.0, lambda st: f"{st.summary()} | clutch {mirror.clutch}",
-                              before_rest=mirror.stop)
+                              before_rest=mirror.stop, poll=lambda st: mirror.error is not None)
     finally:
         mirror.stop()
         source.close()
     print_summary(engine, result.state)
-    return result.exit_code()
+    return 130 if result.interrupted else (mirror_failed(mirror) or result.exit_code())

@@ -29,6 +29,12 @@ delayed thread slows the ramp rather than jumping), so the robot moves
 smoothly even when frames come at 30 Hz; ramp steps keep the last real frame's arrival time, so they
 never hide a tracking loss from the watchdog. :attr:`Mirror.clutch` is
 ``"disengaged"``, ``"engaging"`` or ``"engaged"``.
+
+**A frame that cannot be tracked** (a rig whose arm joints are not recognised,
+a tracker failure) stops the mirroring: :attr:`Mirror.error` keeps the
+exception (from the mirror thread or, inline, the source thread), no further
+targets are put, and the engine's watchdog holds and then rests the robot.
+The callers (``mirror``, ``game --mode free``) end the run and print it.
 """
 
 from __future__ import annotations
@@ -187,7 +193,7 @@ class Mirror:
     # --- the mirror thread --------------------------------------------------------------
     def _run(self) -> None:
         try:
-            while not self._stop.is_set():
+            while not self._stop.is_set() and self.error is None:
                 wait = self.ramp_step_s if self._clutch == ENGAGING else 0.05
                 self.source.wait(wait)
                 batch = self.source.drain()
@@ -207,11 +213,14 @@ class Mirror:
         return LiveAngleTracker(joint_set, **self._tracker_options)
 
     def _inline_frame(self, item: ReceivedFrame) -> None:
-        if self._stop.is_set():
+        if self._stop.is_set() or self.error is not None:
             return
-        with self._work:
-            self._track([item])
-            self._output()
+        try:
+            with self._work:
+                self._track([item])
+                self._output()
+        except BaseException as exc:  # noqa: BLE001 - the source thread would only count it: keep it for the caller
+            self.error = exc
 
     def _track(self, batch: list[ReceivedFrame]) -> None:
         result: list[float] | np.ndarray | None = None
