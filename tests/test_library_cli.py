@@ -29,6 +29,12 @@ def cli(*args: str | Path, full: bool = False) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=120)
 
 
+def _core(*args: str) -> subprocess.CompletedProcess:
+    """Another ``python -m core`` command in a subprocess."""
+    return subprocess.run([sys.executable, "-m", "core", *args], cwd=REPO, env=dict(os.environ, PYTHONPATH=str(REPO)),
+                          capture_output=True, text=True, timeout=240)
+
+
 def test_full_command_line(msr_files, tmp_path):
     out = cli("x.upglib", "--help", full=True)
     assert out.returncode == 0
@@ -143,3 +149,29 @@ def test_add_a_bvh_rig_with_a_joint_map(tmp_path):
     assert "human" in Library.load(lib).get("mapped").trajectories
     out = cli(lib, "add", src, "--joint-map", tmp_path / "absent.toml")
     assert out.returncode == 2 and "absent.toml" in out.stderr
+
+
+def test_train_a_library_motion_in_place_keeps_its_tags_sound_and_recording(tmp_path):
+    from core.io.library import import_recording
+    from core.sound.soundtrack import Soundtrack
+    from tests.sound_support import write_tone
+
+    lib_path = tmp_path / "takes.upglib"
+    lib = Library(path=lib_path)
+    import_recording(lib, "demo://?seconds=4", name="take1")
+    lib.tag("take1", "arm")
+    lib.set_sound("take1", Soundtrack.from_file(write_tone(tmp_path / "t.wav", seconds=1.0)))
+    lib.save()
+    out = _core("train", f"{lib_path}::take1", "-o", f"{lib_path}::take1")
+    assert out.returncode == 0, out.stderr
+    back = Library.load(lib_path)
+    motion = back.get("take1")
+    assert motion.model is not None and motion.recording is not None and "arm" in motion.tags
+    assert "take1" in back.sounds and "robot" in motion.trajectories
+    before = lib_path.read_bytes()
+    for args, message in ((["train", f"{lib_path}::nope", "-o", str(tmp_path / "x.json")], "no motion 'nope'"),
+                          (["train", f"{lib_path}::take1", "--up", "z", "-o", str(tmp_path / "x.json")],
+                           "--joint-map and --up apply to skeleton files")):
+        out = _core(*args)
+        assert out.returncode == 2 and message in out.stderr, out.stderr
+    assert lib_path.read_bytes() == before and not (tmp_path / "x.json").exists()

@@ -5,7 +5,9 @@ INPUT is a skeleton file (MSR text, BVH, skeleton CSV; read by
 rigs the name matching does not know, as for ``angles``) or ``demo://``. The
 clip goes through the capture pipeline (angles, glitch repair, retargeting to
 the robot), then the chosen learner fits every joint that has valid samples.
-INPUT may also be a robot joint-angle CSV (``time`` plus robot joint columns,
+INPUT may also be ``LIB::NAME``, a motion of a library (its recording, as
+``record -o LIB::NAME`` stores it; ``-o`` the same spec retrains it in place,
+keeping its tags and sound), or a robot joint-angle CSV (``time`` plus robot joint columns,
 what ``angles`` writes, perhaps edited by hand or exported from another tool):
 it is learned as it is, without the capture pipeline. Per-joint NRMSE% (of
 the integrated rollout, metrics.md) and the training time are printed. The
@@ -26,8 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                               description=__doc__.splitlines()[0].split(": ", 1)[1],
                               epilog="Learners, settings and benchmark figures: docs/learning.md.")
     p.add_argument("input", metavar="INPUT",
-                   help="skeleton file (MSR .txt, .bvh, skeleton .csv), demo://, or a robot joint-angle .csv "
-                        "(what `angles` writes)")
+                   help="skeleton file (MSR .txt, .bvh, skeleton .csv), demo://, LIB::NAME (a library motion's "
+                        "recording), or a robot joint-angle .csv (what `angles` writes)")
     p.add_argument("--joint-map", metavar="FILE.toml", default=None,
                    help="BVH: which joint plays which role, lines like left_elbow = \"Elbow_Lft\" "
                         "(overrides the name matching; roles: docs/formats.md)")
@@ -49,13 +51,19 @@ def run(args: argparse.Namespace) -> int:
     from core.optim.metrics import score_motion
     from core.optim.threads import limit_blas_threads
     from core.errors import InputFormatError, UPGError
+    from core.io.library.transfer import is_library_spec
     from core.io.trajectory_csv import read_trajectory_csv
     from core.joint_roles import load_joint_map
     from core.robot import load_profile
 
     limit_blas_threads(1)
     profile = load_profile(args.robot)
-    if is_angle_csv(args.input):
+    if is_library_spec(args.input):
+        if args.joint_map or args.up != "auto":
+            raise UPGError(f"{args.input}: --joint-map and --up apply to skeleton files; a library motion's "
+                           "recording was mapped when it was added")
+        clip, robot = _library_input(args.input, profile)
+    elif is_angle_csv(args.input):
         if args.joint_map or args.up != "auto":
             raise UPGError(f"{args.input}: --joint-map and --up apply to skeleton recordings, not to joint angles")
         clip = None
@@ -91,6 +99,30 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_text(args.output, motion.to_json())
     print(f"wrote {args.output}")
     return 0
+
+
+def _library_input(spec: str, profile):
+    """INPUT ``LIB::NAME``: (the motion's recording or None, the robot angles to learn).
+
+    The recording goes through the capture pipeline as a file would; a motion without one
+    (robot angles imported alone) is learned from its stored robot angles.
+    """
+    from core.capture.pipeline import clip_to_robot
+    from core.errors import UPGError
+    from core.io.library.transfer import load_library_motion
+
+    library, name = load_library_motion(spec)
+    motion = library.get(name)
+    if motion.recording is not None and motion.recording.n_frames > 0:
+        return motion.recording, clip_to_robot(motion.recording, profile)
+    robot = motion.trajectories.get("robot")
+    if robot is None or robot.n_frames < 2:
+        raise UPGError(f"{spec}: the motion has no recording and no robot angles to learn from")
+    unknown = [j for j in robot.joints if j not in profile.joint_names]
+    if unknown:
+        raise UPGError(f"{spec}: its robot angles are for other joints ({', '.join(unknown)}) than robot "
+                       f"{profile.name!r} has")
+    return None, robot
 
 
 def is_angle_csv(path_text: str) -> bool:
