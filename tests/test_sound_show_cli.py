@@ -125,3 +125,10 @@ def test_edit_flags_that_would_be_ignored_are_refused_and_nothing_changes(tmp_pa
         r = core("show", f"{lib_path}::wave", *args)
         assert r.returncode == 2 and message in r.stderr, (args, r.stderr)
         assert lib_path.read_bytes() == before and r.stdout == ""
+    # Play arguments that could only fail once the show had begun are refused before it starts.
+    for args, message in (
+            (["--envelope", "jaw,gain=2", "--audio", "none"], "'jaw' is not a joint of robot 'bioloid'"),
+            (["--audio", f"wav:{tmp_path / 'no' / 'such' / 'o.wav'}"], "does not exist")):
+        r = core("show", f"{lib_path}::wave", "--sink", "mujoco", "--no-realtime", *args)
+        assert r.returncode == 2 and message in r.stderr, (args, r.stderr)
+        assert "show 'wave'" not in r.stdout

@@ -153,6 +153,10 @@ def _play(args, lib, name: str) -> int:
         raise UPGError(f"{lib.path}: no show or motion {name!r} (shows: {', '.join(lib.shows) or 'none'})")
     profile = load_profile(args.robot)
     envelopes = [parse_envelope(args.envelope)] if args.envelope else None
+    for mapping in envelopes or []:   # checked here: inside the show it would only stop the show, after it began
+        if mapping.joint not in profile.joint_names:
+            raise UPGError(f"--envelope {args.envelope!r}: {mapping.joint!r} is not a joint of robot "
+                           f"{profile.name!r} (joints: {', '.join(profile.joint_names)})")
     output = build_output(args.audio)
     with tempfile.TemporaryDirectory(prefix="upg-show-") as tmp:
         items = prepare_show(lib, show, Path(tmp))

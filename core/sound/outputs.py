@@ -215,8 +215,12 @@ def build_output(spec: str):
     Raises
     ------
     SoundError
-        Unknown kind (the message lists the kinds) or a WAV output without a path.
+        Unknown kind (the message lists the kinds), a WAV output without a path, or one
+        whose folder does not exist or is not writable (checked before a show starts, not
+        found out when the first sound begins).
     """
+    import os
+
     kind, _, rest = spec.partition(":")
     kind = kind.strip().lower()
     if kind == "none":
@@ -224,7 +228,12 @@ def build_output(spec: str):
     if kind == "wav":
         if not rest:
             raise SoundError(f"--audio {spec!r}: 'wav' needs a file, e.g. wav:out.wav")
-        return WavFileOutput(rest)
+        path = Path(rest).expanduser()
+        if not path.parent.is_dir():
+            raise SoundError(f"--audio {spec!r}: the folder {str(path.parent)!r} does not exist")
+        if not os.access(path.parent, os.W_OK):
+            raise SoundError(f"--audio {spec!r}: the folder {str(path.parent)!r} is not writable")
+        return WavFileOutput(path)
     if kind == "portaudio":
         from core.sound.portaudio import PortAudioOutput
 
