@@ -135,3 +135,26 @@ def test_silence_at_the_end_is_a_lost_span():
         src.close()
     assert out.n_frames == 6 and out.lost_frames[-1] and not out.lost_frames[:-1].any()
     assert len(out.meta["lost_spans"]) == 1 and out.meta["silent_gaps"] == 1
+
+
+def test_cli_record_checks_the_output_first_and_never_loses_a_take(tmp_path):
+    def record(out: str, seconds: str = "5") -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "core", "record", "--source", "demo://?seconds=1&rate=4&loop=0",
+                               "--seconds", seconds, "-o", out], cwd=tmp_path, capture_output=True, text=True,
+                              timeout=300, env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
+
+    # Refused before recording (nothing is performed for nothing).
+    for out, message in ((str(tmp_path / "x.bvh"), "BVH needs joint rotations"),
+                         (f"{tmp_path / 'none' / 'x.upglib'}::a", "does not exist"),
+                         (str(tmp_path / "x.json"), "write .csv")):
+        r = record(out, "30")
+        assert r.returncode == 2 and message in r.stderr and "recording demo://" not in r.stdout, r.stderr
+    # A library that turns out unreadable at save time: the take goes to a CSV beside it, and is complete.
+    bad = tmp_path / "broken.upglib"
+    bad.write_bytes(b"not a library")
+    r = record(f"{bad}::drum")
+    assert r.returncode == 2 and "not a motion library" in r.stderr and "the take was kept in" in r.stderr
+    kept = Path(r.stderr.split("the take was kept in ")[1].split(" (")[0])
+    assert kept.parent == tmp_path and kept.name.startswith("drum-unsaved-")
+    assert load_skeleton(kept).n_frames == 30 and bad.read_bytes() == b"not a library"
+    assert f"library {bad} add {kept}" in r.stderr

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from core.errors import UPGError
 from core.sources.base import SourceError
 
 
@@ -41,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.seconds > 0:
         raise SourceError("--seconds must be positive")
+    check_output(args.output)       # before the performer performs, not after
     audio = take = None
     if args.audio_input:
         from core.sound.inputs import open_audio_input
@@ -49,6 +51,8 @@ def run(args: argparse.Namespace) -> int:
         audio = open_audio_input(args.audio_input)       # a bad input fails before anything is recorded
         take = AudioTake(audio.samplerate)
         audio.add_listener(take.listener)
+    from core.io.library.transfer import is_library_spec, parse_spec
+
     source = open_source(args.source)
     name = args.output.rpartition("::")[2] if "::" in args.output else "recording"
     recorder = Recorder(source, autosave_dir=args.autosave_dir, name=name)
@@ -80,6 +84,12 @@ def run(args: argparse.Namespace) -> int:
     source.raise_if_failed()
     try:
         where = _save(clip, args.output, sound)
+    except (UPGError, OSError) as exc:
+        # The take is never lost: it goes to a skeleton CSV beside the target (else here, else /tmp).
+        kept = rescue_take(clip, args.output, name)
+        lib = parse_spec(args.output)[0] if is_library_spec(args.output) else "LIB"
+        raise UPGError(f"{exc}\n  the take was kept in {kept} (add it with: python -m core library {lib} add "
+                       f"{kept})" if kept else f"{exc}\n  and the take could not be kept anywhere") from None
     finally:
         if take is not None:
             take.close()
@@ -88,6 +98,49 @@ def run(args: argparse.Namespace) -> int:
     print(f"{clip.n_frames} frames, {clip.duration:.2f} s, {len(clip.meta['lost_frames'])} lost in "
           f"{len(spans)} span(s); {source.stats().summary()} -> {where}")
     return 0
+
+
+def check_output(output: str) -> None:
+    """Refuse an output the take could not be saved to (unknown kind, missing or read-only folder)."""
+    import os
+    from pathlib import Path
+
+    from core.io.library.transfer import is_library_spec, parse_spec
+    from core.sources.recorder import RecordError
+
+    target = parse_spec(output)[0] if is_library_spec(output) else Path(output)
+    if not is_library_spec(output) and target.suffix.lower() not in (".csv", ".txt"):
+        raise RecordError(f"{output}: write .csv (skeleton CSV), .txt (MSR text, Kinect v1 sources) or LIB::NAME"
+                          + (" (BVH needs joint rotations, which live frames do not carry)"
+                             if target.suffix.lower() == ".bvh" else ""))
+    folder = target.expanduser().parent
+    if not folder.is_dir():
+        raise RecordError(f"{output}: the folder {str(folder)!r} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise RecordError(f"{output}: the folder {str(folder)!r} is not writable")
+    if target.exists() and not target.is_file():
+        raise RecordError(f"{output}: {str(target)!r} is not a file")
+
+
+def rescue_take(clip, output: str, name: str) -> str | None:
+    """Write the take as a skeleton CSV where it can go: beside the target, else here, else the temp folder."""
+    import tempfile
+    from pathlib import Path
+
+    from core.io.library.transfer import is_library_spec, parse_spec
+    from core.io.skeleton_csv import write_skeleton_csv
+
+    target = parse_spec(output)[0] if is_library_spec(output) else Path(output)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in name) or "recording"
+    for folder in (target.expanduser().parent, Path.cwd(), Path(tempfile.gettempdir())):
+        path = folder / f"{safe}-unsaved-{stamp}.csv"
+        try:
+            write_skeleton_csv(clip, path)
+            return str(path.resolve())
+        except Exception:  # noqa: BLE001 - any reason this folder cannot take it: try the next
+            continue
+    return None
 
 
 def _save(clip, output: str, sound=None) -> str:
