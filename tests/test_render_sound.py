@@ -113,3 +113,12 @@ def test_a_bad_sound_file_fails_before_rendering_and_leaves_the_output_alone(tmp
         assert proc.returncode == 2, (proc.returncode, proc.stderr)
         assert sound.name in proc.stderr and "Traceback" not in proc.stderr
     assert out.read_bytes() == b"the old file"
+
+
+def test_an_output_in_a_missing_folder_is_named_as_given(tmp_path):
+    # With a sound the frames go to a hidden silent video first: the error named that file.
+    wav = write_tone(tmp_path / "t.wav", seconds=0.5)
+    for extra in ([], ["--sound", str(wav)]):
+        out = tmp_path / "no" / "clip.mp4"
+        proc = _render("demo", "-o", str(out), "--seconds", "0.5", "--no-physics", *extra, cwd=tmp_path)
+        assert proc.returncode == 2 and f"{out}: folder" in proc.stderr and ".video" not in proc.stderr, proc.stderr

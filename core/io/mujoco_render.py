@@ -210,6 +210,8 @@ def render_to_file(path: str | Path, preview: MujocoPreview, step_targets: Targe
     """
     path = Path(path)
     suffix = path.suffix.lower()
+    if not path.parent.is_dir():   # named here: the writers would name the silent video beside it
+        raise RenderError(f"{path}: folder {str(path.parent)!r} does not exist")
     if suffix == ".mp4":
         n = int(np.floor(seconds * fps + 1e-9)) + 1
         times = [k / fps for k in range(n)]
