@@ -115,7 +115,8 @@ class Recorder(QObject):
         self._hub.run_worker(job, f"record {name}", done)
 
     def import_file(self, path: str | Path, joint_map: str | Path | None = None) -> None:
-        """Import a recording (MSR, BVH, skeleton CSV) in a worker (the angles take a second).
+        """Import a recording (MSR, BVH, skeleton CSV) in a worker (the angles take a second),
+        or a robot joint-angle CSV (a motion of robot angles, no recording).
 
         ``joint_map``: a TOML joint map for a BVH rig the name matching does not know
         (``role = "JointName"`` lines, as ``angles --joint-map``). A rig that does not
@@ -123,12 +124,15 @@ class Recorder(QObject):
         recording is reported as an error naming the file. The library changes only
         when the import succeeds.
         """
-        from core.io.library import import_recording
+        from core.io.library import import_angles_csv, import_recording
+        from core.io.trajectory_csv import is_joint_angle_csv
         from core.joint_roles import JointRoleError, load_joint_map
 
         profile = self.profile
 
         def job(progress):
+            if is_joint_angle_csv(path):    # robot angles (what `angles` writes, edited or exported): as they are
+                return import_angles_csv(Library(), path, profile)
             mapping = load_joint_map(joint_map) if joint_map else None
             scratch = Library()
             try:

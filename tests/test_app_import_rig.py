@@ -59,3 +59,21 @@ def test_declining_the_joint_map_or_a_bad_one_imports_nothing(qtbot, model, tmp_
         model.import_file(str(src), joint_map=str(bad))
     assert "bad.toml" in blocker.args[0] and "TOML" in blocker.args[0]
     assert len(model.library) == 0
+
+
+def test_a_robot_joint_angle_csv_imports_as_a_motion_of_robot_angles(qtbot, model, tmp_path):
+    import numpy as np
+
+    from core.io.trajectory_csv import write_trajectory_csv
+    from core.trajectory import JointTrajectory
+
+    t = np.arange(90) / 30.0
+    angles = np.column_stack([40 + 20 * np.sin(2 * np.pi * t), 30 + 10 * np.cos(2 * np.pi * t)])
+    csv_path = tmp_path / "edited.csv"
+    write_trajectory_csv(JointTrajectory(t, angles, ("r_shoulder_pitch", "r_elbow")), csv_path)
+    model.import_file(str(csv_path))
+    qtbot.waitUntil(lambda: len(model.library) == 1, timeout=WAIT_MS)
+    motion = model.library.get("edited")
+    assert motion.recording is None and set(motion.trajectories) == {"robot"}
+    np.testing.assert_allclose(motion.trajectories["robot"].angles, angles, atol=1e-6)
+    assert not model.errors.entries

@@ -175,3 +175,26 @@ def test_train_a_library_motion_in_place_keeps_its_tags_sound_and_recording(tmp_
         out = _core(*args)
         assert out.returncode == 2 and message in out.stderr, out.stderr
     assert lib_path.read_bytes() == before and not (tmp_path / "x.json").exists()
+
+
+def test_add_robot_joint_angles_from_a_csv(tmp_path):
+    from core.io.trajectory_csv import write_trajectory_csv
+    from core.trajectory import JointTrajectory
+
+    t = np.arange(60) / 30.0
+    angles = np.column_stack([40 + 20 * np.sin(2 * np.pi * t), 30 + 10 * np.cos(2 * np.pi * t)])
+    csv_path = tmp_path / "edited.csv"
+    write_trajectory_csv(JointTrajectory(t, angles, ("r_shoulder_pitch", "r_elbow")), csv_path)
+    lib = tmp_path / "a.upglib"
+    out = cli(lib, "add", csv_path, "--tag", "hand-edited")
+    assert out.returncode == 0 and "robot angles, 60 frames" in out.stdout, out.stdout + out.stderr
+    motion = Library.load(lib).get("edited")
+    assert motion.recording is None and "hand-edited" in motion.tags
+    np.testing.assert_allclose(motion.trajectories["robot"].angles, angles, atol=1e-6)
+    human = tmp_path / "human.csv"
+    write_trajectory_csv(JointTrajectory(t, angles, ("left_shoulder_pitch", "left_elbow_flexion")), human)
+    before = lib.read_bytes()
+    out = cli(lib, "add", human)
+    assert out.returncode == 2 and "human.csv, line 1: unknown joint 'left_shoulder_pitch'" in out.stderr
+    assert cli(lib, "add", csv_path, "--up", "z").returncode == 2
+    assert lib.read_bytes() == before

@@ -18,11 +18,12 @@ from pathlib import Path
 from typing import Iterator
 
 from core.errors import LibraryError
-from core.io.library import (CLASH_POLICIES, Library, export_angles_csv, export_model_json, import_model_json,
-                             import_recording, recover)
+from core.io.library import (CLASH_POLICIES, Library, export_angles_csv, export_model_json, import_angles_csv,
+                             import_model_json, import_recording, recover)
 from core.io.library.codec import encode_joint_set
 from core.io.library.lock import library_lock
 from core.io.library.motion import Motion
+from core.io.trajectory_csv import is_joint_angle_csv
 from core.joint_roles import load_joint_map
 
 
@@ -39,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     a = actions.add_parser("info", help="everything about one motion")
     a.add_argument("name")
     a.set_defaults(func=_info)
-    a = actions.add_parser("add", help="import a recording (MSR, BVH, CSV) or a model (.json); creates LIB")
+    a = actions.add_parser("add", help="import a recording (MSR, BVH, skeleton CSV), robot joint angles (.csv) or a model (.json); creates LIB")
     a.add_argument("file", type=Path)
     a.add_argument("--name", help="motion name (default: the file name)")
     a.add_argument("--no-angles", action="store_true", help="store the recording without human angles")
@@ -47,6 +48,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     a.add_argument("--joint-map", metavar="FILE.toml", default=None,
                    help="BVH: which joint plays which role (as for `angles`; docs/formats.md)")
     a.add_argument("--up", choices=("auto", "y", "z"), default="auto", help="BVH: the file's up axis (default: detected)")
+    a.add_argument("--robot", default="bioloid", metavar="bioloid|PATH",
+                   help="a joint-angle CSV: the robot whose joints its columns are (default bioloid)")
     a.set_defaults(func=_add)
     a = actions.add_parser("remove", help="remove a motion")
     a.add_argument("name")
@@ -175,10 +178,15 @@ def _save(lib: Library, message: str) -> int:
 def _add(args) -> int:
     # The file is read and its angles computed before the lock is taken (they take a while).
     scratch = Library()
+    angles_csv = is_joint_angle_csv(args.file)
+    if (args.file.suffix.lower() == ".json" or angles_csv) and (args.joint_map or args.up != "auto"):
+        raise LibraryError(f"{args.file}: --joint-map and --up apply to BVH recordings")
     if args.file.suffix.lower() == ".json":
-        if args.joint_map or args.up != "auto":
-            raise LibraryError(f"{args.file}: --joint-map and --up apply to BVH recordings, not to a model")
         motion = import_model_json(scratch, args.file, name=args.name)
+    elif angles_csv:
+        from core.robot import load_profile
+
+        motion = import_angles_csv(scratch, args.file, load_profile(args.robot), name=args.name)
     else:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")

@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     from core.optim.threads import limit_blas_threads
     from core.errors import InputFormatError, UPGError
     from core.io.library.transfer import is_library_spec
-    from core.io.trajectory_csv import read_trajectory_csv
+    from core.io.trajectory_csv import is_joint_angle_csv, read_trajectory_csv
     from core.joint_roles import load_joint_map
     from core.robot import load_profile
 
@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
             raise UPGError(f"{args.input}: --joint-map and --up apply to skeleton files; a library motion's "
                            "recording was mapped when it was added")
         clip, robot = _library_input(args.input, profile)
-    elif is_angle_csv(args.input):
+    elif is_joint_angle_csv(args.input):
         if args.joint_map or args.up != "auto":
             raise UPGError(f"{args.input}: --joint-map and --up apply to skeleton recordings, not to joint angles")
         clip = None
@@ -123,26 +123,6 @@ def _library_input(spec: str, profile):
         raise UPGError(f"{spec}: its robot angles are for other joints ({', '.join(unknown)}) than robot "
                        f"{profile.name!r} has")
     return None, robot
-
-
-def is_angle_csv(path_text: str) -> bool:
-    """Whether INPUT is a joint-angle CSV: a ``.csv`` whose columns are not ``<joint>_x/_y/_z`` position triples.
-
-    Only the header is read; a malformed file is left to the reader that
-    raises with its line.
-    """
-    from pathlib import Path
-
-    from core.errors import InputFormatError
-    from core.io.trajectory_csv import read_csv_table
-
-    if Path(path_text).suffix.lower() != ".csv" or not Path(path_text).is_file():
-        return False
-    try:
-        columns = read_csv_table(path_text).columns
-    except InputFormatError:
-        return False
-    return bool(columns) and not any(c.endswith(("_x", "_y", "_z")) for c in columns)
 
 
 def _save_to_library(spec: str, motion, robot, clip) -> None:

@@ -214,6 +214,22 @@ def write_csv_text(header: Sequence[str], times: np.ndarray, values: np.ndarray,
     return "\n".join(out) + "\n"
 
 
+def is_joint_angle_csv(path: str | Path) -> bool:
+    """Whether a file is a joint-angle CSV: a ``.csv`` whose columns are not ``<joint>_x/_y/_z`` position triples
+    (those are skeleton CSVs, :mod:`core.io.skeleton_csv`).
+
+    A malformed file reads False and is left to the reader that names its line.
+    """
+    path = Path(path)
+    if path.suffix.lower() != ".csv" or not path.is_file():
+        return False
+    try:
+        columns = read_csv_table(path).columns
+    except InputFormatError:
+        return False
+    return bool(columns) and not any(c.endswith(("_x", "_y", "_z")) for c in columns)
+
+
 def read_trajectory_csv(path: str | Path, joints: Sequence[str] | None = None) -> JointTrajectory:
     """Read a joint-angle trajectory CSV.
 

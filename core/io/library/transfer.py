@@ -122,6 +122,28 @@ def import_recording(library: Library, path: str | Path, name: str | None = None
     return motion
 
 
+def import_angles_csv(library: Library, path: str | Path, profile, name: str | None = None,
+                      on_clash: str = "rename") -> Motion:
+    """Add a robot joint-angle CSV (``time`` plus robot joint columns, what ``angles`` writes) as a motion.
+
+    The motion holds the angles as its ``"robot"`` trajectory (what training learns) and no recording.
+
+    Raises
+    ------
+    InputFormatError
+        Malformed file, or a column that is not a joint of ``profile`` (naming file and line).
+    """
+    from core.io.trajectory_csv import read_trajectory_csv
+
+    trajectory = read_trajectory_csv(path, joints=profile.joint_names)
+    if trajectory.n_frames < 2:
+        raise InputFormatError("a joint-angle CSV needs at least 2 rows", path)
+    motion = Motion(name=name if name is not None else Path(path).stem, trajectories={"robot": trajectory},
+                    robot_profile=profile.name, tags=["angles"])
+    library.add(motion, on_clash=on_clash)
+    return motion
+
+
 def _default_name(path: Path) -> str:
     if str(path).startswith("demo:"):
         return "demo"
