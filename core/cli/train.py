@@ -45,15 +45,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from core.capture.pipeline import clip_to_robot
+    from core.errors import InputFormatError, UPGError
     from core.io.atomic import atomic_write_text
+    from core.io.library.transfer import is_library_spec
+    from core.io.trajectory_csv import is_joint_angle_csv, read_trajectory_csv
+    from core.joint_roles import load_joint_map
     from core.optim.base import fit
     from core.optim.data import load_skeleton_file
     from core.optim.metrics import score_motion
     from core.optim.threads import limit_blas_threads
-    from core.errors import InputFormatError, UPGError
-    from core.io.library.transfer import is_library_spec
-    from core.io.trajectory_csv import is_joint_angle_csv, read_trajectory_csv
-    from core.joint_roles import load_joint_map
     from core.robot import load_profile
 
     limit_blas_threads(1)
