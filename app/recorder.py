@@ -93,14 +93,15 @@ class Recorder(QObject):
         name, profile = f"take {k}", self.profile
 
         def job(progress):
-            from core.capture.pipeline import clip_to_angles
+            from core.capture.pipeline import clip_to_angles, clip_to_robot
 
             # the sound first: its input is stopped a moment after the last frame, not after the angles
             heard = _finish_sound(audio, take, t0, clip.duration + 1.0 / max(clip.frame_rate, 1.0))
-            human = clip_to_angles(clip)
             motion = Motion(name=name, recording=clip, robot_profile=profile.name, tags=["recorded"])
-            motion.trajectories["human"] = human
-            motion.trajectories["robot"] = profile.retarget(human)
+            motion.trajectories["human"] = clip_to_angles(clip)
+            # The robot's angles from the positions, as `train`, `bench capture` and the live feed get them
+            # (the human angles alone lose the forearm's plane: see app/training.robot_trajectory).
+            motion.trajectories["robot"] = clip_to_robot(clip, profile)
             return motion, heard
 
         def done(result):
@@ -124,6 +125,7 @@ class Recorder(QObject):
         recording is reported as an error naming the file. The library changes only
         when the import succeeds.
         """
+        from app.training import robot_trajectory
         from core.io.library import import_angles_csv, import_recording
         from core.io.trajectory_csv import is_joint_angle_csv
         from core.joint_roles import JointRoleError, load_joint_map
@@ -139,7 +141,7 @@ class Recorder(QObject):
                 motion = import_recording(scratch, path, joint_map=mapping, require_angles=True)
             except JointRoleError as exc:
                 return _RigNotRecognised(str(path), str(exc))
-            motion.trajectories["robot"] = profile.retarget(motion.trajectories["human"])
+            motion.trajectories["robot"] = robot_trajectory(motion, profile)
             motion.robot_profile = profile.name
             return motion
 

@@ -48,17 +48,21 @@ class ComparisonRow:
 def robot_trajectory(motion: Motion, profile: RobotProfile) -> JointTrajectory:
     """The robot joint angles (degrees, (n_frames, n_joints)) a motion is trained on.
 
-    Uses the stored ``"robot"`` trajectory, else retargets the ``"human"`` one,
-    else runs the capture pipeline on the recording.
+    Uses the stored ``"robot"`` trajectory, else runs the capture pipeline on the
+    recording (the robot's arm chains solved on the positions: what ``train``, the
+    benchmarks and the live feed use), else retargets the ``"human"`` angles. The
+    order matters: the paper's human angles hold no upper-arm twist, so a forearm
+    rebuilt from them lies in another plane than the person's; on the Bandai waves
+    and MSR clips the two paths differed by 2-14 degrees median, up to 170.
     """
     if "robot" in motion.trajectories:
         return motion.trajectories["robot"]
-    if "human" in motion.trajectories:
-        return profile.retarget(motion.trajectories["human"])
-    if motion.recording is not None:
+    if motion.recording is not None and motion.recording.n_frames > 0:
         from core.capture.pipeline import clip_to_robot
 
         return clip_to_robot(motion.recording, profile)
+    if "human" in motion.trajectories:
+        return profile.retarget(motion.trajectories["human"])
     raise TrainingError(f"motion {motion.name!r} has no recording or joint angles to learn from")
 
 
@@ -115,12 +119,12 @@ def compare(trajectory: JointTrajectory, methods: dict[str, Any], seed: int,
 def train_demo(profile: RobotProfile, settings: Any, seconds: float, progress: Callable[[Any], bool],
                name: str = "demo drumming") -> tuple[Motion, TrainResult]:
     """The built-in demo motion: the demo performer's drumming, angles, retargeting, training."""
-    from core.capture.pipeline import clip_to_angles
+    from core.capture.pipeline import clip_to_angles, clip_to_robot
     from core.demo import DemoPerformer
 
     clip = DemoPerformer(seed=0, seconds=seconds).clip()
     human = clip_to_angles(clip)
-    robot = profile.retarget(human)
+    robot = clip_to_robot(clip, profile)
     result = train(robot, "fast", settings, 0, progress, profile.name)
     motion = Motion.from_model(name, result.motion, {"human": human, "robot": robot}, clip)
     motion.tags = ["demo"]

@@ -77,3 +77,28 @@ def test_a_robot_joint_angle_csv_imports_as_a_motion_of_robot_angles(qtbot, mode
     assert motion.recording is None and set(motion.trajectories) == {"robot"}
     np.testing.assert_allclose(motion.trajectories["robot"].angles, angles, atol=1e-6)
     assert not model.errors.entries
+
+
+def test_imported_takes_get_the_robot_angles_train_and_the_benchmarks_use(qtbot, model, tmp_path):
+    # Before, the control room retargeted the stored human angles (no upper-arm twist: the forearm's plane
+    # is lost), 2-14 degrees median and up to 170 away from what `train` and `bench capture` compute.
+    import numpy as np
+
+    from app.training import robot_trajectory
+    from core.capture.pipeline import clip_to_robot
+    from core.demo import DemoPerformer
+    from core.io.formats import save_skeleton
+    from core.io.library import Motion
+
+    clip = DemoPerformer(seed=3, seconds=4.0).clip()
+    path = tmp_path / "take.csv"
+    save_skeleton(clip, path)
+    model.import_file(str(path))
+    qtbot.waitUntil(lambda: len(model.library) == 1, timeout=WAIT_MS)
+    motion = model.library.get("take")
+    expected = clip_to_robot(motion.recording, model.recorder.profile)
+    np.testing.assert_allclose(motion.trajectories["robot"].angles, expected.angles, atol=1e-9)
+    # A motion with a recording and human angles but no stored robot angles (an older library) trains on
+    # the positions too.
+    bare = Motion(name="old", recording=motion.recording, trajectories={"human": motion.trajectories["human"]})
+    np.testing.assert_allclose(robot_trajectory(bare, model.recorder.profile).angles, expected.angles, atol=1e-9)
