@@ -104,7 +104,7 @@ def test_a_motion_name_starts_it_only_when_armed(tmp_path, engine):
 
 def test_recognition_runs_in_its_own_process_and_a_bad_keyword_fails_there_clearly(engine):
     with pytest.raises(KeywordError, match="voice commands: keyword 'qqxj'"):
-        VoiceCommands(engine, {"qqxj": None}, 16000)
+        VoiceCommands(engine, {}, 16000, stop_words=("qqxj",))
     vc = VoiceCommands(engine, {}, 16000)
     try:
         assert vc._process.pid != __import__("os").getpid() and vc._process.is_alive()
@@ -131,3 +131,21 @@ def test_resampling_to_the_models_rate_is_continuous_across_blocks():
     t = np.arange(len(y)) / 16000
     assert abs(len(y) - 16000) <= 1
     assert np.max(np.abs(y - np.sin(2 * np.pi * 300 * t))) < 0.01
+
+
+def test_motion_names_too_short_to_spot_are_not_commands_and_do_not_hide_the_stop_word(tmp_path, engine):
+    # With "wa" (2 phones) spotted, "please wave now. stop." fired "wa" three times and missed the stop.
+    path = utterance(tmp_path, "wave_stop", "please wave now. stop.", "en-us", 160)
+    src = FileInput(path, realtime=False)
+    vc = VoiceCommands(engine, {"wa": wave(name="wa"), "wave": wave(name="wave"), "qqxj": None}, src.samplerate)
+    try:
+        assert set(vc.skipped) == {"wa", "qqxj"} and "too short to spot" in vc.skipped["wa"]
+        assert "not in the pronunciation dictionary" in vc.skipped["qqxj"]
+        assert set(vc.motions) == {"wave"}
+        src.add_listener(vc.listener)
+        src.run()
+        assert vc.wait_ack(vc._seq, timeout=120) is not None
+    finally:
+        vc.close()
+    assert "wa" not in [e.keyword for e in vc.events]
+    assert [e.action for e in vc.events][-1:] == ["estop"] and engine.state.estop_latched

@@ -215,12 +215,27 @@ def _start_voice(args, engine, lib):
     except UPGError as exc:
         raise UPGError(f"--voice-input: {exc}") from None
     motions = {m.name: m for m in lib if m.model is not None and all(w.isalpha() for w in m.name.split())}
+    for m in lib:
+        if m.model is not None and m.name not in motions:
+            print(f"  note: motion {m.name!r} is not a voice command: only names of letters can be spoken", flush=True)
     thresholds = {args.stop_word: args.stop_threshold} if args.stop_threshold is not None else None
+    def said(event) -> None:    # the operator sees every command the voice gave, and every refusal
+        what = {"estop": "emergency stop", "play": f"playing {event.keyword!r}"}.get(event.action,
+                                                                                 f"refused ({event.why})")
+        print(f"voice: {event.keyword!r} -> {what}", flush=True)
+
     voice = VoiceCommands(engine, motions, src.samplerate, stop_words=(args.stop_word,), thresholds=thresholds,
-                          play=lambda n, m: play_with_sound(engine, m.model, lib.sounds.get(n), None, loop=False,
-                                                            name=n))
+                          on_event=said,
+                          # A motion called by voice plays without its sound (the show's output stays the
+                          # show's): said once below, not warned about at each call.
+                          play=lambda n, m: play_with_sound(engine, m.model, None, None, loop=False, name=n,
+                                                            warn_silent=False))
+    for name, why in voice.skipped.items():
+        print(f"  note: motion {name!r} is not a voice command: {why}; rename it to call it by voice", flush=True)
+        motions.pop(name, None)
     src.add_listener(voice.listener)
     src.start()
     print(f"  voice commands on {src.name}: '{args.stop_word}' latches the emergency stop; "
-          f"{', '.join(repr(n) for n in motions) or 'no motion names'} start motions while armed", flush=True)
+          f"{', '.join(repr(n) for n in motions) or 'no motion names'} start motions while armed "
+          f"(without their soundtracks)", flush=True)
     return voice

@@ -30,6 +30,10 @@ from core.errors import UPGError
 
 #: Sample rate of pocketsphinx's US English acoustic model.
 MODEL_RATE = 16000
+#: Fewest phones an optional keyword (a motion's name) needs to be spotted at all: a name of one or two
+#: phones ("wa", "bow") fires on many words; heard on "please wave now. stop." the name "wa" fired three
+#: times and the stop word, heard without it, was missed.
+MIN_OPTIONAL_PHONES = 3
 #: Keyphrase threshold by the number of phones in the phrase (fewer phones: a stricter threshold).
 DEFAULT_THRESHOLDS = ((3, 1e-15), (5, 1e-20), (8, 1e-25), (11, 1e-30), (10**6, 1e-40))
 
@@ -57,35 +61,52 @@ class KeywordSpotter:
         Rate of the blocks that will be fed.
     """
 
-    def __init__(self, keywords: Iterable[str] | Mapping[str, float], samplerate: int):
+    def __init__(self, keywords: Iterable[str] | Mapping[str, float], samplerate: int,
+                 optional: Iterable[str] = ()):
         from pocketsphinx import Decoder
 
         self.samplerate = int(samplerate)
         items = dict(keywords) if isinstance(keywords, Mapping) else {k: None for k in keywords}
         if not items:
             raise KeywordError("no keywords to spot")
+        optional = {" ".join(k.lower().split()) for k in optional}
+        #: Optional keywords left out, phrase -> why (not in the dictionary, too few phones).
+        self.skipped: dict[str, str] = {}
         lookup = Decoder(loglevel="FATAL")
         lines, self.keywords = [], []
         for phrase, threshold in items.items():
             words = phrase.lower().split()
             if not words:
                 raise KeywordError(f"empty keyword {phrase!r}")
-            phones = 0
+            phones, unknown = 0, None
             for w in words:
                 pron = lookup.lookup_word(w)
                 if pron is None:
-                    raise KeywordError(f"keyword {phrase!r}: the word {w!r} is not in the pronunciation "
-                                       "dictionary (use words of the English dictionary)")
+                    unknown = w
+                    break
                 phones += len(pron.split())
+            text = " ".join(words)
+            if text in optional and (unknown is not None or phones < MIN_OPTIONAL_PHONES):
+                self.skipped[text] = (f"the word {unknown!r} is not in the pronunciation dictionary"
+                                      if unknown is not None else
+                                      f"{phones} phone{'s' if phones != 1 else ''}, too short to spot (it would "
+                                      f"fire on other words and can hide the stop word; {MIN_OPTIONAL_PHONES} "
+                                      "or more are needed)")
+                continue
+            if unknown is not None:
+                raise KeywordError(f"keyword {phrase!r}: the word {unknown!r} is not in the pronunciation "
+                                   "dictionary (use words of the English dictionary)")
             if threshold is None:
                 threshold = next(t for n, t in DEFAULT_THRESHOLDS if phones <= n)
             elif not (isinstance(threshold, numbers.Real) and 0.0 < float(threshold) < 1.0):
                 raise KeywordError(f"keyword {phrase!r}: threshold {threshold!r} must lie between 0 and 1 "
                                    "(smaller spots more and misfires more: 1e-40 to 1e-5 is the usual range)")
-            text = " ".join(words)
             self.keywords.append(text)
             lines.append(f"{text} /{threshold:.0e}/")
         del lookup
+        if not lines:
+            raise KeywordError("no keywords to spot (every optional one was left out: "
+                               + "; ".join(f"{k!r}: {v}" for k, v in self.skipped.items()) + ")")
         fd, self._kws_path = tempfile.mkstemp(prefix="upg-kws-", suffix=".txt")
         with os.fdopen(fd, "w") as fh:
             fh.write("\n".join(lines) + "\n")

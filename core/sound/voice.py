@@ -79,7 +79,8 @@ class VoiceCommands:
         self._to_child, child_in = ctx.Pipe(duplex=False)[::-1]
         child_out, self._from_child = ctx.Pipe(duplex=False)[::-1]
         self._send_lock = threading.Lock()
-        self._process = ctx.Process(target=_recogniser, args=(child_in, child_out, words, int(samplerate)),
+        self._process = ctx.Process(target=_recogniser, args=(child_in, child_out, words, int(samplerate),
+                                                              tuple(self.motions)),
                                     name="upg-voice-recogniser", daemon=True)
         self._process.start()
         child_in.close()
@@ -89,6 +90,10 @@ class VoiceCommands:
             self._process.kill()
             from core.sound.keywords import KeywordError
             raise KeywordError(f"voice commands: {ready[1]}")
+        #: Motion names that are not voice commands, name -> why (too short to spot, not in the dictionary).
+        self.skipped: dict[str, str] = dict(ready[1])
+        for name in self.skipped:
+            self.motions.pop(name, None)
         self._acks: dict[int, tuple[float, list[str]]] = {}
         self._ack_cond = threading.Condition()
         self._seq = 0
@@ -184,16 +189,20 @@ def _phrase(text: str) -> str:
     return " ".join(text.lower().split())
 
 
-def _recogniser(conn_in, conn_out, words: dict, samplerate: int) -> None:
-    """The child process: blocks in, (seq, keywords heard) out, one answer per block."""
+def _recogniser(conn_in, conn_out, words: dict, samplerate: int, optional: tuple = ()) -> None:
+    """The child process: blocks in, (seq, keywords heard) out, one answer per block.
+
+    ``optional`` (the motion names) may be left out by the spotter; its first answer lists them.
+    """
     try:
         from core.sound.keywords import KeywordSpotter
 
-        spotter = KeywordSpotter(words if any(v is not None for v in words.values()) else list(words), samplerate)
+        spotter = KeywordSpotter(words if any(v is not None for v in words.values()) else list(words), samplerate,
+                                 optional=optional)
     except Exception as exc:  # noqa: BLE001 - reported to the parent, which raises it
         conn_out.send(("error", str(exc)))
         return
-    conn_out.send(("ready", ""))
+    conn_out.send(("ready", sorted(spotter.skipped.items())))
     while True:
         try:
             item = conn_in.recv()
