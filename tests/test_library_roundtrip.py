@@ -117,6 +117,35 @@ def test_merge_resolves_clashes_predictably(clips):
     assert strict.names() == ["wave", "bow"]
 
 
+def test_merge_brings_the_shows_along_following_their_motions(clips):
+    # Before, merging dropped the other library's shows without a word.
+    from core.sound.shows import SayEvent, Show, ShowItem
+
+    a = Library([Motion(name="wave", notes="a")])
+    a.shows["opening"] = Show("opening", [ShowItem("wave")])
+    b = Library([Motion(name="wave", notes="b"), Motion(name="kick")])
+    b.shows["opening"] = Show("opening", [ShowItem("wave", say=[SayEvent(0.5, "hello", "en")]), ShowItem("kick")])
+    b.shows["finale"] = Show("finale", [ShowItem("kick", seconds=3.0)])
+    merged = Library([m.copy() for m in a])
+    merged.shows = {k: v for k, v in a.shows.items()}
+    merged.merge(b)
+    assert set(merged.shows) == {"opening", "opening (2)", "finale"}
+    assert [i.motion for i in merged.shows["opening"].items] == ["wave"]                 # ours, untouched
+    assert [i.motion for i in merged.shows["opening (2)"].items] == ["wave (2)", "kick"]  # theirs, renamed
+    assert merged.shows["opening (2)"].items[0].say == [SayEvent(0.5, "hello", "en")]
+    assert [i.motion for i in b.shows["opening"].items] == ["wave", "kick"]              # theirs unchanged
+    skip = Library([m.copy() for m in a])
+    skip.shows = {"opening": a.shows["opening"]}
+    skip.merge(b, on_clash="skip")
+    assert set(skip.shows) == {"opening", "finale"} and skip.shows["opening"] is a.shows["opening"]
+    strict = Library([Motion(name="other")])
+    strict.shows = {"finale": Show("finale", [ShowItem("other")])}
+    with pytest.raises(LibraryError, match="show 'finale'"):
+        strict.merge(b, on_clash="error")
+    assert strict.names() == ["other"]
+    merged.to_bytes()                  # every item names a motion of the merged library
+
+
 def test_save_keeps_backup_and_refuses_unstorable(clips, tmp_path):
     path = tmp_path / "l.upglib"
     lib = Library([Motion(name="one", recording=clips[0])])

@@ -255,8 +255,14 @@ def _export(args) -> int:
 def _merge(args) -> int:
     other = Library.load(args.other)
     with _editing(args, create=True) as lib:
+        shows_before = dict(lib.shows)
         names = lib.merge(other, on_clash=args.on_clash)
-        return _save(lib, f"merged {len(names)} motion(s) from {args.other}")
+        if other.gestures:
+            print(f"note: the gesture vocabulary of {args.other} is not merged ({len(other.gestures.classes)} "
+                  "gesture(s)); teach them here, or keep that library for the game", flush=True)
+        shows = [n for n, s in lib.shows.items() if shows_before.get(n) is not s]
+        return _save(lib, f"merged {len(names)} motion(s)" + (f" and {len(shows)} show(s)" if other.shows else "")
+                     + f" from {args.other}")
 
 
 def _recover(args) -> int:

@@ -304,22 +304,43 @@ class Library:
         return new
 
     def merge(self, other: "Library", on_clash: str = "rename") -> list[str]:
-        """Add deep copies of every motion of ``other``; return the names they got.
+        """Add deep copies of every motion of ``other``, with their sounds, and its shows; return the
+        names the motions got.
 
-        With ``on_clash="rename"`` a clashing motion gets ``"name (2)"``; with
+        With ``on_clash="rename"`` a clashing motion (or show) gets ``"name (2)"``; with
         ``"replace"`` it replaces ours; ``"skip"`` keeps ours; ``"error"`` raises
-        before anything is added.
+        before anything is added. A merged show plays the motions it played in
+        ``other``: its items follow their motions' new names (with ``"skip"``, ours).
         """
+        import copy
+
         if on_clash == "error":
             clashes = [n for n in other.names() if n in self]
             if clashes:
                 raise LibraryError(f"both libraries have a motion {clashes[0]!r}")
-        names = []
+            clashes = [n for n in other.shows if n in self.shows]
+            if clashes:
+                raise LibraryError(f"both libraries have a show {clashes[0]!r}")
+        names, renamed = [], {}
         for m in other:
             had = m.name in self and on_clash == "skip"
             names.append(self.add(m.copy(), on_clash=on_clash))
+            renamed[m.name] = names[-1]
             if not had and m.name in other.sounds:
                 self.sounds[names[-1]] = other.sounds[m.name]
+        merged_any = False
+        for show in other.shows.values():
+            if show.name in self.shows and on_clash == "skip":
+                continue
+            name = unique_name(show.name, self.shows) if on_clash == "rename" else show.name
+            merged = copy.deepcopy(show)
+            merged.name = name
+            for item in merged.items:
+                item.motion = renamed.get(item.motion, item.motion)
+            self.shows[name] = merged
+            merged_any = True
+        if merged_any:
+            self.mark_dirty()
         return names
 
     # --- writing -------------------------------------------------------------
