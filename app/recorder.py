@@ -17,6 +17,7 @@ from pathlib import Path
 
 from PySide6.QtCore import QObject, Signal
 
+from core.errors import UPGError
 from core.io.library import Library, Motion
 
 
@@ -98,14 +99,21 @@ class Recorder(QObject):
             # the sound first: its input is stopped a moment after the last frame, not after the angles
             heard = _finish_sound(audio, take, t0, clip.duration + 1.0 / max(clip.frame_rate, 1.0))
             motion = Motion(name=name, recording=clip, robot_profile=profile.name, tags=["recorded"])
-            motion.trajectories["human"] = clip_to_angles(clip)
-            # The robot's angles from the positions, as `train`, `bench capture` and the live feed get them
-            # (the human angles alone lose the forearm's plane: see app/training.robot_trajectory).
-            motion.trajectories["robot"] = clip_to_robot(clip, profile)
-            return motion, heard
+            try:
+                motion.trajectories["human"] = clip_to_angles(clip)
+                # The robot's angles from the positions, as `train`, `bench capture` and the live feed get them
+                # (the human angles alone lose the forearm's plane: see app/training.robot_trajectory).
+                motion.trajectories["robot"] = clip_to_robot(clip, profile)
+            except (UPGError, ValueError) as exc:
+                # The take is kept as a recording whatever its angles do (a rig without arms, all lost).
+                motion.trajectories.clear()
+                return motion, heard, f"record: {name} is kept without angles ({exc})"
+            return motion, heard, None
 
         def done(result):
-            motion, (sound, audio_error) = result
+            motion, (sound, audio_error), no_angles = result
+            if no_angles:
+                self._hub.report_error(no_angles)
             if audio_error:
                 self._hub.report_error(f"record: the sound input failed ({audio_error}); the take has no sound")
             final = self.document.add_motion(motion)

@@ -102,3 +102,17 @@ def test_imported_takes_get_the_robot_angles_train_and_the_benchmarks_use(qtbot,
     # the positions too.
     bare = Motion(name="old", recording=motion.recording, trajectories={"human": motion.trajectories["human"]})
     np.testing.assert_allclose(robot_trajectory(bare, model.recorder.profile).angles, expected.angles, atol=1e-9)
+
+
+def test_a_take_whose_angles_fail_is_kept_as_a_recording(qtbot, model, tmp_path, monkeypatch):
+    # A live source of a rig without recognised arms: the angles fail, the take must not be lost.
+    from core.io.formats import load_skeleton
+
+    clip = load_skeleton(_mmd_file(tmp_path))
+    monkeypatch.setattr(model.feed, "stop_recording", lambda: clip)
+    with qtbot.waitSignal(model.errorRaised, timeout=WAIT_MS) as blocker:
+        model.stop_recording()
+    qtbot.waitUntil(lambda: len(model.library) == 1, timeout=WAIT_MS)
+    motion = model.library.get(model.library.names()[0])
+    assert motion.recording is clip and not motion.trajectories
+    assert "kept without angles" in blocker.args[0] and "joints found:" in blocker.args[0]
