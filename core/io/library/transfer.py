@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 import warnings
 from pathlib import Path
-from typing import Mapping
+from typing import TYPE_CHECKING, Mapping
 
 from core.errors import InputFormatError, LibraryError, UPGError
 from core.io.atomic import atomic_write_text
@@ -19,6 +19,9 @@ from core.io.library.motion import Motion
 from core.skeleton import SkeletonClip
 from core.trajectory import JointTrajectory
 from core.upg.model import LearnedMotion
+
+if TYPE_CHECKING:
+    from core.robot import RobotProfile
 
 #: Separator between library file and motion name in a target spec.
 SPEC_SEPARATOR = "::"
@@ -122,7 +125,7 @@ def import_recording(library: Library, path: str | Path, name: str | None = None
     return motion
 
 
-def import_angles_csv(library: Library, path: str | Path, profile, name: str | None = None,
+def import_angles_csv(library: Library, path: str | Path, profile: RobotProfile, name: str | None = None,
                       on_clash: str = "rename") -> Motion:
     """Add a robot joint-angle CSV (``time`` plus robot joint columns, what ``angles`` writes) as a motion.
 
