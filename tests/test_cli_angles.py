@@ -208,3 +208,16 @@ def test_train_takes_the_same_rig_options_and_an_angle_csv(tmp_path: Path) -> No
     proc = run_core("train", str(human), "-o", str(tmp_path / "x.json"))
     assert proc.returncode == 2 and "human.csv, line 1: unknown joint" in proc.stderr
     assert not (tmp_path / "x.json").exists()
+
+
+def test_train_refuses_wild_angles_clearly_instead_of_a_traceback(tmp_path: Path) -> None:
+    wild = tmp_path / "wild.csv"
+    wild.write_text("time,r_elbow\n0,1\n0.1,1e9\n0.2,5\n0.3,7\n")
+    proc = run_core("train", str(wild), "-o", str(tmp_path / "x.json"))
+    assert proc.returncode == 2 and "wild.csv, line 3: column 'r_elbow': 1e+09 degrees is not a joint angle" \
+        in proc.stderr and "Traceback" not in proc.stderr
+    swing = tmp_path / "swing.csv"   # each angle in bounds, but no motion within the player's bounds fits it
+    swing.write_text("time,r_elbow\n0,1\n0.1,3000\n0.2,-3000\n0.3,3000\n0.4,-3000\n")
+    proc = run_core("train", str(swing), "-o", str(tmp_path / "x.json"))
+    assert proc.returncode == 2 and "learner failed on this clip" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "x.json").exists()

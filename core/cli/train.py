@@ -50,7 +50,9 @@ def run(args: argparse.Namespace) -> int:
     from core.io.library.transfer import is_library_spec
     from core.io.trajectory_csv import is_joint_angle_csv, read_trajectory_csv
     from core.joint_roles import load_joint_map
-    from core.optim.base import fit
+    import numpy as np
+
+    from core.optim.base import LearnError, fit
     from core.optim.data import load_skeleton_file
     from core.optim.metrics import score_motion
     from core.optim.threads import limit_blas_threads
@@ -75,7 +77,13 @@ def run(args: argparse.Namespace) -> int:
         clip = load_skeleton_file(args.input, joint_map=joint_map, up=args.up)
         robot = clip_to_robot(clip, profile)
     t0 = time.perf_counter()
-    motion = fit(robot, args.optimizer, seed=args.seed)
+    try:
+        motion = fit(robot, args.optimizer, seed=args.seed)
+    except LearnError:
+        raise
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        # What bench learn counts as a failed trial: here a clear error, not a traceback.
+        raise LearnError(f"{args.input}: the {args.optimizer} learner failed on this clip ({exc})") from None
     elapsed = time.perf_counter() - t0
     scores = score_motion(motion, robot)
     motion.meta["robot_profile"] = profile.name

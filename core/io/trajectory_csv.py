@@ -41,6 +41,7 @@ from core.errors import InputFormatError
 from core.io.atomic import atomic_write_text
 from core.io.input_limits import MAX_CSV_BYTES, decode_text, read_bytes_limited
 from core.trajectory import JointTrajectory
+from core.upg.limits import MAX_ABS_ANGLE_DEG as MAX_ANGLE_DEG
 
 #: Column names: what trackers and BVH tools call joints ("LeftArm", "mixamorig:LeftArm", "Bip01 L UpperArm").
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.:\- ]*$")
@@ -248,7 +249,7 @@ def read_trajectory_csv(path: str | Path, joints: Sequence[str] | None = None) -
     Raises
     ------
     InputFormatError
-        Malformed file; the message names the file and line.
+        Malformed file, or an angle of more than ten turns; the message names the file and line.
     """
     table = read_csv_table(path)
     if joints is not None:
@@ -257,6 +258,14 @@ def read_trajectory_csv(path: str | Path, joints: Sequence[str] | None = None) -
             if name not in allowed:
                 raise InputFormatError(f"unknown joint {name!r}; expected some of: {', '.join(joints)}",
                                        path, table.header_line)
+    with np.errstate(invalid="ignore"):
+        wild = np.abs(table.values) > MAX_ANGLE_DEG
+    if wild.any():
+        # An angle of ten turns or more is a broken export, not a pose: learning it made a motion no
+        # player would load (the same bound, core.upg.limits.MAX_ABS_ANGLE_DEG).
+        r, c = (int(v[0]) for v in np.nonzero(wild))
+        raise InputFormatError(f"column {table.columns[c]!r}: {table.values[r, c]:g} degrees is not a joint angle "
+                               f"(at most {MAX_ANGLE_DEG:g} in magnitude)", path, int(table.lines[r]))
     return JointTrajectory(times=table.times, angles=table.values, joints=tuple(table.columns),
                            valid=np.isfinite(table.values), source=str(path),
                            meta={"format": "csv", **table.comments})
