@@ -117,18 +117,15 @@ def test_edit_flags_that_would_be_ignored_are_refused_and_nothing_changes(tmp_pa
     lib.save()
     write_tone(tmp_path / "t.wav", seconds=0.5)
     before = lib_path.read_bytes()
+    play = ["--sink", "mujoco", "--no-realtime"]
     for args, message in (
             (["--say", "1:0.5:hello"], "--say belongs to --define"),
             (["--set-sound", tmp_path / "t.wav", "--define", "wave"], "--set-sound and --define cannot be combined"),
             (["--set-sound", tmp_path / "t.wav", "--remove-sound"], "cannot be combined"),
-            (["--set-sound", tmp_path / "t.wav", "--sink", "mujoco"], "--set-sound edits the library and exits")):
+            (["--set-sound", tmp_path / "t.wav", "--sink", "mujoco"], "--set-sound edits the library and exits"),
+            # play arguments that could only fail once the show had begun: refused before it starts
+            ([*play, "--envelope", "jaw,gain=2", "--audio", "none"], "'jaw' is not a joint of robot 'bioloid'"),
+            ([*play, "--audio", f"wav:{tmp_path / 'no' / 'such' / 'o.wav'}"], "does not exist")):
         r = core("show", f"{lib_path}::wave", *args)
         assert r.returncode == 2 and message in r.stderr, (args, r.stderr)
-        assert lib_path.read_bytes() == before and r.stdout == ""
-    # Play arguments that could only fail once the show had begun are refused before it starts.
-    for args, message in (
-            (["--envelope", "jaw,gain=2", "--audio", "none"], "'jaw' is not a joint of robot 'bioloid'"),
-            (["--audio", f"wav:{tmp_path / 'no' / 'such' / 'o.wav'}"], "does not exist")):
-        r = core("show", f"{lib_path}::wave", "--sink", "mujoco", "--no-realtime", *args)
-        assert r.returncode == 2 and message in r.stderr, (args, r.stderr)
-        assert "show 'wave'" not in r.stdout
+        assert lib_path.read_bytes() == before and r.stdout == "", (args, r.stdout)

@@ -88,14 +88,12 @@ def build_sink(spec: str, profile: RobotProfile):
 def load_motion(path_text: str, profile: RobotProfile):
     """A learned motion for the robot: a JSON file (size, encoding, nesting and playback bounds checked)
     or ``LIB::NAME``, a motion of a library (what ``train -o LIB::NAME`` writes)."""
-    from core.io.library.transfer import is_library_spec, load_library_motion
+    from core.io.library.transfer import is_library_spec, library_model, load_library_motion
     from core.io.motion_json import read_motion_json
 
     if is_library_spec(path_text):
         library, name = load_library_motion(path_text)
-        motion = library.get(name).model
-        if motion is None:
-            raise UPGError(f"{path_text}: the motion has no learned model yet (train it first)")
+        motion = library_model(library, name, path_text)
         if name in library.sounds:
             print(f"note: {path_text} has a soundtrack; play does not play sound "
                   f"(`python -m core show {path_text} --sink ...` plays both)", flush=True)

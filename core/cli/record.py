@@ -51,8 +51,6 @@ def run(args: argparse.Namespace) -> int:
         audio = open_audio_input(args.audio_input)       # a bad input fails before anything is recorded
         take = AudioTake(audio.samplerate)
         audio.add_listener(take.listener)
-    from core.io.library.transfer import is_library_spec, parse_spec
-
     source = open_source(args.source)
     name = args.output.rpartition("::")[2] if "::" in args.output else "recording"
     recorder = Recorder(source, autosave_dir=args.autosave_dir, name=name)
@@ -87,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     except (UPGError, OSError) as exc:
         # The take is never lost: it goes to a skeleton CSV beside the target (else here, else /tmp).
         kept = rescue_take(clip, args.output, name)
-        lib = parse_spec(args.output)[0] if is_library_spec(args.output) else "LIB"
+        lib = _target_file(args.output) if "::" in args.output else "LIB"
         raise UPGError(f"{exc}\n  the take was kept in {kept} (add it with: python -m core library {lib} add "
                        f"{kept})" if kept else f"{exc}\n  and the take could not be kept anywhere") from None
     finally:
@@ -100,24 +98,29 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def check_output(output: str) -> None:
-    """Refuse an output the take could not be saved to (unknown kind, missing or read-only folder)."""
-    import os
+def _target_file(output: str):
+    """The file ``-o`` writes: LIB of ``LIB::NAME``, else the path itself."""
     from pathlib import Path
 
     from core.io.library.transfer import is_library_spec, parse_spec
+
+    return parse_spec(output)[0] if is_library_spec(output) else Path(output)
+
+
+def check_output(output: str) -> None:
+    """Refuse an output the take could not be saved to (unknown kind, missing or read-only folder)."""
+    from core.io.atomic import output_folder_problem
+    from core.io.library.transfer import is_library_spec
     from core.sources.recorder import RecordError
 
-    target = parse_spec(output)[0] if is_library_spec(output) else Path(output)
+    target = _target_file(output)
     if not is_library_spec(output) and target.suffix.lower() not in (".csv", ".txt"):
         raise RecordError(f"{output}: write .csv (skeleton CSV), .txt (MSR text, Kinect v1 sources) or LIB::NAME"
                           + (" (BVH needs joint rotations, which live frames do not carry)"
                              if target.suffix.lower() == ".bvh" else ""))
-    folder = target.expanduser().parent
-    if not folder.is_dir():
-        raise RecordError(f"{output}: the folder {str(folder)!r} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise RecordError(f"{output}: the folder {str(folder)!r} is not writable")
+    problem = output_folder_problem(target)
+    if problem:
+        raise RecordError(f"{output}: {problem}")
     if target.exists() and not target.is_file():
         raise RecordError(f"{output}: {str(target)!r} is not a file")
 
@@ -127,10 +130,9 @@ def rescue_take(clip, output: str, name: str) -> str | None:
     import tempfile
     from pathlib import Path
 
-    from core.io.library.transfer import is_library_spec, parse_spec
     from core.io.skeleton_csv import write_skeleton_csv
 
-    target = parse_spec(output)[0] if is_library_spec(output) else Path(output)
+    target = _target_file(output)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in name) or "recording"
     for folder in (target.expanduser().parent, Path.cwd(), Path(tempfile.gettempdir())):

@@ -112,13 +112,11 @@ def load_targets(motion: str, profile: RobotProfile, loop: bool = True, library=
     """
     if motion == "demo":
         return DemoTargets(profile), DEMO_SECONDS
-    from core.io.library.transfer import is_library_spec, load_library_motion
+    from core.io.library.transfer import is_library_spec, library_model, load_library_motion
 
     if is_library_spec(motion):
         library, name = library or load_library_motion(motion)
-        learned = library.get(name).model
-        if learned is None:
-            raise UPGError(f"{motion}: the motion has no learned model yet (train it first)")
+        learned = library_model(library, name, motion)
         return MotionTargets(learned, profile, loop=loop, path=motion), float(learned.duration)
     path = Path(motion)
     if not path.exists():

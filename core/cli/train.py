@@ -44,14 +44,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.capture.pipeline import clip_to_robot
-    from core.errors import InputFormatError, UPGError
-    from core.io.atomic import atomic_write_text
-    from core.io.library.transfer import is_library_spec
-    from core.io.trajectory_csv import is_joint_angle_csv, read_trajectory_csv
-    from core.joint_roles import load_joint_map
     import numpy as np
 
+    from core.capture.pipeline import clip_to_robot
+    from core.errors import UPGError
+    from core.io.atomic import atomic_write_text
+    from core.io.library.transfer import is_library_spec, read_robot_angles_csv
+    from core.io.trajectory_csv import is_joint_angle_csv
+    from core.joint_roles import load_joint_map
     from core.optim.base import LearnError, fit
     from core.optim.data import load_skeleton_file
     from core.optim.metrics import score_motion
@@ -68,10 +68,7 @@ def run(args: argparse.Namespace) -> int:
     elif is_joint_angle_csv(args.input):
         if args.joint_map or args.up != "auto":
             raise UPGError(f"{args.input}: --joint-map and --up apply to skeleton recordings, not to joint angles")
-        clip = None
-        robot = read_trajectory_csv(args.input, joints=profile.joint_names)
-        if robot.n_frames < 2:
-            raise InputFormatError("a joint-angle CSV needs at least 2 rows to learn from", args.input)
+        clip, robot = None, read_robot_angles_csv(args.input, profile)
     else:
         joint_map = load_joint_map(args.joint_map) if args.joint_map else None
         clip = load_skeleton_file(args.input, joint_map=joint_map, up=args.up)

@@ -47,6 +47,19 @@ def atomic_write_bytes(path: str | Path, data: bytes, keep_backup: bool = False)
     _fsync_dir(directory)
 
 
+def output_folder_problem(path: str | Path) -> str | None:
+    """Why a file could not be written at ``path`` (its folder is missing or read-only), or None.
+
+    For checks made before long work (a recording, a show), so the work is not done for nothing.
+    """
+    folder = Path(path).expanduser().parent
+    if not folder.is_dir():
+        return f"the folder {str(folder)!r} does not exist"
+    if not os.access(folder, os.W_OK):
+        return f"the folder {str(folder)!r} is not writable"
+    return None
+
+
 def atomic_write_text(path: str | Path, text: str, keep_backup: bool = False) -> None:
     """Text (UTF-8) version of :func:`atomic_write_bytes`."""
     atomic_write_bytes(path, text.encode("utf-8"), keep_backup=keep_backup)

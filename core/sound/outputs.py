@@ -219,7 +219,7 @@ def build_output(spec: str):
         whose folder does not exist or is not writable (checked before a show starts, not
         found out when the first sound begins).
     """
-    import os
+    from core.io.atomic import output_folder_problem
 
     kind, _, rest = spec.partition(":")
     kind = kind.strip().lower()
@@ -229,10 +229,9 @@ def build_output(spec: str):
         if not rest:
             raise SoundError(f"--audio {spec!r}: 'wav' needs a file, e.g. wav:out.wav")
         path = Path(rest).expanduser()
-        if not path.parent.is_dir():
-            raise SoundError(f"--audio {spec!r}: the folder {str(path.parent)!r} does not exist")
-        if not os.access(path.parent, os.W_OK):
-            raise SoundError(f"--audio {spec!r}: the folder {str(path.parent)!r} is not writable")
+        problem = output_folder_problem(path)
+        if problem:
+            raise SoundError(f"--audio {spec!r}: {problem}")
         return WavFileOutput(path)
     if kind == "portaudio":
         from core.sound.portaudio import PortAudioOutput

@@ -125,22 +125,34 @@ def import_recording(library: Library, path: str | Path, name: str | None = None
     return motion
 
 
-def import_angles_csv(library: Library, path: str | Path, profile: RobotProfile, name: str | None = None,
-                      on_clash: str = "rename") -> Motion:
-    """Add a robot joint-angle CSV (``time`` plus robot joint columns, what ``angles`` writes) as a motion.
+def read_robot_angles_csv(path: str | Path, profile: RobotProfile) -> JointTrajectory:
+    """A robot joint-angle CSV (``time`` plus robot joint columns, what ``angles`` writes), ready to learn.
 
-    The motion holds the angles as its ``"robot"`` trajectory (what training learns) and no recording.
+    Returns
+    -------
+    JointTrajectory
+        ``angles`` shape (n_rows, n_columns), degrees; at least 2 rows.
 
     Raises
     ------
     InputFormatError
-        Malformed file, or a column that is not a joint of ``profile`` (naming file and line).
+        Malformed file, a column that is not a joint of ``profile``, or fewer than 2 rows (naming file and line).
     """
     from core.io.trajectory_csv import read_trajectory_csv
 
     trajectory = read_trajectory_csv(path, joints=profile.joint_names)
     if trajectory.n_frames < 2:
-        raise InputFormatError("a joint-angle CSV needs at least 2 rows", path)
+        raise InputFormatError("a joint-angle CSV needs at least 2 rows to learn from", path)
+    return trajectory
+
+
+def import_angles_csv(library: Library, path: str | Path, profile: RobotProfile, name: str | None = None,
+                      on_clash: str = "rename") -> Motion:
+    """Add a robot joint-angle CSV (:func:`read_robot_angles_csv`) as a motion.
+
+    The motion holds the angles as its ``"robot"`` trajectory (what training learns) and no recording.
+    """
+    trajectory = read_robot_angles_csv(path, profile)
     motion = Motion(name=name if name is not None else Path(path).stem, trajectories={"robot": trajectory},
                     robot_profile=profile.name, tags=["angles"])
     library.add(motion, on_clash=on_clash)
@@ -233,6 +245,14 @@ def load_library_motion(spec: str) -> tuple[Library, str]:
     if name not in library:
         raise LibraryError(f"{lib_path}: no motion {name!r} (it has: {', '.join(library.names()) or 'none'})")
     return library, name
+
+
+def library_model(library: Library, name: str, spec: str) -> LearnedMotion:
+    """The learned model of motion ``name`` (``spec`` names it in the message), or LibraryError if untrained."""
+    model = library.get(name).model
+    if model is None:
+        raise LibraryError(f"{spec}: the motion has no learned model yet (train it first)")
+    return model
 
 
 def save_motion_to_library(spec: str, motion: LearnedMotion,
