@@ -27,6 +27,7 @@ from core.upg.limits import MIN_KNOT_SPACING_S
 from core.optim.structure import (Structure, StructureSettings, complex_envelope, goal_step_basis, harmonic_columns,
                                   loop_envelope, loop_span, octave_below, refine_frequency, shared_frequency,
                                   wave_fit_sse)
+from core.optim.steady import steady_run
 
 OBSERVE_END = 1.0
 SEARCH_HARMONICS = 1
@@ -57,7 +58,9 @@ def find_structure(problem, settings) -> Structure:
        are not waving), gives the clock (:func:`shared_frequency`) and the loop
        (the span its envelope stays high, :func:`loop_span`). A loop counts
        when the clock's harmonics explain at least :data:`RHYTHM_SHARE` of
-       what the goals left inside it.
+       what the goals left inside it; when they do not because the tempo
+       changed inside the span, the loop is the span's longest steady run
+       (:func:`~core.optim.steady.steady_run`), if one passes.
     2. **Goals**: with a loop, its edges are moved in quarter periods and the
        goals searched with the rhythm in the design (no change inside the
        loop); without, the goals alone; at the middle stiffness of the grid
@@ -302,6 +305,13 @@ def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
     w = waves[inside]
     total = float(np.sum((w - w.mean(axis=0)) ** 2))
     explained = 1.0 - float(wave_fit_sse(t[inside], w, np.array([omega]), s.max_harmonics)[0]) / max(total, 1e-300)
+    if explained < RHYTHM_SHARE:
+        # the waving changed tempo inside the span: the loop is its longest steady run, if any
+        run = steady_run(t, waves, omega, loop, s_band, RHYTHM_SHARE)
+        if run is not None:
+            omega, loop, explained = run
+            inside = (t >= loop[0]) & (t <= (loop[1] if loop[1] is not None else t[-1]))
+            w = waves[inside]
     # and it must be a motion the robot shows: the waving's RMS well above the resolution floor
     scored = [j for j in joints if j.scored] or joints
     rms = np.sqrt(np.mean((w - w.mean(axis=0)) ** 2, axis=0))          # range-scaled, per joint

@@ -1,0 +1,82 @@
+"""A loop where the performer changed tempo: the longest steady run is the loop; random motion gets none."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.optim import fit
+from core.optim.metrics import bandpass
+from core.optim.steady import STEADY_MIN_CYCLES, adjusted_share, steady_run
+from core.optim.structure import StructureSettings
+from core.trajectory import JointTrajectory
+
+
+def smoothstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3 - 2 * x)
+
+
+def tempo_change_demo(f1=0.75, f2=1.25, change_at=4.5, lower_at=11.5, seconds=14.0, fps=30.0, seed=0):
+    """Raise, wave at f1, then (phase-continuous) at f2, lower: two joints of one arm."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(seconds * fps)) / fps
+    phase = np.where(t < change_at, 2 * np.pi * f1 * t, 2 * np.pi * (f1 * change_at + f2 * (t - change_at)))
+    raise_ = smoothstep((t - 0.4) / 0.8) * (1 - smoothstep((t - lower_at - 0.3) / 0.9))
+    env = smoothstep((t - 1.3) / 0.3) * (1 - smoothstep((t - lower_at) / 0.3))
+    shoulder = 8 + 70 * raise_ + env * 14 * np.cos(phase)
+    elbow = 15 + 35 * raise_ + env * 10 * np.cos(phase - 1.1)
+    angles = np.column_stack([shoulder, elbow]) + rng.normal(0, 0.5, (t.size, 2))
+    return JointTrajectory(t, angles, ("r_shoulder_pitch", "r_elbow"), source="tempo change")
+
+
+def noise_demo(seed: int, seconds=14.0, fps=30.0) -> JointTrajectory:
+    """Random motion in the waving band (0.5-3 Hz, 10 degrees std) around a raised arm: no rhythm."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(seconds * fps)) / fps
+    w = bandpass(rng.normal(0, 1, (t.size, 2)), t, None, (0.5, 3.0))
+    w = w / w.std(axis=0) * 10
+    angles = np.column_stack([60 + w[:, 0], 40 + w[:, 1]]) + rng.normal(0, 0.5, (t.size, 2))
+    return JointTrajectory(t, angles, ("r_shoulder_pitch", "r_elbow"), source="noise")
+
+
+@pytest.mark.parametrize("f1, f2, change_at", [(0.75, 1.25, 5.5), (1.25, 0.75, 5.0)])
+def test_a_tempo_change_while_waving_gives_a_loop_at_the_longer_steady_tempo(f1, f2, change_at):
+    motion = fit(tempo_change_demo(f1, f2, change_at), "fast")
+    assert motion.has_loop
+    assert abs(motion.omega / (2 * np.pi) / f2 - 1) < 0.03, motion.omega / (2 * np.pi)
+    # the loop lies in the second tempo's part, not across the change, and ends before the lowering
+    assert motion.loop_start > change_at - 1.0 and motion.loop_end is not None and motion.loop_end < 11.8
+    assert motion.loop_end - motion.loop_start >= STEADY_MIN_CYCLES / f2
+
+
+def test_the_demo_performers_twenty_seconds_of_drumming_have_a_loop_to_sustain():
+    # The README tour trains demo:// (20 s: drumming at 0.8, 1.2, 1.0 Hz) and plays it with --sustain;
+    # one clock over the whole drumming explains a third of it, and there was no loop at all.
+    from core.capture.retarget import clip_to_robot
+    from core.demo import DemoPerformer
+
+    motion = fit(clip_to_robot(DemoPerformer(seed=0, seconds=20.0).clip()), "fast")
+    assert motion.has_loop
+    hz = motion.omega / (2 * np.pi)
+    assert min(abs(hz / f - 1) for f in (0.8, 1.2, 1.0)) < 0.05, hz
+    drum = (4.0, 16.0)            # 10 % rest, 10 % raise, then 60 % drumming (core.demo)
+    assert drum[0] - 0.5 < motion.loop_start and motion.loop_end is not None and motion.loop_end < drum[1] + 0.5
+
+
+def test_no_steady_run_is_found_in_random_motion():
+    s = StructureSettings(f_min_hz=0.4, f_max_hz=4.0)
+    found = []
+    for seed in range(12):
+        clip = noise_demo(seed)
+        waves = bandpass(clip.angles - clip.angles.mean(axis=0), clip.times, None, (0.4, 4.0)) / 40.0
+        if steady_run(clip.times, waves, 2 * np.pi * 1.1, (1.0, None), s, 0.5) is not None:
+            found.append(seed)
+    assert len(found) <= 1, found
+
+
+def test_adjusted_share_discounts_short_spans():
+    s = StructureSettings(f_min_hz=0.4, f_max_hz=4.0)
+    assert adjusted_share(0.9, 10.0, s) > adjusted_share(0.9, 3.0, s)
+    assert adjusted_share(0.6, 3.0, s) < 0.5 < adjusted_share(0.6, 20.0, s)
+    assert adjusted_share(0.99, 0.5, s) == -np.inf        # fewer numbers than the fit has
