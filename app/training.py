@@ -48,22 +48,16 @@ class ComparisonRow:
 def robot_trajectory(motion: Motion, profile: RobotProfile) -> JointTrajectory:
     """The robot joint angles (degrees, (n_frames, n_joints)) a motion is trained on.
 
-    Uses the stored ``"robot"`` trajectory, else runs the capture pipeline on the
-    recording (the robot's arm chains solved on the positions: what ``train``, the
-    benchmarks and the live feed use), else retargets the ``"human"`` angles. The
-    order matters: the paper's human angles hold no upper-arm twist, so a forearm
-    rebuilt from them lies in another plane than the person's; on the Bandai waves
-    and MSR clips the two paths differed by 2-14 degrees median, up to 170.
+    :func:`core.io.library.transfer.robot_angles` (stored robot angles, else
+    the recording through the arm chains, else the human angles retargeted);
+    a motion with none of them raises :class:`TrainingError`.
     """
-    if "robot" in motion.trajectories:
-        return motion.trajectories["robot"]
-    if motion.recording is not None and motion.recording.n_frames > 0:
-        from core.capture.pipeline import clip_to_robot
+    from core.io.library.transfer import robot_angles
 
-        return clip_to_robot(motion.recording, profile)
-    if "human" in motion.trajectories:
-        return profile.retarget(motion.trajectories["human"])
-    raise TrainingError(f"motion {motion.name!r} has no recording or joint angles to learn from")
+    trajectory = robot_angles(motion, profile)
+    if trajectory is None:
+        raise TrainingError(f"motion {motion.name!r} has no recording or joint angles to learn from")
+    return trajectory
 
 
 def settings_to_dict(settings: Any) -> dict:

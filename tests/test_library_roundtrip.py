@@ -214,10 +214,20 @@ def test_import_export_and_train_target(msr_files, tmp_path):
     assert motion.trajectories["human"].n_frames == motion.recording.n_frames
     assert import_recording(lib, msr_files[0], angles=False).name == motion.name + " (2)"
     csv = tmp_path / "angles.csv"
-    assert export_angles_csv(motion, csv) == "human"
+    assert export_angles_csv(motion, csv, which="human") == "human"
     back = read_trajectory_csv(csv)
     assert back.joints == motion.trajectories["human"].joints
     np.testing.assert_allclose(back.angles, motion.trajectories["human"].angles, atol=1e-6, equal_nan=True)
+    # by default an untrained take exports the robot angles train learns from (they read back as a robot CSV)
+    from core.capture.pipeline import clip_to_robot
+    from core.io.library.transfer import read_robot_angles_csv
+    from core.robot import load_profile
+
+    robot_csv = tmp_path / "robot.csv"
+    assert "robot" not in motion.trajectories and export_angles_csv(motion, robot_csv) == "robot"
+    expected = clip_to_robot(motion.recording, load_profile("bioloid"))
+    back = read_robot_angles_csv(robot_csv, load_profile("bioloid"))
+    np.testing.assert_allclose(back.angles, expected.angles, atol=1e-6, equal_nan=True)
     with pytest.raises(LibraryError, match="no learned model"):
         export_model_json(motion, tmp_path / "m.json")
 

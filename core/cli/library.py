@@ -77,7 +77,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     a = actions.add_parser("export", help="write a motion's angles (.csv) or model (.json)")
     a.add_argument("name")
     a.add_argument("-o", "--output", required=True, type=Path, help="OUT.csv (angles) or OUT.json (model)")
-    a.add_argument("--which", help="trajectory label for CSV (default robot, else human)")
+    a.add_argument("--which", help="trajectory label for CSV (default robot: stored, else computed from the "
+                                   "recording as train does; else human)")
     a.set_defaults(func=_export)
     a = actions.add_parser("merge", help="add every motion of another library")
     a.add_argument("other", type=Path)

@@ -168,28 +168,57 @@ def _default_name(path: Path) -> str:
     return stem or "recording"
 
 
-def export_angles_csv(motion: Motion, out: str | Path, which: str | None = None) -> str:
+def robot_angles(motion: Motion, profile: "RobotProfile") -> JointTrajectory | None:
+    """The robot joint angles a motion is learned on, shape (n_frames, n_joints) degrees, or None.
+
+    The stored ``"robot"`` trajectory, else the recording through the capture
+    pipeline (the robot's arm chains solved on the positions: what ``train``,
+    the benchmarks and the live feed use), else the ``"human"`` angles
+    retargeted. The order matters: the paper's human angles hold no upper-arm
+    twist, so a forearm rebuilt from them lies in another plane than the
+    person's (on the Bandai waves and MSR clips the two paths differed by 2-14
+    degrees median, up to 170).
+    """
+    if "robot" in motion.trajectories:
+        return motion.trajectories["robot"]
+    if motion.recording is not None and motion.recording.n_frames > 0:
+        from core.capture.pipeline import clip_to_robot
+
+        return clip_to_robot(motion.recording, profile)
+    if "human" in motion.trajectories:
+        return profile.retarget(motion.trajectories["human"])
+    return None
+
+
+def export_angles_csv(motion: Motion, out: str | Path, which: str | None = None,
+                      profile: "RobotProfile | None" = None) -> str:
     """Write one of a motion's trajectories as CSV; return its label.
 
-    ``which`` picks the label; by default ``"robot"`` if present, else
-    ``"human"``, else the only one there is.
+    ``which`` picks the label; by default ``"robot"``: the stored robot
+    angles, else those :func:`robot_angles` computes from the recording (so
+    an imported take exports angles that ``train`` and ``library add`` read
+    back), else ``"human"``, else the only one there is. ``profile``: the
+    robot the angles are computed for (default the motion's, else bioloid).
     """
-    if not motion.trajectories:
+    computable = "robot" in motion.trajectories or (motion.recording is not None and motion.recording.n_frames > 0)
+    if not motion.trajectories and not computable:
         raise LibraryError(f"motion {motion.name!r} has no joint-angle trajectories to export")
     if which is None:
-        for preferred in ("robot", "human"):
-            if preferred in motion.trajectories:
-                which = preferred
-                break
-        else:
-            which = next(iter(motion.trajectories))
-    if which not in motion.trajectories:
+        which = "robot" if computable else ("human" if "human" in motion.trajectories
+                                            else next(iter(motion.trajectories)))
+    if which == "robot" and "robot" not in motion.trajectories:
+        from core.robot import load_profile
+
+        trajectory = robot_angles(motion, profile or load_profile(motion.robot_profile or "bioloid"))
+    else:
+        trajectory = motion.trajectories.get(which)
+    if trajectory is None:
         raise LibraryError(f"motion {motion.name!r} has no trajectory {which!r} "
-                           f"(it has {', '.join(motion.trajectories)})")
+                           f"(it has {', '.join(motion.trajectories) or 'none'})")
     from core.io.trajectory_csv import write_trajectory_csv
 
     try:
-        write_trajectory_csv(motion.trajectories[which], out)
+        write_trajectory_csv(trajectory, out)
     except ValueError as exc:
         raise LibraryError(f"cannot export motion {motion.name!r} as CSV: {exc}") from None
     return which
