@@ -107,6 +107,30 @@ def test_trajectory_accepts_bom_crlf_spaces_and_comments(tmp_path):
     assert np.isnan(traj.angles[1, 0]) and traj.angles[1, 1] == 3.0
 
 
+@pytest.mark.parametrize("sep", [";", "\t"])
+def test_trajectory_from_a_spreadsheet_with_semicolons_and_decimal_commas(tmp_path, sep):
+    # LibreOffice / Excel in a locale with a decimal comma save "CSV" like this
+    path = tmp_path / "edited.csv"
+    rows = ["# robot=bioloid", f"time{sep}r_elbow{sep}r_shoulder_pitch", f"0{sep}1,5{sep}2", f"0,5{sep}{sep}3,25"]
+    path.write_text("\r\n".join(rows) + "\r\n")
+    traj = read_trajectory_csv(path)
+    assert traj.joints == ("r_elbow", "r_shoulder_pitch") and traj.meta["robot"] == "bioloid"
+    np.testing.assert_allclose(traj.times, [0.0, 0.5])
+    assert traj.angles[0, 0] == 1.5 and np.isnan(traj.angles[1, 0]) and traj.angles[1, 1] == 3.25
+    path.write_text(f"time{sep}a\n0{sep}1\n0,1{sep}x\n")
+    with pytest.raises(InputFormatError, match="non-numeric") as info:
+        read_trajectory_csv(path)
+    assert info.value.line == 3
+
+
+def test_a_comma_file_keeps_commas_as_separators(tmp_path):
+    # a header with commas decides: a semicolon inside a comma file is not a separator
+    path = tmp_path / "w.csv"
+    path.write_text("time,a\n0,1;5\n")
+    with pytest.raises(InputFormatError, match="non-numeric"):
+        read_trajectory_csv(path)
+
+
 @pytest.mark.parametrize("text,line,message", [
     ("time,a,b\n0,1,2\n0.1,3\n", 3, "expected 3 cells"),
     ("time,a,b\n0,1,2\n0.1,3,4,5\n", 3, "expected 3 cells"),

@@ -7,7 +7,11 @@ This is what ``python -m core angles INPUT -o OUT.csv`` writes::
     0.0333333333,12.75,,41.5
 
 * Plain comma-separated text, UTF-8 (a byte-order mark is accepted), one
-  header line. Lines starting with ``#`` *before* the header are comments;
+  header line. A file whose header has no comma but semicolons (or tabs) is
+  read with that separator and a decimal comma accepted (``0,5``): what
+  LibreOffice and Excel save as CSV in locales with a decimal comma, so an
+  exported file edited in a spreadsheet reads back. Files are always written
+  with commas. Lines starting with ``#`` *before* the header are comments;
   ``# key=value`` comments are kept in ``JointTrajectory.meta``. Blank lines
   are ignored.
 * ``time`` must be the first column, finite and strictly increasing.
@@ -99,6 +103,20 @@ def _parse_row(cells: list[str], names: list[str], path: Path, line: int) -> lis
     return [_parse_cell(c, path, line, name) for c, name in zip(cells, names)]
 
 
+def _separator(text: str) -> str:
+    """The cell separator: ``,`` unless the header line has none and has ``;`` or a tab (spreadsheet CSV)."""
+    for raw in text.splitlines():
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        if "," not in line:
+            for sep in (";", "\t"):
+                if sep in line:
+                    return sep
+        return ","
+    return ","
+
+
 def read_csv_table(path: str | Path, text: str | None = None) -> CsvTable:
     """Parse a ``time,...`` CSV file into a :class:`CsvTable`.
 
@@ -125,7 +143,8 @@ def read_csv_table(path: str | Path, text: str | None = None) -> CsvTable:
     times: list[float] = []
     rows: list[list[float]] = []
     lines: list[int] = []
-    reader = csv.reader(io.StringIO(text, newline=""))
+    sep = _separator(text)
+    reader = csv.reader(io.StringIO(text, newline=""), delimiter=sep)
     line = 0
     while True:
         try:
@@ -140,7 +159,7 @@ def read_csv_table(path: str | Path, text: str | None = None) -> CsvTable:
         if header is None:
             first = cells[0].strip()
             if first.startswith("#"):
-                body = ",".join(cells).lstrip("#").strip()
+                body = sep.join(cells).lstrip("#").strip()
                 if "=" in body:
                     key, _, value = body.partition("=")
                     comments[key.strip()] = value.strip()
@@ -151,6 +170,8 @@ def read_csv_table(path: str | Path, text: str | None = None) -> CsvTable:
             continue
         if len(cells) != len(header):
             raise InputFormatError(f"expected {len(header)} cells (as in the header), found {len(cells)}", path, line)
+        if sep != ",":
+            cells = [c.replace(",", ".") for c in cells]      # a spreadsheet's decimal comma
         t = _parse_cell(cells[0], path, line, "time")
         if math.isnan(t):
             raise InputFormatError("empty time cell", path, line)
