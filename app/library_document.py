@@ -103,7 +103,7 @@ class LibraryDocument(QObject):
             self.report_error(f"open {path}: {exc}", repr(exc))
             return False
         self._replace(lib)
-        self.statusMessage.emit(f"opened {path} ({len(lib)} motions)")
+        self.statusMessage.emit(f"opened {path} ({len(lib)} motion{'' if len(lib) == 1 else 's'})")
         return True
 
     def save_library(self, path: str | Path | None = None) -> bool:

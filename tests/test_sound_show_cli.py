@@ -53,6 +53,7 @@ def test_store_a_sound_define_a_show_and_play_it_with_speech(tmp_path):
     speech, sr2 = sf.read(str(tmp_path / "heard.2.wav"))
     assert sr2 == 22050 and abs(speech[: int(0.2 * sr2)]).max() < 1e-3 < abs(speech).max()   # speech at 0.2 s
     assert "motion 'bow' has no soundtrack" not in r.stderr           # it has speech
+    assert f"sound written to {out}, {tmp_path / 'heard.2.wav'} (one file per item with sound" in r.stdout
 
 
 def test_a_motion_whose_sound_is_missing_plays_silently_and_says_so(tmp_path):
@@ -65,6 +66,7 @@ def test_a_motion_whose_sound_is_missing_plays_silently_and_says_so(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "warning: motion 'wave' has no soundtrack: it plays silently" in r.stderr
     assert r.stderr.count("silently") == 1, r.stderr          # said once, naming the motion
+    assert "no item had a sound, no WAV written" in r.stdout and not (tmp_path / "o.wav").exists()
     bad = core("show", f"{lib_path}::nothing", "--sink", "mujoco", "--audio", "none")
     assert bad.returncode == 2 and "no show or motion 'nothing'" in bad.stderr
 

@@ -83,7 +83,8 @@ class LibraryPanel(QWidget):
     def reload(self) -> None:
         lib = self._model.library
         star = " *" if lib.dirty else ""
-        self.path_label.setText(f"{lib.path or '(unsaved library)'}{star}: {len(lib)} motions")
+        count = f"{len(lib)} motion{'' if len(lib) == 1 else 's'}"
+        self.path_label.setText(f"{lib.path or '(unsaved library)'}{star}: {count}")
         self.table.blockSignals(True)
         self.table.setRowCount(len(lib))
         for r, m in enumerate(lib):

@@ -202,7 +202,20 @@ def _play(args, lib, name: str) -> int:
             if output is not None:
                 output.close()
         print_summary(engine, result.state)
+        _report_written(output)
         return result.exit_code()
+
+
+def _report_written(output) -> None:
+    """Where a WAV output put the sound: one file per sound started (FILE, then FILE.2.wav ...)."""
+    written = getattr(output, "written", None)
+    if written:
+        print(f"  sound written to {', '.join(str(p) for p in written)}"
+              + (" (one file per item with sound, in order)" if len(written) > 1 else ""), flush=True)
+    elif written is not None:
+        print("  sound: no item had a sound, no WAV written", flush=True)
+    if getattr(output, "error", None):
+        print(f"warning: sound output: {output.error}", file=sys.stderr, flush=True)
 
 
 def _start_voice(args, engine, lib):
