@@ -12,6 +12,7 @@ also when the engine thread is stuck (see ``core/cli/_engine_run.py``).
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 
@@ -204,7 +205,9 @@ class SustainScript:
         if not self.finishing and state.holding:
             if self.held_since is None:
                 self.held_since = now
-                print(f"holding the loop (section {state.section}) for {self.seconds:g} s", flush=True)
+                how_long = f"for {self.seconds:g} s" if math.isfinite(self.seconds) else \
+                    "until Ctrl-C or an emergency stop"
+                print(f"holding the loop (section {state.section}) {how_long}", flush=True)
             if now - self.held_since >= self.seconds:
                 self.finishing = True
                 await_engine(self.engine, self.engine.finish(), "finish")
