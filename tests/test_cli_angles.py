@@ -83,6 +83,9 @@ def test_bvh_input_gives_head_yaw(tmp_path: Path) -> None:
     assert yaw == pytest.approx([f[2] for f in FRAMES], abs=1.0)
     proc = run_core("angles", str(src), "--cutoff", "-1", "-o", str(out))
     assert proc.returncode != 0 and "--cutoff" in proc.stderr
+    proc = run_core("angles", str(src), "-o", str(tmp_path / "angles.json"))     # CSV text in a .json file
+    assert proc.returncode == 2 and "name the output OUT.csv" in proc.stderr
+    assert not (tmp_path / "angles.json").exists()
 
 
 def test_missing_file_fails_naming_it(tmp_path: Path) -> None:

@@ -54,6 +54,8 @@ def run(args: argparse.Namespace) -> int:
     from core.joint_roles import load_joint_map, require_roles
     from core.robot import load_profile
 
+    if Path(args.output).suffix.lower() != ".csv":
+        raise UPGError(f"{args.output}: angles are written as CSV; name the output OUT.csv")
     joint_map = load_joint_map(args.joint_map) if args.joint_map else None
     clip = load_skeleton(args.input, args.format, joint_map=joint_map, up=args.up)
     if clip.n_frames == 0:
