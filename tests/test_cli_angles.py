@@ -200,6 +200,11 @@ def test_train_takes_the_same_rig_options_and_an_angle_csv(tmp_path: Path) -> No
     out = tmp_path / "demo.json"
     proc = run_core("train", str(angles_csv), "-o", str(out))
     assert proc.returncode == 0, proc.stderr
+    # an output train cannot write is refused before the learning, naming it (-o x.csv wrote JSON into x.csv)
+    bad = run_core("train", str(angles_csv), "-o", str(tmp_path / "motion.csv"))
+    assert bad.returncode == 2 and "OUT.json" in bad.stderr and not (tmp_path / "motion.csv").exists()
+    bad = run_core("train", str(angles_csv), "-o", str(tmp_path / "nowhere" / "m.json"))
+    assert bad.returncode == 2 and "does not exist" in bad.stderr and "NRMSE" not in bad.stdout
     motion = LearnedMotion.from_json(out.read_text())
     header, rows = read_rows(angles_csv)
     assert set(motion.joint_names) <= set(header[1:]) and "r_shoulder_pitch" in motion.joint_names

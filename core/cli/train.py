@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -48,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
 
     from core.capture.pipeline import clip_to_robot
     from core.errors import UPGError
-    from core.io.atomic import atomic_write_text
+    from core.io.atomic import atomic_write_text, output_folder_problem
     from core.io.library.transfer import is_library_spec, read_robot_angles_csv
     from core.io.trajectory_csv import is_joint_angle_csv
     from core.joint_roles import load_joint_map
@@ -59,6 +60,12 @@ def run(args: argparse.Namespace) -> int:
     from core.robot import load_profile
 
     limit_blas_threads(1)
+    if "::" not in args.output:      # checked before the work: a learner may take minutes
+        if Path(args.output).suffix.lower() != ".json":
+            raise UPGError(f"{args.output}: a motion is written as JSON (OUT.json) or into a library (LIB::NAME)")
+        problem = output_folder_problem(args.output)
+        if problem:
+            raise UPGError(f"{args.output}: cannot write the motion: {problem}")
     profile = load_profile(args.robot)
     if is_library_spec(args.input):
         if args.joint_map or args.up != "auto":
