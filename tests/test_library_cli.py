@@ -198,3 +198,22 @@ def test_add_robot_joint_angles_from_a_csv(tmp_path):
     assert out.returncode == 2 and "human.csv, line 1: unknown joint 'left_shoulder_pitch'" in out.stderr
     assert cli(lib, "add", csv_path, "--up", "z").returncode == 2
     assert lib.read_bytes() == before
+
+
+def test_export_into_a_missing_folder_names_the_file_not_a_temporary(tmp_path):
+    from core.io.atomic import atomic_write_bytes
+    from core.io.trajectory_csv import write_trajectory_csv
+    from core.trajectory import JointTrajectory
+
+    t = np.arange(30) / 30.0
+    csv_path = tmp_path / "edited.csv"
+    write_trajectory_csv(JointTrajectory(t, np.column_stack([40 + 10 * t, 30 - 5 * t]),
+                                         ("r_shoulder_pitch", "r_elbow")), csv_path)
+    lib = tmp_path / "a.upglib"
+    assert cli(lib, "add", csv_path).returncode == 0
+    target = tmp_path / "nowhere" / "out.csv"
+    out = cli(lib, "export", "edited", "-o", target)
+    assert out.returncode == 2 and out.stderr.strip() == f"error: {target}: the folder '{target.parent}' does not exist"
+    with pytest.raises(FileNotFoundError) as info:
+        atomic_write_bytes(target, b"x")
+    assert info.value.filename == str(target) and ".tmp" not in str(info.value)

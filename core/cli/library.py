@@ -303,16 +303,12 @@ def main(argv: list[str] | None = None) -> int:
     """
     import sys
 
-    from core.errors import UPGError
+    from core.cli import _run     # the package's own error reporting (the package is imported already)
 
     parser = argparse.ArgumentParser(prog="python -m core")
     register(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["library", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return int(args.func(args) or 0)
-    except UPGError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    return _run(args)
 
 
 if __name__ == "__main__":

@@ -27,7 +27,11 @@ def atomic_write_bytes(path: str | Path, data: bytes, keep_backup: bool = False)
     """
     path = Path(path)
     directory = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    except OSError as exc:
+        # the temporary's random name means nothing to the user: name the target and why
+        raise type(exc)(exc.errno, output_folder_problem(path) or exc.strerror, str(path)) from None
     try:
         # mkstemp makes the file 0600; give it the mode the target has (or would get).
         os.chmod(tmp, _target_mode(path))
