@@ -115,6 +115,15 @@ def test_help_works() -> None:
     assert proc.returncode == 0 and "--robot" in proc.stdout and "INPUT" in proc.stdout
 
 
+@pytest.mark.parametrize("topic", ["capture", "learn", "recognize", "sound"])
+def test_a_bench_json_output_in_a_missing_folder_is_refused_before_the_run(tmp_path: Path, topic: str) -> None:
+    out = tmp_path / "nowhere" / "figures.json"
+    args = [str(tmp_path)] if topic in ("capture", "learn", "recognize") else []
+    proc = run_core("bench", topic, *args, "--json", str(out))
+    assert proc.returncode == 2 and f"--json {out}: the folder" in proc.stderr, proc.stdout + proc.stderr
+    assert proc.stdout == ""        # nothing ran
+
+
 def test_bench_capture_reports_artefacts_speed_and_json(msr_files: list[Path], tmp_path: Path) -> None:
     folders = []
     for name, files in (("few", msr_files[:3]), ("more", msr_files[3:5])):

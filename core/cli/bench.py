@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import sys
 
 # topic -> (module, help)
 TOPICS: dict[str, tuple[str, str]] = {
@@ -52,4 +53,13 @@ def main(argv: list[str]) -> int:
         return 2
     parser = argparse.ArgumentParser(prog=f"python -m core bench {topic}", description=help_text)
     getattr(module, f"add_{topic}_bench_args")(parser)
-    return int(getattr(module, f"run_{topic}_bench")(parser.parse_args(rest)) or 0)
+    args = parser.parse_args(rest)
+    json_out = getattr(args, "json", None)
+    if json_out:    # checked before the run: a benchmark takes seconds to minutes, its figures would be lost
+        from core.io.atomic import output_folder_problem
+
+        problem = output_folder_problem(json_out)
+        if problem:
+            print(f"error: --json {json_out}: {problem}", file=sys.stderr)
+            return 2
+    return int(getattr(module, f"run_{topic}_bench")(args) or 0)
