@@ -344,3 +344,9 @@ def test_switch_interval_is_lowered_while_engines_run_and_restored_after():
         a.shutdown()
         b.shutdown()
     assert sys.getswitchinterval() == pytest.approx(before)
+
+
+@pytest.mark.parametrize("rate", [0.0, -10.0, float("nan"), 5000.0])
+def test_a_tick_rate_the_loop_cannot_keep_is_refused(rate):
+    with pytest.raises(PlaybackError, match="tick rate must be above 0 and at most 1000 Hz"):
+        PlaybackEngine(PROFILE, [RecordingSink("r", len(PROFILE.joints))], rate_hz=rate, realtime=False)

@@ -146,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
     from core.cli._engine_run import await_engine, drive_engine, print_summary
     from core.playback.engine import PlaybackEngine
 
-    if args.rate <= 0 or (args.seconds is not None and args.seconds < 0):
+    if not args.rate > 0 or (args.seconds is not None and not args.seconds >= 0):
         raise SinkSpecError("--rate must be positive and --seconds >= 0")
     profile = load_profile(args.robot)
     motion = load_motion(args.motion, profile)

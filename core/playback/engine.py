@@ -45,6 +45,9 @@ __all__ = ["PlaybackEngine", "PlaybackError", "default_player_factory"]
 SWITCH_INTERVAL_S = 0.0005
 #: How close (degrees, every joint) the stop must come to rest to count as there.
 REST_REACHED_DEG = 0.5
+#: Highest tick rate: a Sync Write of 18 AX-12A goals takes about 0.6 ms at 1 Mbps and a tick
+#: costs 0.2-1 ms of Python, so above 1 kHz every tick overruns (5 kHz asked: 3.9 kHz got, 2,179 overruns/s).
+MAX_RATE_HZ = 1000.0
 
 # Engines running now, and the switch interval from before the first one started:
 # the last engine to stop restores it (the setting is process-wide).
@@ -123,6 +126,8 @@ class PlaybackEngine(EngineCommands, EngineEmergency):
                  arrival_sync: bool = False, realtime: bool = True,
                  engine_watchdog: WatchdogConfig | None = WatchdogConfig(),
                  clock: Callable[[], float] = time.monotonic):
+        if not 0 < rate_hz <= MAX_RATE_HZ:     # also refuses NaN
+            raise PlaybackError(f"tick rate must be above 0 and at most {MAX_RATE_HZ:g} Hz, got {rate_hz!r}")
         names = [s.name for s in sinks]
         if len(set(names)) != len(names):
             raise PlaybackError(f"sink names must be unique, got {names}")
