@@ -43,6 +43,15 @@ def test_teach_and_bind_are_saved_and_bad_bindings_are_refused(show):
         assert show.read_bytes() == before
 
 
+def test_a_library_that_does_not_exist_is_named_not_read_as_empty(tmp_path):
+    missing = tmp_path / "shwo.upglib"
+    for args in ([], ["--mode", "copy", "--sink", "mujoco"]):
+        r = _game("--library", str(missing), *args)
+        assert r.returncode == 2 and f"{missing}: no such library" in r.stderr, r.stdout + r.stderr
+    assert not missing.exists()
+    assert _game("--library", str(missing), "--teach-demo").returncode == 0 and missing.exists()
+
+
 def test_command_mode_needs_a_vocabulary(show):
     r = _game("--library", str(show), "--mode", "command", "--sink", "mujoco", "--seconds", "1")
     assert r.returncode == 2 and "needs gestures and idle/random (null) takes" in r.stderr

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 from core.errors import UPGError
 
@@ -52,6 +53,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from core.io.library import Library
 
+    if not Path(args.library).exists() and not args.teach_demo and args.mode != "free":
+        # a mistyped path would read as an empty vocabulary; only --teach-demo creates a library here
+        raise GameError(f"{args.library}: no such library (--teach-demo creates one with the demo's gestures; "
+                        "motions go in with train/record -o LIB::NAME)")
     lib = Library.open_or_create(args.library)
     changed = _edit_vocabulary(lib, args)
     if changed:
