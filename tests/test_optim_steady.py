@@ -80,3 +80,35 @@ def test_adjusted_share_discounts_short_spans():
     assert adjusted_share(0.9, 10.0, s) > adjusted_share(0.9, 3.0, s)
     assert adjusted_share(0.6, 3.0, s) < 0.5 < adjusted_share(0.6, 20.0, s)
     assert adjusted_share(0.99, 0.5, s) == -np.inf        # fewer numbers than the fit has
+
+
+def test_harmonics_stay_below_what_the_samples_can_show():
+    from core.optim.structure import harmonics_below
+
+    t15, t30 = np.arange(60) / 15.0, np.arange(60) / 30.0
+    assert harmonics_below(2 * np.pi * 3.3, t15, 3) == 2      # 6.6 Hz <= 0.45 * 15 < 9.9 Hz
+    assert harmonics_below(2 * np.pi * 7.0, t15, 3) == 1      # never none: the clock itself was searched
+    assert harmonics_below(2 * np.pi * 1.2, t30, 3) == 3      # a wave at 30 fps keeps all three
+
+
+def test_no_learned_joint_swings_far_outside_what_the_performer_did(msr_files):
+    # Two faults made motions the performer never did: harmonics above what 15 fps can show (an elbow
+    # swung from 144 to -105 degrees between samples), and goals in force where the tracker had lost
+    # the arm (a shoulder kept in -16..40 degrees was driven to 144 inside a 0.6 s gap).
+    from core.optim.data import clip_trajectory
+    from core.upg.rollout import rollout_motion
+
+    worst = (0.0, "")
+    for path in msr_files:
+        trajectory = clip_trajectory(path)
+        motion = fit(trajectory, "fast")
+        rollout = rollout_motion(motion, np.arange(0, motion.duration, 0.01))
+        for i, joint in enumerate(motion.joint_names):
+            c = trajectory.joints.index(joint)
+            seen = trajectory.angles[trajectory.valid[:, c], c]
+            if seen.size < 2:
+                continue
+            span = max(float(np.ptp(seen)), 10.0)
+            beyond = max(0.0, rollout[:, i].max() - seen.max(), seen.min() - rollout[:, i].min()) / span
+            worst = max(worst, (beyond, f"{path.name} {joint}"))
+    assert worst[0] < 1.0, worst

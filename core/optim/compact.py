@@ -25,8 +25,8 @@ from core.optim.metrics import bandpass
 from core.optim.goals import GoalSearch, JointData, floor_squared, select_goal_times
 from core.upg.limits import MIN_KNOT_SPACING_S
 from core.optim.structure import (Structure, StructureSettings, complex_envelope, goal_step_basis, harmonic_columns,
-                                  loop_envelope, loop_span, octave_below, refine_frequency, shared_frequency,
-                                  wave_fit_sse)
+                                  harmonics_below, loop_envelope, loop_span, octave_below, refine_frequency,
+                                  shared_frequency, wave_fit_sse)
 from core.optim.steady import steady_run
 
 OBSERVE_END = 1.0
@@ -103,7 +103,10 @@ def find_structure(problem, settings) -> Structure:
     criterion["chosen"] = crit
     if start is None:
         return Structure(omega, 0, None, None, times, b, criterion, ramps)
-    return Structure(omega, s.max_harmonics, start, end, times, b, criterion, ramps)
+    # only harmonics the samples can show: above 0.45 of the sampling rate a harmonic fits the
+    # samples through its alias and swings wildly between them (an MSR draw-circle at 15 fps got
+    # a 3.3 Hz clock whose 3rd harmonic, 9.9 Hz, swung the elbow from 144 to -105 degrees in 60 ms)
+    return Structure(omega, harmonics_below(omega, t, s.max_harmonics), start, end, times, b, criterion, ramps)
 
 
 def merge_close_changes(times: np.ndarray, ramps: np.ndarray,
@@ -304,7 +307,8 @@ def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
     omega = refine_frequency(t, waves, omega, s.max_harmonics, inside.astype(float))
     w = waves[inside]
     total = float(np.sum((w - w.mean(axis=0)) ** 2))
-    explained = 1.0 - float(wave_fit_sse(t[inside], w, np.array([omega]), s.max_harmonics)[0]) / max(total, 1e-300)
+    sse = float(wave_fit_sse(t[inside], w, np.array([omega]), harmonics_below(omega, t, s.max_harmonics))[0])
+    explained = 1.0 - sse / max(total, 1e-300)
     if explained < RHYTHM_SHARE:
         # the waving changed tempo inside the span: the loop is its longest steady run, if any
         run = steady_run(t, waves, omega, loop, s_band, RHYTHM_SHARE)

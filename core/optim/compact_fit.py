@@ -22,6 +22,11 @@ _RIDGE = 1e-6
 GOAL_MARGIN = 2.0
 #: The initial value and the last goal stay within this share of the range beyond the samples' range.
 END_MARGIN = 0.1
+#: A goal in force over fewer valid samples than this share of its frames (the tracker lost the
+#: person there) is held within END_MARGIN too: no sample tells its aim from an extrapolation. (An
+#: MSR clip that lost 0.6 s mid-raise got a goal of 144 degrees inside the gap for a shoulder the
+#: performer kept between -16 and 40.)
+MIN_GOAL_COVERAGE = 0.5
 
 
 @dataclass
@@ -64,6 +69,21 @@ def goal_value_columns(steps: np.ndarray) -> np.ndarray:
     return np.column_stack([1.0 - steps[:, 0], cols])
 
 
+def goal_coverage(times: np.ndarray, valid: np.ndarray, goal_times: np.ndarray) -> np.ndarray:
+    """Share of valid samples among the frames where each goal is in force, shape (K,).
+
+    Goal k is in force from ``goal_times[k]`` to the next goal (the last to the
+    end); a goal in force for less than a frame is judged on the frame after it.
+    """
+    edges = np.searchsorted(times, np.append(goal_times, np.inf), side="left")
+    out = np.zeros(goal_times.size)
+    for k in range(goal_times.size):
+        a, b = int(edges[k]), int(edges[k + 1])
+        b = max(b, min(a + 1, times.size))
+        out[k] = float(np.mean(valid[a:b])) if b > a else 0.0
+    return out
+
+
 def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, times: np.ndarray,
               st: Structure, steps: dict, envelope: np.ndarray, prune: bool = True) -> JointFit:
     """Least-squares numbers of one joint inside a structure.
@@ -72,9 +92,10 @@ def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, ti
     it); its goals are held within its samples' range widened by
     :data:`GOAL_MARGIN` of it on each side (a goal may lie past the posture
     it drives to, so that a critically damped system gets there in time, but
-    not by more), its initial value and last goal (the posture it ends in)
-    within :data:`END_MARGIN`; harmonics the information criterion does not
-    pay for are dropped.
+    not by more), its initial value, its last goal (the posture it ends in)
+    and goals in force where the tracker lost the joint
+    (:data:`MIN_GOAL_COVERAGE`) within :data:`END_MARGIN`; harmonics the
+    information criterion does not pay for are dropped.
 
     Parameters
     ----------
@@ -99,6 +120,8 @@ def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, ti
     lo = np.full(k + 1, float(y.min()) - GOAL_MARGIN)
     hi = np.full(k + 1, float(y.max()) + GOAL_MARGIN)
     lo[[0, -1]], hi[[0, -1]] = float(y.min()) - END_MARGIN, float(y.max()) + END_MARGIN
+    unseen = 1 + np.flatnonzero(goal_coverage(times, v, st.goal_times) < MIN_GOAL_COVERAGE)
+    lo[unseen], hi[unseen] = float(y.min()) - END_MARGIN, float(y.max()) + END_MARGIN
     n_eff = max(min(float(n), EFFECTIVE_SAMPLES_PER_S * float(times[-1] - times[0])), 2.0)
     extra = 1 if len(steps) > 1 else 0      # a chosen stiffness is a fitted number
     all_cols = harmonic_columns(times, envelope, st.omega, st.harmonics)[v] if st.harmonics else None

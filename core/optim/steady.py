@@ -25,7 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.optim.structure import StructureSettings, _parabola_vertex, octave_below, refine_frequency, wave_fit_sse
+from core.optim.structure import (StructureSettings, _parabola_vertex, harmonics_below, octave_below, refine_frequency,
+                                  wave_fit_sse)
 
 #: Tempi (ratio) that count as one steady tempo while runs are formed; the
 #: final test of a run (one clock over all of it) is what decides.
@@ -162,7 +163,7 @@ def steady_run(times: np.ndarray, waves: np.ndarray, omega: float, span: tuple[f
         w_run = octave_below(times, waves, w_run, s, weights)
         if end - start < STEADY_MIN_CYCLES * 2 * np.pi / w_run:
             continue
-        got = _explained(times[inside], waves[inside], w_run, s.max_harmonics)
+        got = _explained(times[inside], waves[inside], w_run, harmonics_below(w_run, times, s.max_harmonics))
         if adjusted_share(got, end - start, s) >= share:
             passed.append((w_run, start, end, got))
     if not passed:

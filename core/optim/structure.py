@@ -86,7 +86,8 @@ class Structure:
     omega : float
         Clock angular frequency (rad/s); ``2 pi`` when there is no rhythm.
     harmonics : int
-        H: oscillators per joint at ``1..H`` times the clock (0 without a loop).
+        H: oscillators per joint at ``1..H`` times the clock (0 without a loop); never
+        above 0.45 of the data's sampling rate (:func:`harmonics_below`).
     loop_start : float or None
         Start of the loop (s); None: a purely discrete motion.
     loop_end : float or None
@@ -211,6 +212,12 @@ def harmonic_columns(times: np.ndarray, envelope: np.ndarray, omega: float, harm
 def _trend(times: np.ndarray) -> np.ndarray:
     span = max(float(times[-1] - times[0]), 1e-9)
     return np.vander(2 * (times - times[0]) / span - 1, 4)
+
+
+def harmonics_below(omega: float, times: np.ndarray, max_harmonics: int) -> int:
+    """How many harmonics of the clock (rad/s) samples at ``times`` can show: up to 0.45 of their rate (>= 1)."""
+    fs = 1.0 / float(np.median(np.diff(times)))
+    return int(max(1, min(max_harmonics, np.floor(0.45 * fs / (omega / (2 * np.pi)) + 1e-9))))
 
 
 def wave_fit_sse(times: np.ndarray, waves: np.ndarray, omegas: np.ndarray, harmonics: int,
