@@ -91,17 +91,19 @@ def test_harmonics_stay_below_what_the_samples_can_show():
     assert harmonics_below(2 * np.pi * 1.2, t30, 3) == 3      # a wave at 30 fps keeps all three
 
 
-def test_no_learned_joint_swings_far_outside_what_the_performer_did(msr_files):
-    # Two faults made motions the performer never did: harmonics above what 15 fps can show (an elbow
-    # swung from 144 to -105 degrees between samples), and goals in force where the tracker had lost
-    # the arm (a shoulder kept in -16..40 degrees was driven to 144 inside a 0.6 s gap).
+@pytest.mark.parametrize("learner", ["fast", "enac"])
+def test_no_learned_joint_swings_far_outside_what_the_performer_did(msr_files, learner):
+    # Faults that made motions the performer never did: harmonics above what 15 fps can show (an elbow
+    # swung from 144 to -105 degrees between samples), goals in force where the tracker had lost the
+    # arm (a shoulder kept in -16..40 degrees was driven to 144 inside a 0.6 s gap), and eNAC's
+    # unbounded initial value (pulled to 0 degrees when the tracker found the arm late).
     from core.optim.data import clip_trajectory
     from core.upg.rollout import rollout_motion
 
     worst = (0.0, "")
     for path in msr_files:
         trajectory = clip_trajectory(path)
-        motion = fit(trajectory, "fast")
+        motion = fit(trajectory, learner)
         rollout = rollout_motion(motion, np.arange(0, motion.duration, 0.01))
         for i, joint in enumerate(motion.joint_names):
             c = trajectory.joints.index(joint)

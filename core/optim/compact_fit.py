@@ -84,17 +84,46 @@ def goal_coverage(times: np.ndarray, valid: np.ndarray, goal_times: np.ndarray) 
     return out
 
 
+def goal_bounds(values: np.ndarray, valid: np.ndarray, scale: float, times: np.ndarray,
+                goal_times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of ``[y0, goals...]`` in units of ``scale`` (the joint's range), shapes (K + 1,).
+
+    The initial value, the last goal (the posture the motion ends in and
+    holds) and goals in force where the tracker lost the joint
+    (:data:`MIN_GOAL_COVERAGE`) stay within :data:`END_MARGIN` of the samples'
+    range; the other goals are aims a critically damped part drives towards,
+    which may lie up to :data:`GOAL_MARGIN` further out. Shared by every
+    learner that fits goals by least squares (fast, eNAC).
+    """
+    y = values[valid] / scale
+    k = goal_times.size
+    lo = np.full(k + 1, float(y.min()) - GOAL_MARGIN)
+    hi = np.full(k + 1, float(y.max()) + GOAL_MARGIN)
+    near = np.concatenate([[0, k], 1 + np.flatnonzero(goal_coverage(times, valid, goal_times) < MIN_GOAL_COVERAGE)])
+    lo[near], hi[near] = float(y.min()) - END_MARGIN, float(y.max()) + END_MARGIN
+    return lo, hi
+
+
+def bounded_least_squares(a: np.ndarray, y: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                          ridge: float = 1e-6) -> np.ndarray:
+    """Ridge least squares ``a @ x ~ y`` (ridge ``ridge * n``) with ``x[:len(lo)]`` in ``[lo, hi]``.
+
+    The plain solve when it keeps the bounds (the usual case), else BVLS.
+    """
+    n_bounded = lo.size
+    ata = a.T @ a + ridge * a.shape[0] * np.eye(a.shape[1])
+    coef = np.linalg.solve(ata, a.T @ y)
+    if np.any(coef[:n_bounded] < lo) or np.any(coef[:n_bounded] > hi):
+        coef = _bounded(a, y, n_bounded, lo, hi, ridge)
+    return coef
+
+
 def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, times: np.ndarray,
               st: Structure, steps: dict, envelope: np.ndarray, prune: bool = True) -> JointFit:
     """Least-squares numbers of one joint inside a structure.
 
     The joint picks its own stiffness from ``steps`` (the criterion pays for
-    it); its goals are held within its samples' range widened by
-    :data:`GOAL_MARGIN` of it on each side (a goal may lie past the posture
-    it drives to, so that a critically damped system gets there in time, but
-    not by more), its initial value, its last goal (the posture it ends in)
-    and goals in force where the tracker lost the joint
-    (:data:`MIN_GOAL_COVERAGE`) within :data:`END_MARGIN`; harmonics the
+    it); its initial value and goals keep :func:`goal_bounds`; harmonics the
     information criterion does not pay for are dropped.
 
     Parameters
@@ -115,13 +144,7 @@ def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, ti
     y = values[v] / scale
     k = st.goal_times.size
     n = int(v.sum())
-    # y0 and the last goal (the posture the motion ends in and holds) stay near postures the data shows;
-    # the other goals are aims a critically damped part drives towards, which may lie further out
-    lo = np.full(k + 1, float(y.min()) - GOAL_MARGIN)
-    hi = np.full(k + 1, float(y.max()) + GOAL_MARGIN)
-    lo[[0, -1]], hi[[0, -1]] = float(y.min()) - END_MARGIN, float(y.max()) + END_MARGIN
-    unseen = 1 + np.flatnonzero(goal_coverage(times, v, st.goal_times) < MIN_GOAL_COVERAGE)
-    lo[unseen], hi[unseen] = float(y.min()) - END_MARGIN, float(y.max()) + END_MARGIN
+    lo, hi = goal_bounds(values, v, scale, times, st.goal_times)
     n_eff = max(min(float(n), EFFECTIVE_SAMPLES_PER_S * float(times[-1] - times[0])), 2.0)
     extra = 1 if len(steps) > 1 else 0      # a chosen stiffness is a fitted number
     all_cols = harmonic_columns(times, envelope, st.omega, st.harmonics)[v] if st.harmonics else None
@@ -132,10 +155,7 @@ def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, ti
             sel = np.concatenate([[2 * (h - 1), 2 * (h - 1) + 1] for h in keep]).astype(int)
             rhythm = all_cols[:, sel]
         a = np.column_stack([disc, rhythm])
-        ata = a.T @ a + _RIDGE * n * np.eye(a.shape[1])
-        coef = np.linalg.solve(ata, a.T @ y)
-        if np.any(coef[:k + 1] < lo) or np.any(coef[:k + 1] > hi):
-            coef = _bounded(a, y, k + 1, lo, hi)
+        coef = bounded_least_squares(a, y, lo, hi, _RIDGE)
         r = y - a @ coef
         return coef, float(r @ r)
 
@@ -169,15 +189,16 @@ def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, ti
                     100.0 * float(np.sqrt(sse / max(n, 1))), float(b))
 
 
-def _bounded(a: np.ndarray, y: np.ndarray, n_bounded: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """The tiny-ridge least squares with the first ``n_bounded`` coefficients in ``[lo, hi]`` (BVLS)."""
+def _bounded(a: np.ndarray, y: np.ndarray, n_bounded: int, lo: np.ndarray, hi: np.ndarray,
+             ridge: float = _RIDGE) -> np.ndarray:
+    """The ridge least squares with the first ``n_bounded`` coefficients in ``[lo, hi]`` (BVLS)."""
     from scipy.optimize import lsq_linear
 
     p = a.shape[1]
     lower = np.full(p, -np.inf)
     upper = np.full(p, np.inf)
     lower[:n_bounded], upper[:n_bounded] = lo, hi
-    a_aug = np.vstack([a, np.sqrt(_RIDGE * a.shape[0]) * np.eye(p)])
+    a_aug = np.vstack([a, np.sqrt(ridge * a.shape[0]) * np.eye(p)])
     y_aug = np.concatenate([y, np.zeros(p)])
     return lsq_linear(a_aug, y_aug, bounds=(lower, upper), method="bvls").x
 

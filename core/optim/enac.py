@@ -36,7 +36,7 @@ import numpy as np
 
 from core.optim.base import Learner, LearnerSettings, register_learner
 from core.optim.compact import find_structure
-from core.optim.compact_fit import goal_value_columns
+from core.optim.compact_fit import bounded_least_squares, goal_bounds, goal_value_columns
 from core.optim.compact_layout import CompactLayout
 from core.optim.structure import goal_step_basis, loop_envelope
 
@@ -137,7 +137,7 @@ class ENACLearner(Learner):
             return lay.motion([], np.zeros((0, lay.dim)), problem.duration, s, const)
         disc = goal_value_columns(goal_step_basis(times, st.goal_times, st.b, s.d, s.dt, st.ramps))
         env = loop_envelope(times, st.loop_start, st.loop_end, s.a, s.c) if st.has_loop else np.zeros_like(times)
-        offsets = [self._offset(disc, j.values, j.valid, j.range_deg) for j in moving]
+        offsets = [self._offset(disc, j.values, j.valid, j.range_deg, times, st.goal_times) for j in moving]
         residual = [j.values - disc @ c for j, c in zip(moving, offsets)]
         err = np.array([_nrmse(r, j) for r, j in zip(residual, moving)])
         reporter(float(np.mean(err)), {}, {}, stage="offset")   # a cancel stops before any unit is trained
@@ -159,7 +159,8 @@ class ENACLearner(Learner):
         for k, j in enumerate(moving):
             osc = sum((_unit_output(lay, times, h + 1, units[k][h][None])[0] for h in range(lay.n_osc)),
                       np.zeros_like(times))
-            coef = self._offset(disc, j.values - osc, j.valid, j.range_deg)  # back-fit the offset
+            coef = self._offset(disc, j.values - osc, j.valid, j.range_deg, times, st.goal_times,
+                                bounds_of=j.values)  # back-fit the offset
             theta = np.concatenate([coef, units[k][:, 0], units[k][:, 1]])
             thetas.append(theta)
             losses.append(_nrmse(j.values - disc @ coef - osc, j))
@@ -167,11 +168,16 @@ class ENACLearner(Learner):
         motion.meta["coupling"] = _coupling(motion)
         return motion
 
-    def _offset(self, disc: np.ndarray, values: np.ndarray, valid: np.ndarray, scale: float) -> np.ndarray:
-        """``[y0, goals]`` (deg) by ridge least squares through the discrete part's linear response."""
-        a = disc[valid]
-        y = values[valid] / scale
-        coef = np.linalg.solve(a.T @ a + self.settings.ridge * valid.sum() * np.eye(a.shape[1]), a.T @ y)
+    def _offset(self, disc: np.ndarray, values: np.ndarray, valid: np.ndarray, scale: float, times: np.ndarray,
+                goal_times: np.ndarray, bounds_of: np.ndarray | None = None) -> np.ndarray:
+        """``[y0, goals]`` (deg) by ridge least squares through the discrete part's linear response.
+
+        Within the fast learner's bounds (:func:`~core.optim.compact_fit.goal_bounds`, from the
+        samples of ``bounds_of``, default ``values``): unbounded, the ridge pulled an initial value the
+        data barely saw (the tracker found the arm late) to 0 degrees, far below anything performed.
+        """
+        lo, hi = goal_bounds(values if bounds_of is None else bounds_of, valid, scale, times, goal_times)
+        coef = bounded_least_squares(disc[valid], values[valid] / scale, lo, hi, self.settings.ridge)
         return coef * scale
 
     def _train_units(self, lay: CompactLayout, times: np.ndarray, env: np.ndarray, h: int, residuals: list,
