@@ -64,6 +64,10 @@ def test_bench_learn_prints_table_and_writes_json(msr_dir, tmp_path):
     assert set(row) >= {"method", "convergence_rate", "mean_nrmse", "median_nrmse", "train_time_median_s",
                         "train_time_total_s"}
     assert row["method"] == "fast" and row["n_clips"] == 3
+    # what the motion does between the 15 fps samples, at the robot's rate
+    assert 0 <= row["beyond_range_p95_pct"] <= row["beyond_range_max_pct"] and 0 <= row["overspeed_ticks_pct"] <= 100
+    assert all(t["beyond_range_pct"] is not None for t in doc["trajectories"] if t["joint"] is not None)
+    assert "beyond p95/max %" in proc.stdout
     assert {t["subject"] for t in doc["trajectories"]} == {5}
     assert doc["rows_heldout"][0]["n_trajectories"] == row["n_trajectories"]
     assert all(t["method"] == "fast" for t in doc["trajectories"])

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from core.optim.metrics import (CONVERGED_NRMSE, bandpass, nrmse_percent, oscillator_part, rhythm_share,
-                                score_motion, summarize)
+from core.optim.metrics import (CONVERGED_NRMSE, bandpass, nrmse_percent, oscillator_part, playback_excess,
+                                rhythm_share, score_motion, summarize)
 from core.trajectory import JointTrajectory
 from core.upg.model import DiscretePart, JointModel, LearnedMotion, RhythmicPart
 
@@ -54,6 +54,20 @@ def test_score_motion_uses_the_integrated_rollout_and_valid_samples_only():
     expected = 100 * np.sqrt(np.mean((t - 10.0) ** 2)) / (t.max() - t.min())
     assert scores[0].nrmse == pytest.approx(expected)
     assert not scores[0].converged
+
+
+def test_playback_excess_sees_what_the_samples_miss():
+    # a 6 Hz wiggle of 30 degrees sampled at 12 fps lands on its zeros: the samples show a still joint
+    times = np.arange(25) / 12.0
+    wiggle = JointModel("j", DiscretePart(50.0, np.zeros(1), np.array([50.0])),
+                        RhythmicPart(np.array([1.0]), np.array([np.pi / 2]), np.zeros(1), np.array([[30.0]])))
+    motion = LearnedMotion((wiggle,), omega=2 * np.pi * 6.0, duration=2.0, dt=0.001)
+    demo = JointTrajectory(times=times, angles=(40.0 + 20.0 * (times > 1.0))[:, None], joints=("j",))
+    (beyond, over), = playback_excess(motion, demo, {"j": 360.0}, dt=0.002).values()
+    assert beyond > 50.0          # up to 30 degrees past a 20-degree range: well over half of it
+    assert over > 30.0            # 6 Hz x 30 degrees peaks at 1131 deg/s
+    calm = playback_excess(_constant_motion(50.0), demo, {"j": 360.0})
+    assert calm["j"] == (0.0, 0.0)
 
 
 def test_scored_joint_missing_from_motion_counts_as_failed():

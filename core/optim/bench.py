@@ -94,11 +94,14 @@ def run_clip(path: str, optimizers: list[str], seed: int, robot: str) -> list[di
     """Fit one clip with each learner; one result dict per (learner, scored joint)."""
     from core.optim.base import fit
     from core.optim.data import clip_trajectory
-    from core.optim.metrics import RHYTHMIC_ACTIONS, score_motion
+    from core.optim.metrics import RHYTHMIC_ACTIONS, playback_excess, score_motion
+    from core.robot import load_profile
 
     from core.optim.bench_continue import count_parameters
 
     traj = clip_trajectory(path, robot)
+    profile = load_profile(robot)
+    speeds = dict(zip(profile.joint_names, map(float, profile.max_speed_dps)))
     m = _NAME.search(Path(path).name)
     action, subject, execution = (int(m.group(i)) for i in (1, 2, 3)) if m else (None, None, None)
     rows = []
@@ -113,14 +116,17 @@ def run_clip(path: str, optimizers: list[str], seed: int, robot: str) -> list[di
                                  time.perf_counter() - t0, time.process_time() - c0)
             continue
         elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
+        excess = playback_excess(motion, traj, speeds)
         for sc in score_motion(motion, traj, with_rhythm=True):
             k = traj.joints.index(sc.joint)
+            beyond, over = excess.get(sc.joint, (None, None))
             rows.append({"method": name, "clip": Path(path).name, "action": action, "subject": subject,
                          "execution": execution, "joint": sc.joint, "nrmse": sc.nrmse, "range_deg": sc.range_deg,
                          "converged": sc.converged, "rhythm_share": _finite_or_none(sc.rhythm_share),
                          "rhythmic_action": action in RHYTHMIC_ACTIONS if action is not None else True,
                          "params": count_parameters(motion, sc.joint) if sc.joint in motion.joint_names else None,
-                         "samples": int(traj.valid[:, k].sum()), "train_time_s": elapsed, "train_cpu_s": cpu})
+                         "samples": int(traj.valid[:, k].sum()), "train_time_s": elapsed, "train_cpu_s": cpu,
+                         "beyond_range_pct": beyond, "overspeed_ticks_pct": over})
         if not any(r["method"] == name for r in rows):
             rows.append({"method": name, "clip": Path(path).name, "action": action, "subject": subject,
                          "execution": execution, "joint": None, "nrmse": None, "range_deg": None,
@@ -166,7 +172,12 @@ def table_rows(results: list[dict], optimizers: list[str]) -> list[dict]:
                   if r["joint"] is not None and r.get("rhythmic_action") and r.get("rhythm_share") is not None]
         params = [r["params"] for r in mine if r.get("params") is not None]
         samples = [r["samples"] for r in mine if r.get("samples") is not None]
+        beyond = [r["beyond_range_pct"] for r in mine if r.get("beyond_range_pct") is not None]
+        over = [r["overspeed_ticks_pct"] for r in mine if r.get("overspeed_ticks_pct") is not None]
         out.append({"method": name, **summarize(errs, list(per_clip.values())), "n_clips": len(per_clip),
+                    "beyond_range_max_pct": float(np.max(beyond)) if beyond else float("nan"),
+                    "beyond_range_p95_pct": float(np.percentile(beyond, 95)) if beyond else float("nan"),
+                    "overspeed_ticks_pct": float(np.mean(over)) if over else float("nan"),
                     "params_per_joint_median": float(np.median(params)) if params else float("nan"),
                     "samples_per_joint_median": float(np.median(samples)) if samples else float("nan"),
                     "train_cpu_median_s": float(np.median(cpu)) if cpu else float("nan"),
@@ -176,16 +187,19 @@ def table_rows(results: list[dict], optimizers: list[str]) -> list[dict]:
 
 
 def format_table(rows: list[dict], title: str) -> str:
+    nan = float("nan")
     lines = [title, f"{'method':<26s} {'conv. rate %':>12s} {'mean err %':>10s} {'median err %':>12s} "
              f"{'time median':>12s} {'time total':>11s} {'cpu median':>11s} {'trajs':>6s} {'rhythm share':>12s} "
-             f"{'params':>7s} {'samples':>7s}"]
+             f"{'params':>7s} {'samples':>7s} {'beyond p95/max %':>16s} {'over-speed %':>12s}"]
     for r in rows:
         lines.append(f"{r['method']:<26s} {r['convergence_rate']:12.1f} {r['mean_nrmse']:10.2f} "
                      f"{r['median_nrmse']:12.2f} {_dur(r['train_time_median_s']):>12s} "
                      f"{_dur(r['train_time_total_s']):>11s} {_dur(r['train_cpu_median_s']):>11s} "
                      f"{r['n_trajectories']:6d} {r['median_rhythm_share']:12.2f} "
                      f"{r.get('params_per_joint_median', float('nan')):7.1f} "
-                     f"{r.get('samples_per_joint_median', float('nan')):7.0f}")
+                     f"{r.get('samples_per_joint_median', float('nan')):7.0f} "
+                     f"{r.get('beyond_range_p95_pct', nan):7.1f}/{r.get('beyond_range_max_pct', nan):<8.1f} "
+                     f"{r.get('overspeed_ticks_pct', float('nan')):12.2f}")
     return "\n".join(lines)
 
 
@@ -264,6 +278,9 @@ def run_learn_bench(args: argparse.Namespace) -> int:
           "1 - var(wave - oscillators) / var(wave), wave = the demonstration less its running median over one "
           f"period, band-passed {RHYTHM_BAND_HZ[0]}-{RHYTHM_BAND_HZ[1]} Hz (zero phase)")
     print("params: fitted numbers per joint model (metrics.md); samples: valid samples per joint")
+    print("beyond: how far the motion played at 100 Hz leaves the range the performer showed (% of the joint's "
+          "range; p95 and max over the trajectories); over-speed: share of its ticks faster than the robot "
+          "joint's speed limit (the safety layer clamps them)")
     print(f"\nwall time {_dur(wall)} on {platform.machine()} ({args.jobs} jobs)")
     if args.json:
         from core.io.atomic import atomic_write_text

@@ -259,6 +259,53 @@ def score_motion(motion: LearnedMotion, trajectories: JointTrajectory, min_range
     return scores
 
 
+def playback_excess(motion: LearnedMotion, trajectories: JointTrajectory, max_speed_dps: dict[str, float],
+                    min_range_deg: float = 10.0, dt: float = 0.01) -> dict[str, tuple[float, float]]:
+    """What the motion does between the demonstration's samples, played at the robot's rate.
+
+    The reproduction score looks at the samples only (15 fps on MSR); the
+    robot plays every ``dt``. Per scored joint: how far the rollout leaves the
+    range the performer showed (% of that range, at least ``min_range_deg``),
+    and the share of ticks (%) faster than the joint's speed limit (the safety
+    layer would clamp them, and the robot lag the motion).
+
+    Parameters
+    ----------
+    motion : LearnedMotion
+    trajectories : JointTrajectory
+        The demonstration, shape (n_frames, n_joints), degrees.
+    max_speed_dps : dict of str to float
+        The robot's speed limit per joint (joints without one are not checked for speed).
+
+    Returns
+    -------
+    dict of str to (float, float)
+        ``joint -> (beyond_range_pct, overspeed_ticks_pct)``.
+    """
+    from core.upg.rollout import rollout_motion
+
+    fine = np.arange(0.0, motion.duration, dt)
+    if fine.size < 2:
+        return {}
+    out = rollout_motion(motion, fine, motion.dt)
+    speed = np.abs(np.diff(out, axis=0)) / dt
+    result = {}
+    for k, name in enumerate(trajectories.joints):
+        valid = trajectories.valid[:, k] & np.isfinite(trajectories.angles[:, k])
+        if valid.sum() < 2 or name not in motion.joint_names:
+            continue
+        seen = trajectories.angles[valid, k]
+        span = float(np.ptp(seen))
+        if span < min_range_deg:
+            continue
+        col = motion.joint_names.index(name)
+        beyond = max(0.0, float(out[:, col].max() - seen.max()), float(seen.min() - out[:, col].min()))
+        limit = max_speed_dps.get(name)
+        over = float(np.mean(speed[:, col] > limit * (1 + 1e-6))) if limit else 0.0
+        result[name] = (100.0 * beyond / max(span, min_range_deg), 100.0 * over)
+    return result
+
+
 def summarize(nrmse: list[float] | np.ndarray, train_times_s: list[float] | np.ndarray) -> dict:
     """Table 1 figures from per-trajectory NRMSE% and per-clip training times.
 
