@@ -45,7 +45,7 @@ def _explained(times: np.ndarray, waves: np.ndarray, omega: float, harmonics: in
     return 1.0 - sse / max(total, 1e-300)
 
 
-def adjusted_share(explained: float, seconds: float, s: StructureSettings) -> float:
+def adjusted_share(explained: float, seconds: float, s: StructureSettings, harmonics: int | None = None) -> float:
     """The explained share corrected for what the fit would explain of noise in the band (adjusted R^2).
 
     A band-passed signal of ``seconds`` holds about ``2 B T`` independent
@@ -54,7 +54,7 @@ def adjusted_share(explained: float, seconds: float, s: StructureSettings) -> fl
     anything: 3 s of noise in a 0.4-4 Hz band, about 60 %.
     """
     n_eff = 2.0 * (s.f_max_hz - s.f_min_hz) * seconds
-    p = 2 * s.max_harmonics + 4
+    p = 2 * (s.max_harmonics if harmonics is None else harmonics) + 4
     if n_eff <= p + 1:
         return -np.inf
     return 1.0 - (1.0 - explained) * (n_eff - 1.0) / (n_eff - p - 1.0)
@@ -163,8 +163,9 @@ def steady_run(times: np.ndarray, waves: np.ndarray, omega: float, span: tuple[f
         w_run = octave_below(times, waves, w_run, s, weights)
         if end - start < STEADY_MIN_CYCLES * 2 * np.pi / w_run:
             continue
-        got = _explained(times[inside], waves[inside], w_run, harmonics_below(w_run, times, s.max_harmonics))
-        if adjusted_share(got, end - start, s) >= share:
+        harmonics = harmonics_below(w_run, times, s.max_harmonics)
+        got = _explained(times[inside], waves[inside], w_run, harmonics)
+        if adjusted_share(got, end - start, s, harmonics) >= share:
             passed.append((w_run, start, end, got))
     if not passed:
         return None
