@@ -209,6 +209,7 @@ def test_train_takes_the_same_rig_options_and_an_angle_csv(tmp_path: Path) -> No
     out = tmp_path / "demo.json"
     proc = run_core("train", str(angles_csv), "-o", str(out))
     assert proc.returncode == 0, proc.stderr
+    assert "  sections: intro 0.0-" in proc.stdout        # whether the motion has a loop to hold, and where
     # an output train cannot write is refused before the learning, naming it (-o x.csv wrote JSON into x.csv)
     bad = run_core("train", str(angles_csv), "-o", str(tmp_path / "motion.csv"))
     assert bad.returncode == 2 and "OUT.json" in bad.stderr and not (tmp_path / "motion.csv").exists()

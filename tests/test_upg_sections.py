@@ -221,3 +221,13 @@ def test_play_sustain_holds_then_finishes_from_the_command_line(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "core", "play", str(path), "--sink", "mujoco", "--sustain", "1",
                           "--once"], cwd=repo, capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--sustain" in bad.stderr
+
+
+def test_sections_are_described_for_people():
+    from core.upg.sections import describe_sections
+
+    looped = fit(wave_demo(seconds=8.0), "fast")
+    text = describe_sections(looped)
+    assert text.startswith("intro 0.0-") and "loop " in text and f"{looped.omega / (2 * np.pi):.2f} Hz" in text
+    still = JointTrajectory(np.arange(60) / 30.0, np.column_stack([np.linspace(10, 60, 60)]), ("r_elbow",))
+    assert describe_sections(fit(still, "fast")).endswith("no loop (a discrete motion: it plays once)")

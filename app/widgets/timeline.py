@@ -22,6 +22,7 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QHBoxLayout, QLabel, QPushButton, QSizePolicy,
                                QVBoxLayout, QWidget)
 
+from core.upg.sections import describe_sections
 from core.upg.trims import JointTrim
 
 #: The rollout is drawn to this many times the demonstration's length.
@@ -178,10 +179,9 @@ class TimelinePanel(QWidget):
         for k, name in enumerate(self.joint_names):
             if name in names:
                 cols[:, k] = out[:, names.index(name)]
-        sections = ", ".join(f"{s.name} {s.start:.1f}-{s.end:.1f} s" for s in model.sections)
-        loop = "the loop can be held (Hold)" if model.has_loop else "no loop (a discrete motion)"
-        return t, cols, (f"<b>{motion.name}</b>: {model.duration:.1f} s; {sections}; {loop}. Grey: the "
-                         f"demonstration, blue: the rollout (on past the dashed line). Click to play from there.")
+        hold = "; Hold keeps it" if model.has_loop else ""
+        return t, cols, (f"<b>{motion.name}</b>: {model.duration:.1f} s; {describe_sections(model)}{hold}. Grey: "
+                         f"the demonstration, blue: the rollout (on past the dashed line). Click to play from there.")
 
     def _lanes(self, demo_t, demo, roll_t, roll) -> None:
         n = len(self.joint_names)

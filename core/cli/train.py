@@ -58,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     from core.optim.metrics import score_motion
     from core.optim.threads import limit_blas_threads
     from core.robot import load_profile
+    from core.upg.sections import describe_sections
 
     limit_blas_threads(1)
     if "::" not in args.output:      # checked before the work: a learner may take minutes
@@ -105,6 +106,8 @@ def run(args: argparse.Namespace) -> int:
     if not scores:
         print("  no joint moves by 10 degrees or more: nothing scored")
     print(f"trained {len(motion.joints)} joints in {elapsed * 1000:.0f} ms")
+    print(f"  sections: {describe_sections(motion)}"
+          + ("; play --sustain S holds it" if motion.has_loop else ""))
     if "::" in args.output:
         _save_to_library(args.output, motion, robot, clip)
     else:

@@ -23,6 +23,17 @@ RETURN_SETTLED_BT = 2 * 9.23
 _EPS = 1e-12
 
 
+def describe_sections(motion: LearnedMotion) -> str:
+    """One line for people: the sections with their times, and the loop's clock or that there is none.
+
+    ``"intro 0.0-7.6 s, loop 7.6-13.1 s, outro 13.1-20.0 s; the loop waves at 1.18 Hz"``.
+    """
+    spans = ", ".join(f"{s.name} {s.start:.1f}-{s.end:.1f} s" for s in motion.sections)
+    if not motion.has_loop:
+        return f"{spans}; no loop (a discrete motion: it plays once)"
+    return f"{spans}; the loop waves at {motion.omega / TWO_PI:.2f} Hz"
+
+
 class SectionClock:
     """Section state of one player.
 
