@@ -168,6 +168,8 @@ def test_train_a_library_motion_in_place_keeps_its_tags_sound_and_recording(tmp_
     motion = back.get("take1")
     assert motion.model is not None and motion.recording is not None and "arm" in motion.tags
     assert "take1" in back.sounds and "robot" in motion.trajectories
+    info = cli(lib_path, "info", "take1")
+    assert info.returncode == 0 and "sections:   intro 0.0-" in info.stdout, info.stdout
     before = lib_path.read_bytes()
     for args, message in ((["train", f"{lib_path}::nope", "-o", str(tmp_path / "x.json")], "no motion 'nope'"),
                           (["train", f"{lib_path}::take1", "--up", "z", "-o", str(tmp_path / "x.json")],

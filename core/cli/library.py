@@ -167,6 +167,9 @@ def _info(args) -> int:
         n_osc = sum(j.rhythmic.n_oscillators for j in md.joints)
         print(f"model:      {len(md.joints)} joints, {n_osc} oscillators, omega {md.omega:.4g} rad/s, "
               f"duration {md.duration:.2f} s, dt {md.dt:g} s")
+        from core.upg.sections import describe_sections
+
+        print(f"sections:   {describe_sections(md)}")
     return 0
 
 
