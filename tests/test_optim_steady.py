@@ -114,3 +114,22 @@ def test_no_learned_joint_swings_far_outside_what_the_performer_did(msr_files, l
             beyond = max(0.0, rollout[:, i].max() - seen.max(), seen.min() - rollout[:, i].min()) / span
             worst = max(worst, (beyond, f"{path.name} {joint}"))
     assert worst[0] < 1.0, worst
+
+
+def test_a_high_rate_take_is_searched_at_30_hz_and_a_very_long_one_is_refused():
+    from core.optim.base import LearnError
+    from core.optim.compact import search_samples
+    from core.optim.data import MAX_LEARN_SECONDS, prepare
+    from core.optim.fast import FastSettings
+
+    fast = tempo_change_demo(fps=120.0)                  # 14 s at 120 fps
+    problem = prepare(fast, FastSettings())
+    searched = search_samples(problem)
+    assert 1 / np.median(np.diff(searched.times)) == pytest.approx(30.0) and searched.times[-1] == problem.times[-1]
+    slow = fit(tempo_change_demo(fps=30.0), "fast")
+    quick = fit(fast, "fast")                            # the same structure, fitted on every 120 fps sample
+    assert quick.has_loop and abs(quick.omega / slow.omega - 1) < 0.01 and abs(quick.loop_start - slow.loop_start) < 0.1
+    t = np.arange(0, MAX_LEARN_SECONDS + 5, 1 / 15.0)
+    long_take = JointTrajectory(t, np.column_stack([30 + 20 * np.sin(t)]), ("r_elbow",), source="a whole show")
+    with pytest.raises(LearnError, match="a whole show: 125 s is longer than the 120 s"):
+        fit(long_take, "fast")

@@ -31,6 +31,11 @@ from core.optim.steady import steady_run
 
 OBSERVE_END = 1.0
 SEARCH_HARMONICS = 1
+#: The structure is searched on samples at most this dense. The angles are low-passed at 4 Hz and
+#: the criterion counts 10 independent samples a second, so 120 fps mocap holds no more structure
+#: than 30 fps; searched at the full rate (every candidate change's response at every sample),
+#: a 60 s take at 120 fps took 1.9 GB and 7 s, and memory grows with the square of the length.
+SEARCH_RATE_HZ = 30.0
 
 
 def structure_settings(settings) -> StructureSettings:
@@ -75,6 +80,7 @@ def find_structure(problem, settings) -> Structure:
         the structure fields of :class:`~core.optim.structure.StructureSettings`.
     """
     s = structure_settings(settings)
+    problem = search_samples(problem)
     t = problem.times
     joints = problem_joints(problem, settings.min_range_deg)
     duration = float(problem.duration)
@@ -107,6 +113,26 @@ def find_structure(problem, settings) -> Structure:
     # samples through its alias and swings wildly between them (an MSR draw-circle at 15 fps got
     # a 3.3 Hz clock whose 3rd harmonic, 9.9 Hz, swung the elbow from 144 to -105 degrees in 60 ms)
     return Structure(omega, harmonics_below(omega, t, s.max_harmonics), start, end, times, b, criterion, ramps)
+
+
+def search_samples(problem):
+    """The problem on every k-th sample, k the largest keeping at least :data:`SEARCH_RATE_HZ` (the last kept).
+
+    Only the structure is searched on it; each joint's numbers are fitted on every sample.
+    """
+    from core.optim.data import JointTarget, Problem
+
+    t = problem.times
+    if t.size < 3:
+        return problem
+    k = int(np.floor(1.0 / (SEARCH_RATE_HZ * float(np.median(np.diff(t)))) + 1e-9))
+    if k <= 1:
+        return problem
+    keep = np.zeros(t.size, dtype=bool)
+    keep[::k] = True
+    keep[-1] = True
+    joints = [JointTarget(j.name, j.values[keep], j.valid[keep], j.range_deg, j.scored) for j in problem.joints]
+    return Problem(times=t[keep], duration=problem.duration, joints=joints, settings=problem.settings)
 
 
 def merge_close_changes(times: np.ndarray, ramps: np.ndarray,

@@ -65,6 +65,13 @@ class Problem:
         return [j for j in self.joints if j.scored]
 
 
+#: Longest demonstration a motion is learned from (s). The structure search holds every candidate
+#: goal change's response at every (30 Hz) sample, so its memory grows with the square of the
+#: length: 60 s took 0.7 GB, 120 s 1.9 GB (a 5-minute take would need about 11 GB). A motion is a
+#: wave or a bow, not a whole performance: a longer take is refused, saying how to learn a part of it.
+MAX_LEARN_SECONDS = 120.0
+
+
 def prepare(trajectories: JointTrajectory, settings) -> Problem:
     """Split a trajectory into per-joint targets (valid samples only).
 
@@ -81,13 +88,18 @@ def prepare(trajectories: JointTrajectory, settings) -> Problem:
     Raises
     ------
     LearnError
-        Fewer than 2 frames, or no joint with 2 valid samples.
+        Fewer than 2 frames, longer than :data:`MAX_LEARN_SECONDS`, or no joint with 2 valid samples.
     """
     from core.optim.base import LearnError
 
     if trajectories.n_frames < 2:
         raise LearnError(f"{trajectories.source or 'trajectory'}: needs at least 2 frames, has {trajectories.n_frames}")
     times = trajectories.times - trajectories.times[0]
+    if times[-1] > MAX_LEARN_SECONDS:
+        raise LearnError(f"{trajectories.source or 'trajectory'}: {times[-1]:.0f} s is longer than the "
+                         f"{MAX_LEARN_SECONDS:.0f} s a motion is learned from (memory grows with the square of "
+                         "the length); learn a shorter part: record a shorter take, or write its angles with "
+                         "`python -m core angles INPUT -o take.csv`, keep the rows of the motion and train take.csv")
     joints = []
     for k, name in enumerate(trajectories.joints):
         values = trajectories.angles[:, k].astype(np.float64)
