@@ -105,7 +105,7 @@ def goal_bounds(values: np.ndarray, valid: np.ndarray, scale: float, times: np.n
 
 
 def bounded_least_squares(a: np.ndarray, y: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                          ridge: float = 1e-6) -> np.ndarray:
+                          ridge: float = _RIDGE) -> np.ndarray:
     """Ridge least squares ``a @ x ~ y`` (ridge ``ridge * n``) with ``x[:len(lo)]`` in ``[lo, hi]``.
 
     The plain solve when it keeps the bounds (the usual case), else BVLS.
