@@ -60,6 +60,12 @@ def create_window(args: argparse.Namespace, settings=None):
     library = args.library or settings.value("library/last")
     if library and os.path.exists(str(library)):
         model.open_library(str(library))
+    elif args.library:
+        # a mistyped path must not look like an empty library that was opened
+        model.report_error(f"--library {args.library}: no such file; an empty, unsaved library is open "
+                           "(Save as... writes one)")
+    elif library:
+        model.statusMessage.emit(f"the last library, {library}, is gone: an empty, unsaved library is open")
     port = args.port if args.port is not None else (settings.value("servo/port") or "emulator")
     port = None if str(port).lower() == "none" else str(port)
     def demo_motion():

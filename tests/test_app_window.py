@@ -240,3 +240,18 @@ def test_screenshot_command_writes_a_png(tmp_path):
 
     img = QImage(str(out))
     assert img.width() >= 1200 and img.height() >= 800
+
+
+def test_a_library_path_that_does_not_exist_is_reported_not_opened_as_empty(qtbot, tmp_path):
+    from app.__main__ import build_parser, create_window
+
+    missing = tmp_path / "typo.upglib"
+    args = build_parser().parse_args(["--library", str(missing), "--port", "none", "--no-demo-motion"])
+    model, win = create_window(args, QSettings(str(tmp_path / "s.ini"), QSettings.IniFormat))
+    try:
+        messages = [e.message for e in model.errors.entries]
+        assert any(f"--library {missing}: no such file" in m for m in messages), messages
+        assert len(model.library) == 0 and not missing.exists()
+    finally:
+        win.shutdown()
+        win.close()
