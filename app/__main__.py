@@ -52,11 +52,25 @@ def create_window(args: argparse.Namespace, settings=None):
     from app.main_window import MainWindow
     from app.model import AppModel
 
+    from core.errors import UPGError
+    from core.robot import load_profile
+
     settings = settings if settings is not None else make_settings(args.settings)
     robot = args.robot or str(settings.value("robot/profile", "bioloid") or "bioloid")
-    model = AppModel(robot)
+    remembered_broken = None
+    try:
+        profile = load_profile(robot)
+    except UPGError as exc:
+        if args.robot:
+            raise                      # asked for on the command line: main() says why and exits
+        # a remembered profile file that was moved or broken must not stop the control room from starting
+        remembered_broken = f"the remembered robot profile cannot be loaded ({exc}); using bioloid"
+        profile = load_profile("bioloid")
+    model = AppModel(profile)
     model.training_process.warm_up()   # the learners' process starts now, not on the first click
     window = MainWindow(model, settings)
+    if remembered_broken:
+        model.report_error(remembered_broken)
     library = args.library or settings.value("library/last")
     if library and os.path.exists(str(library)):
         model.open_library(str(library))
@@ -106,7 +120,13 @@ def main(argv: list[str] | None = None) -> int:
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setOrganizationName(ORGANIZATION)
     app.setApplicationName(APPLICATION)
-    model, window = create_window(args)
+    from core.errors import UPGError
+
+    try:
+        model, window = create_window(args)
+    except UPGError as exc:            # a bad --robot: said plainly, not as a traceback
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if args.screenshot or args.bench:
         w, h = (int(x) for x in args.size.lower().split("x"))
         window.resize(w, h)

@@ -255,3 +255,21 @@ def test_a_library_path_that_does_not_exist_is_reported_not_opened_as_empty(qtbo
     finally:
         win.shutdown()
         win.close()
+
+
+def test_a_bad_robot_profile_is_an_error_line_or_a_fallback_never_a_traceback(qtbot, tmp_path, capsys):
+    from app.__main__ import build_parser, create_window, main
+
+    assert main(["--robot", "typo", "--port", "none", "--no-demo-motion", "--settings", str(tmp_path / "a.ini"),
+                 "--screenshot", str(tmp_path / "x.png")]) == 2
+    assert "error: unknown robot 'typo'" in capsys.readouterr().err
+    # a remembered profile file that is gone: the control room still starts, on the Bioloid, and says so
+    settings = QSettings(str(tmp_path / "s.ini"), QSettings.IniFormat)
+    settings.setValue("robot/profile", str(tmp_path / "moved_away.toml"))
+    model, win = create_window(build_parser().parse_args(["--port", "none", "--no-demo-motion"]), settings)
+    try:
+        assert model.profile.name == "bioloid"
+        assert any("remembered robot profile cannot be loaded" in e.message for e in model.errors.entries)
+    finally:
+        win.shutdown()
+        win.close()
