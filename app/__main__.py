@@ -29,7 +29,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--screenshot", metavar="OUT.png", help="save a screenshot of the window and exit")
     p.add_argument("--after", type=float, default=8.0, metavar="S",
                    help="seconds of demo before the screenshot (default 8)")
-    p.add_argument("--size", default="1600x1000", help="window size for --screenshot / --bench (WxH)")
+    p.add_argument("--size", default="1600x1000", type=_window_size,
+                   help="window size for --screenshot / --bench (WxH)")
     p.add_argument("--train", metavar="METHOD",
                    help="once the demo motion is trained, train it again with METHOD (e.g. enac), so a "
                         "--screenshot shows a training run")
@@ -37,6 +38,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=float, default=15.0, help="--bench: seconds per measured phase (default 15)")
     p.add_argument("--json", metavar="OUT", help="--bench: also write the figures to this JSON file")
     return p
+
+
+def _window_size(text: str) -> str:
+    """``WxH`` with positive whole numbers (argparse type: a bad value is a usage error, not a traceback)."""
+    w, sep, h = text.lower().partition("x")
+    if not (sep and w.isdigit() and h.isdigit() and int(w) > 0 and int(h) > 0):
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels, e.g. 1600x1000, got {text!r}")
+    return text
 
 
 def make_settings(path: str | None):

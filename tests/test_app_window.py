@@ -263,6 +263,9 @@ def test_a_bad_robot_profile_is_an_error_line_or_a_fallback_never_a_traceback(qt
     assert main(["--robot", "typo", "--port", "none", "--no-demo-motion", "--settings", str(tmp_path / "a.ini"),
                  "--screenshot", str(tmp_path / "x.png")]) == 2
     assert "error: unknown robot 'typo'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["--size", "abc"])
+    assert "expected WIDTHxHEIGHT" in capsys.readouterr().err
     # a remembered profile file that is gone: the control room still starts, on the Bioloid, and says so
     settings = QSettings(str(tmp_path / "s.ini"), QSettings.IniFormat)
     settings.setValue("robot/profile", str(tmp_path / "moved_away.toml"))
