@@ -131,6 +131,12 @@ def main(argv: list[str] | None = None) -> int:
     app.setApplicationName(APPLICATION)
     from core.errors import UPGError
 
+    if args.train:
+        from core.optim.base import learners
+
+        if args.train not in learners():
+            print(f"error: --train {args.train!r}: learners are {', '.join(learners())}", file=sys.stderr)
+            return 2
     try:
         model, window = create_window(args)
     except UPGError as exc:            # a bad --robot: said plainly, not as a traceback

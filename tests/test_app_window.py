@@ -263,6 +263,9 @@ def test_a_bad_robot_profile_is_an_error_line_or_a_fallback_never_a_traceback(qt
     assert main(["--robot", "typo", "--port", "none", "--no-demo-motion", "--settings", str(tmp_path / "a.ini"),
                  "--screenshot", str(tmp_path / "x.png")]) == 2
     assert "error: unknown robot 'typo'" in capsys.readouterr().err
+    assert main(["--train", "nonsense", "--port", "none", "--settings", str(tmp_path / "a.ini"),
+                 "--screenshot", str(tmp_path / "x.png")]) == 2
+    assert "error: --train 'nonsense': learners are abc, cmaes, enac, fast" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         build_parser().parse_args(["--size", "abc"])
     assert "expected WIDTHxHEIGHT" in capsys.readouterr().err
