@@ -257,7 +257,7 @@ def test_a_library_path_that_does_not_exist_is_reported_not_opened_as_empty(qtbo
         win.close()
 
 
-def test_a_bad_robot_profile_is_an_error_line_or_a_fallback_never_a_traceback(qtbot, tmp_path, capsys):
+def test_bad_start_up_arguments_are_error_lines_and_a_lost_profile_a_fallback(qtbot, tmp_path, capsys):
     from app.__main__ import build_parser, create_window, main
 
     assert main(["--robot", "typo", "--port", "none", "--no-demo-motion", "--settings", str(tmp_path / "a.ini"),
