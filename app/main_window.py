@@ -193,15 +193,13 @@ class MainWindow(QMainWindow):
     # --- settings -------------------------------------------------------------------------
     def restore_settings(self) -> None:
         s = self.settings
-        geometry = s.value("window/geometry")
-        state = s.value("window/state")
-        if geometry is not None:
-            self.restoreGeometry(geometry)
-        else:
+        # A hand-edited or damaged settings file holds text where Qt saved bytes: ignored, the defaults
+        # are used (restoreState raised a TypeError and the control room did not start).
+        geometry = _saved_bytes(s.value("window/geometry"))
+        state = _saved_bytes(s.value("window/state"))
+        if geometry is None or not self.restoreGeometry(geometry):
             self.resize(1600, 1000)
-        if state is not None:
-            self.restoreState(state, SETTINGS_VERSION)
-        else:
+        if state is None or not self.restoreState(state, SETTINGS_VERSION):
             self.default_layout()
         self.estop_toolbar.show()  # whatever a saved layout says, the e-stop stays visible
         self.optimiser.remember(s)
@@ -302,3 +300,10 @@ class MainWindow(QMainWindow):
         self.frame_timer.stop()
         self.save_settings()
         self.model.shutdown()
+
+
+def _saved_bytes(value):
+    """A QSettings value Qt saved as bytes (geometry, dock state), else None."""
+    from PySide6.QtCore import QByteArray
+
+    return value if isinstance(value, (QByteArray, bytes, bytearray)) and len(value) else None

@@ -279,3 +279,20 @@ def test_bad_start_up_arguments_are_error_lines_and_a_lost_profile_a_fallback(qt
     finally:
         win.shutdown()
         win.close()
+
+
+def test_a_damaged_settings_file_gives_the_defaults_not_a_crash(qtbot, tmp_path):
+    # hand-edited or damaged: text where Qt saved bytes, words where numbers were
+    ini = tmp_path / "damaged.ini"
+    ini.write_text("[window]\ngeometry=garbage\nstate=notbytes\n[transport]\ntempo=fast\namplitude=nan\n"
+                   "offset\\r_elbow=x\n[learner]\nmethod=nonsense\n[game]\nhigh_scores=not json\n")
+    win = _window(qtbot, ini)
+    try:
+        assert win.estop_toolbar.isVisible() and win.docks["preview"].isVisible()     # the default layout
+        from app.widgets.transport import SLIDERS
+
+        assert win.transport.sliders["tempo"].value() == SLIDERS["tempo"][2]          # the default tempo
+        assert all(o == 0.0 for o in win.transport.offsets)
+    finally:
+        win.shutdown()
+        win.close()

@@ -190,14 +190,14 @@ class TransportBar(QWidget):
         """Restore the slider values from ``prefs`` (QSettings) and keep them there."""
         self._prefs = None
         for name in ("amplitude", "tempo"):
-            v = prefs.value(f"transport/{name}")
+            v = _number(prefs.value(f"transport/{name}"))
             if v is not None:
                 lo, hi = SLIDERS[name][:2]
-                self.sliders[name].setValue(int(np.clip(int(v), lo, hi)))
+                self.sliders[name].setValue(int(np.clip(round(v), lo, hi)))
         for joint, v in zip(self.joint_names, range(len(self.joint_names))):
-            saved = prefs.value(f"transport/offset/{joint}")
+            saved = _number(prefs.value(f"transport/offset/{joint}"))
             if saved is not None:
-                self.offsets[v] = float(np.clip(float(saved), SLIDERS["offset"][0], SLIDERS["offset"][1]))
+                self.offsets[v] = float(np.clip(saved, SLIDERS["offset"][0], SLIDERS["offset"][1]))
         self._joint_chosen(self.offset_joint.currentIndex())
         self._show_offsets()
         self._prefs = prefs
@@ -226,3 +226,12 @@ class TransportBar(QWidget):
         self.record_button.setChecked(on)
         self.record_button.setText("Stop recording" if on else "Record")
         self.record_button.blockSignals(False)
+
+
+def _number(value) -> float | None:
+    """A remembered number, or None when the settings file holds something else (hand-edited, damaged)."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        return None
+    return x if np.isfinite(x) else None
