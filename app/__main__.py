@@ -135,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
         from core.optim.base import learners
 
         if args.train not in learners():
-            print(f"error: --train {args.train!r}: learners are {', '.join(learners())}", file=sys.stderr)
+            print(f"error: --train {args.train!r}: learners are {', '.join(sorted(learners()))}", file=sys.stderr)
             return 2
     try:
         model, window = create_window(args)

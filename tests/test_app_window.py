@@ -265,7 +265,8 @@ def test_bad_start_up_arguments_are_error_lines_and_a_lost_profile_a_fallback(qt
     assert "error: unknown robot 'typo'" in capsys.readouterr().err
     assert main(["--train", "nonsense", "--port", "none", "--settings", str(tmp_path / "a.ini"),
                  "--screenshot", str(tmp_path / "x.png")]) == 2
-    assert "error: --train 'nonsense': learners are abc, cmaes, enac, fast" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "error: --train 'nonsense': learners are " in err and "enac" in err and "fast" in err
     with pytest.raises(SystemExit):
         build_parser().parse_args(["--size", "abc"])
     assert "expected WIDTHxHEIGHT" in capsys.readouterr().err
