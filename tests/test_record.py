@@ -109,6 +109,11 @@ def test_cli_record_into_library_and_csv(tmp_path):
                        timeout=300)
     assert r.returncode == 0, r.stderr
     assert "30 frames" in r.stdout and f"{lib}::drum" in r.stdout
+    assert "cannot be learned as one motion" not in r.stdout
+    long_take = subprocess.run([sys.executable, "-m", "core", "record", "--source", "demo://?seconds=1&rate=4&loop=0",
+                                "--seconds", "130", "-o", str(tmp_path / "long.csv")], cwd=ROOT, capture_output=True,
+                               text=True, timeout=300)       # the finite source ends the take after 1 s
+    assert long_take.returncode == 0 and "more than 120 s is recorded but cannot be learned" in long_take.stdout
     from core.io.library.library import Library
 
     motion = Library.load(lib).get("drum")

@@ -43,6 +43,11 @@ def run(args: argparse.Namespace) -> int:
     if not args.seconds > 0:
         raise SourceError("--seconds must be positive")
     check_output(args.output)       # before the performer performs, not after
+    from core.optim.data import MAX_LEARN_SECONDS
+
+    if args.seconds > MAX_LEARN_SECONDS:
+        print(f"note: a take of more than {MAX_LEARN_SECONDS:.0f} s is recorded but cannot be learned as one "
+              "motion (train refuses it); record each motion as its own take", flush=True)
     audio = take = None
     if args.audio_input:
         from core.sound.inputs import open_audio_input
