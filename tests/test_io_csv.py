@@ -189,3 +189,16 @@ def test_writer_refuses_names_that_cannot_be_columns(tmp_path):
         write_trajectory_csv(traj, tmp_path / "x.csv")
     assert not (tmp_path / "x.csv").exists()
 
+
+
+def test_a_joint_angle_csv_is_told_by_its_header_and_its_bad_rows_are_named_by_the_reader(tmp_path):
+    from core.io.trajectory_csv import is_joint_angle_csv
+
+    path = tmp_path / "edited.csv"
+    path.write_text("time,r_elbow\n0,10\n0.1,oops\n")
+    assert is_joint_angle_csv(path)                       # an angle file with a bad row, not a skeleton
+    with pytest.raises(InputFormatError, match="non-numeric") as info:
+        read_trajectory_csv(path)
+    assert info.value.line == 3
+    path.write_text("time,r_elbow_x,r_elbow_y,r_elbow_z\n0,1,2,3\n")
+    assert not is_joint_angle_csv(path)                   # position triples: a skeleton CSV

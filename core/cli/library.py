@@ -40,7 +40,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     a = actions.add_parser("info", help="everything about one motion")
     a.add_argument("name")
     a.set_defaults(func=_info)
-    a = actions.add_parser("add", help="import a recording (MSR, BVH, skeleton CSV), robot joint angles (.csv) or a model (.json); creates LIB")
+    a = actions.add_parser("add", help="import a recording (MSR, BVH, skeleton CSV), robot joint angles (.csv) "
+                                       "or a model (.json); creates LIB")
     a.add_argument("file", type=Path)
     a.add_argument("--name", help="motion name (default: the file name)")
     a.add_argument("--no-angles", action="store_true", help="store the recording without human angles")

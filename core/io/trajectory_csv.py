@@ -117,7 +117,7 @@ def _separator(text: str) -> str:
     return ","
 
 
-def read_csv_table(path: str | Path, text: str | None = None) -> CsvTable:
+def read_csv_table(path: str | Path, text: str | None = None, header_only: bool = False) -> CsvTable:
     """Parse a ``time,...`` CSV file into a :class:`CsvTable`.
 
     Parameters
@@ -126,6 +126,8 @@ def read_csv_table(path: str | Path, text: str | None = None) -> CsvTable:
         The file (also used in messages).
     text : str, optional
         The file's content when already read.
+    header_only : bool
+        Stop after the header (comments and columns; no rows): what a file is, not its numbers.
 
     Raises
     ------
@@ -167,6 +169,8 @@ def read_csv_table(path: str | Path, text: str | None = None) -> CsvTable:
             header = [c.strip() for c in cells]
             header_line = line
             _check_header(header, path, line)
+            if header_only:
+                break
             continue
         if len(cells) != len(header):
             raise InputFormatError(f"expected {len(header)} cells (as in the header), found {len(cells)}", path, line)
@@ -182,7 +186,7 @@ def read_csv_table(path: str | Path, text: str | None = None) -> CsvTable:
         lines.append(line)
     if header is None:
         raise InputFormatError("no header line (expected 'time,...')", path, max(line, 1))
-    if not rows:
+    if not rows and not header_only:
         raise InputFormatError("no data rows after the header", path, header_line)
     return CsvTable(comments=comments, columns=header[1:], times=np.asarray(times),
                     values=np.asarray(rows, dtype=np.float64).reshape(len(rows), len(header) - 1),
@@ -240,13 +244,14 @@ def is_joint_angle_csv(path: str | Path) -> bool:
     """Whether a file is a joint-angle CSV: a ``.csv`` whose columns are not ``<joint>_x/_y/_z`` position triples
     (those are skeleton CSVs, :mod:`core.io.skeleton_csv`).
 
-    A malformed file reads False and is left to the reader that names its line.
+    Only the header is read: a malformed header reads False; malformed rows are left to the reader that
+    loads the file, which names their line.
     """
     path = Path(path)
     if path.suffix.lower() != ".csv" or not path.is_file():
         return False
     try:
-        columns = read_csv_table(path).columns
+        columns = read_csv_table(path, header_only=True).columns   # the rows are read by whoever loads it
     except InputFormatError:
         return False
     return bool(columns) and not any(c.endswith(("_x", "_y", "_z")) for c in columns)

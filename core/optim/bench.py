@@ -196,10 +196,10 @@ def format_table(rows: list[dict], title: str) -> str:
                      f"{r['median_nrmse']:12.2f} {_dur(r['train_time_median_s']):>12s} "
                      f"{_dur(r['train_time_total_s']):>11s} {_dur(r['train_cpu_median_s']):>11s} "
                      f"{r['n_trajectories']:6d} {r['median_rhythm_share']:12.2f} "
-                     f"{r.get('params_per_joint_median', float('nan')):7.1f} "
-                     f"{r.get('samples_per_joint_median', float('nan')):7.0f} "
+                     f"{r.get('params_per_joint_median', nan):7.1f} "
+                     f"{r.get('samples_per_joint_median', nan):7.0f} "
                      f"{r.get('beyond_range_p95_pct', nan):7.1f}/{r.get('beyond_range_max_pct', nan):<8.1f} "
-                     f"{r.get('overspeed_ticks_pct', float('nan')):12.2f}")
+                     f"{r.get('overspeed_ticks_pct', nan):12.2f}")
     return "\n".join(lines)
 
 

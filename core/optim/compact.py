@@ -24,9 +24,9 @@ import numpy as np
 from core.optim.metrics import bandpass
 from core.optim.goals import GoalSearch, JointData, floor_squared, select_goal_times
 from core.upg.limits import MIN_KNOT_SPACING_S
-from core.optim.structure import (Structure, StructureSettings, complex_envelope, goal_step_basis, harmonic_columns,
-                                  harmonics_below, loop_envelope, loop_span, octave_below, refine_frequency,
-                                  shared_frequency, wave_fit_sse)
+from core.optim.structure import (Structure, StructureSettings, complex_envelope, explained_share, goal_step_basis,
+                                  harmonic_columns, harmonics_below, loop_envelope, loop_span, octave_below,
+                                  refine_frequency, shared_frequency)
 from core.optim.steady import steady_run
 
 OBSERVE_END = 1.0
@@ -332,9 +332,7 @@ def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
     inside = (t >= loop[0]) & (t <= (loop[1] if loop[1] is not None else t[-1]))
     omega = refine_frequency(t, waves, omega, s.max_harmonics, inside.astype(float))
     w = waves[inside]
-    total = float(np.sum((w - w.mean(axis=0)) ** 2))
-    sse = float(wave_fit_sse(t[inside], w, np.array([omega]), harmonics_below(omega, t, s.max_harmonics))[0])
-    explained = 1.0 - sse / max(total, 1e-300)
+    explained = explained_share(t[inside], w, omega, harmonics_below(omega, t, s.max_harmonics))
     if explained < RHYTHM_SHARE:
         # the waving changed tempo inside the span: the loop is its longest steady run, if any
         run = steady_run(t, waves, omega, loop, s_band, RHYTHM_SHARE)

@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.optim.structure import (StructureSettings, _parabola_vertex, harmonics_below, octave_below, refine_frequency,
-                                  wave_fit_sse)
+from core.optim.structure import (StructureSettings, _parabola_vertex, explained_share, harmonics_below, octave_below,
+                                  refine_frequency, wave_fit_sse)
 
 #: Tempi (ratio) that count as one steady tempo while runs are formed; the
 #: final test of a run (one clock over all of it) is what decides.
@@ -36,13 +36,6 @@ STEADY_MIN_CYCLES = 3.0
 #: The local tempo is searched this factor either side of the span's clock.
 _TEMPO_RANGE = 1.8
 _N_TEMPI = 49
-
-
-def _explained(times: np.ndarray, waves: np.ndarray, omega: float, harmonics: int) -> float:
-    """Share of the waves' variance (about their means) that ``harmonics`` of ``omega`` and a trend explain."""
-    total = float(np.sum((waves - waves.mean(axis=0)) ** 2))
-    sse = float(wave_fit_sse(times, waves, np.array([omega]), harmonics)[0])
-    return 1.0 - sse / max(total, 1e-300)
 
 
 def adjusted_share(explained: float, seconds: float, s: StructureSettings, harmonics: int | None = None) -> float:
@@ -164,7 +157,7 @@ def steady_run(times: np.ndarray, waves: np.ndarray, omega: float, span: tuple[f
         if end - start < STEADY_MIN_CYCLES * 2 * np.pi / w_run:
             continue
         harmonics = harmonics_below(w_run, times, s.max_harmonics)
-        got = _explained(times[inside], waves[inside], w_run, harmonics)
+        got = explained_share(times[inside], waves[inside], w_run, harmonics)
         if adjusted_share(got, end - start, s, harmonics) >= share:
             passed.append((w_run, start, end, got))
     if not passed:

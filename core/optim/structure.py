@@ -220,6 +220,13 @@ def harmonics_below(omega: float, times: np.ndarray, max_harmonics: int) -> int:
     return int(max(1, min(max_harmonics, np.floor(0.45 * fs / (omega / (2 * np.pi)) + 1e-9))))
 
 
+def explained_share(times: np.ndarray, waves: np.ndarray, omega: float, harmonics: int) -> float:
+    """Share of the waves' variance (about their means) that ``harmonics`` of ``omega`` and a cubic trend explain."""
+    total = float(np.sum((waves - waves.mean(axis=0)) ** 2))
+    sse = float(wave_fit_sse(times, waves, np.array([omega]), harmonics)[0])
+    return 1.0 - sse / max(total, 1e-300)
+
+
 def wave_fit_sse(times: np.ndarray, waves: np.ndarray, omegas: np.ndarray, harmonics: int,
                  weights: np.ndarray | None = None) -> np.ndarray:
     """Summed SSE of each wave (columns) fitted by H constant-amplitude harmonics + a cubic trend, per omega.

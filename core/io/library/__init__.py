@@ -22,7 +22,7 @@ from core.io.library.transfer import (
 
 __all__ = [
     "CLASH_POLICIES", "Library", "MIGRATIONS", "Motion", "RecordingAutosaver", "RecoveredRecording",
-    "SCHEMA_VERSION", "decode_bytes", "export_angles_csv", "export_model_json", "import_angles_csv", "import_model_json",
-    "import_recording", "is_library_spec", "migrate", "parse_spec", "read_recording", "recover",
+    "SCHEMA_VERSION", "decode_bytes", "export_angles_csv", "export_model_json", "import_angles_csv",
+    "import_model_json", "import_recording", "is_library_spec", "migrate", "parse_spec", "read_recording", "recover",
     "save_motion_to_library", "unique_name",
 ]
