@@ -71,6 +71,8 @@ def find_structure(problem, settings) -> Structure:
        loop); without, the goals alone; at the middle stiffness of the grid
        (each joint picks its own when its numbers are fitted). The
        information criterion picks; the winner's goal set is refined stepwise.
+       The loop is kept only if that criterion (its rhythm counted as
+       parameters) beats goals alone.
 
     Parameters
     ----------
@@ -98,11 +100,19 @@ def find_structure(problem, settings) -> Structure:
     if loop is not None:
         crit, chosen, start, end = _search_loop(t, search, basis, b, grid, omega, loop, s, settings)
         crit, chosen = _loop_criterion(t, search, basis, b, grid, omega, start, end, s, settings, refine=True)
-    else:
+    # The loop must earn its numbers: the information criterion that places the goals also
+    # weighs the loop (its rhythm columns counted as parameters) against goals alone. A raise,
+    # hold and lower whose edges ring through the band-pass found a "loop" that ran to the end
+    # of a clip; as goals hold inside a loop, the oscillators took the lowering and swung a
+    # shoulder the performer held still by 18 degrees (MSR a01_s01_e02).
+    fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0]])
+    plain, plain_crit, _ = select_goal_times(search, fixed, basis, observable(grid, t, search.seen, b), s.max_goals,
+                                             starts=grid.starts, ends=grid.ends, refine=True)
+    criterion["loop"] = crit if loop is not None else float("nan")
+    criterion["no_loop"] = plain_crit
+    if loop is None or plain_crit <= crit:
         start = end = None
-        fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0]])
-        chosen, crit, _ = select_goal_times(search, fixed, basis, observable(grid, t, search.seen, b), s.max_goals,
-                                            starts=grid.starts, ends=grid.ends, refine=True)
+        chosen, crit = plain, plain_crit
     times, ramps, crit = _nudge(t, search, grid.starts[chosen], grid.lengths[chosen], b, omega, start, end, s,
                                 settings)
     times, ramps = merge_close_changes(times, ramps)

@@ -1,0 +1,73 @@
+"""A loop must earn its numbers: the information criterion weighs loop + goals against goals alone."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.optim import fit
+from core.optim.data import clip_trajectory
+from core.optim.metrics import oscillator_part
+from core.trajectory import JointTrajectory
+
+
+def smoothstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3 - 2 * x)
+
+
+def raise_wiggle_lower(seed: int, fps: float = 15.0) -> JointTrajectory:
+    """An MSR-like 2.8 s clip: raise, hold (the forearm wiggles 1.4 cycles), lower just before the end."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(2.8 * fps) + 1) / fps
+    raised = smoothstep((t - 1.0) / 0.5) * (1 - smoothstep((t - 2.3) / 0.5))
+    env = smoothstep((t - 1.3) / 0.3) * (1 - smoothstep((t - 2.3) / 0.3))
+    pitch = 22 + 95 * raised
+    roll = 6 + 18 * raised + env * 6 * np.sin(2 * np.pi * 1.1 * (t - 1.0))
+    elbow = 12 + 15 * raised + env * 5 * np.sin(2 * np.pi * 1.1 * (t - 1.0) - 1.0)
+    angles = np.column_stack([pitch, roll, elbow]) + rng.normal(0, 0.7, (t.size, 3))
+    return JointTrajectory(t, angles, ("r_shoulder_pitch", "r_shoulder_roll", "r_elbow"), source="raise-lower")
+
+
+def short_wave(seed: int, amplitude: float, fps: float = 15.0) -> JointTrajectory:
+    """3 s at 15 fps: a raise, then three cycles of waving to the end of the clip."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(3.0 * fps) + 1) / fps
+    raised = smoothstep((t - 0.2) / 0.4)
+    env = smoothstep((t - 0.5) / 0.3)
+    phase = 2 * np.pi * 1.2 * (t - 0.5)
+    roll = 6 + 30 * raised + env * amplitude * np.sin(phase)
+    elbow = 12 + 40 * raised + env * 0.7 * amplitude * np.sin(phase - 1.0)
+    angles = np.column_stack([roll, elbow]) + rng.normal(0, 0.7, (t.size, 2))
+    return JointTrajectory(t, angles, ("r_shoulder_roll", "r_elbow"), source="short wave")
+
+
+def test_a_held_shoulder_gets_no_oscillation_from_a_raise_and_lower():
+    # Before the criterion weighed the loop, 10 of these 20 clips got a loop and in 5 the held
+    # shoulder swung 3.8-11.5 degrees: the loop ran to the clip's end, goals hold inside a loop,
+    # so the oscillators took the lowering.
+    for seed in range(20):
+        clip = raise_wiggle_lower(seed)
+        motion = fit(clip, "fast")
+        osc = oscillator_part(motion, clip.times - clip.times[0])
+        assert np.abs(osc[:, 0]).max() < 1.0, (seed, np.abs(osc[:, 0]).max())
+        assert not motion.has_loop, seed
+
+
+@pytest.mark.parametrize("amplitude", [5.0, 15.0])
+def test_a_short_wave_with_three_cycles_keeps_its_loop(amplitude):
+    for seed in range(5):
+        motion = fit(short_wave(seed, amplitude), "fast")
+        assert motion.has_loop, seed
+        assert abs(motion.omega / (2 * np.pi) - 1.2) < 0.06
+
+
+@pytest.mark.parametrize("learner", ["fast", "enac"])
+def test_msr_raise_and_lower_does_not_swing_the_held_shoulder(msr_dir, learner):
+    # a01_s01_e02: the right arm is raised to 118 degrees, waved 1.5 cycles at the roll, lowered at
+    # the end; the shoulder pitch's oscillators had 18.7 degrees of amplitude over a held pitch.
+    clip = clip_trajectory(str(msr_dir / "a01_s01_e02_skeleton3D.txt"), "bioloid")
+    motion = fit(clip, learner)
+    osc = oscillator_part(motion, clip.times - clip.times[0])
+    k = clip.joints.index("r_shoulder_pitch")
+    assert np.abs(osc[:, k]).max() < 2.0
