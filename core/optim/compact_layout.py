@@ -117,9 +117,14 @@ class CompactLayout:
                         theta[self.s_phase][keep].copy(), nrmse, self.structure.b if b is None else float(b))
 
     def motion(self, names: list[str], thetas: np.ndarray, duration: float, settings,
-               constant: list[tuple[str, float]] = (), nrmse: list[float] | None = None) -> LearnedMotion:
-        """The LearnedMotion of the joints' parameter vectors (same model as the fast learner's)."""
-        fits = [self.joint_fit(n, th, float("nan") if nrmse is None else nrmse[k])
+               constant: list[tuple[str, float]] = (), nrmse: list[float] | None = None,
+               stiffness: list[float] | None = None) -> LearnedMotion:
+        """The LearnedMotion of the joints' parameter vectors (same model as the fast learner's).
+
+        ``stiffness``: each joint's discrete stiffness (default the structure's for all).
+        """
+        fits = [self.joint_fit(n, th, float("nan") if nrmse is None else nrmse[k],
+                               None if stiffness is None else stiffness[k])
                 for k, (n, th) in enumerate(zip(names, np.atleast_2d(thetas)))]
         return build_compact_motion(self.structure, fits, duration, settings, constant)
 

@@ -7,7 +7,10 @@ per joint (all joints advance in lock-step so their episodes share one batched r
 1. **Extract the offset.** The discrete part's goals (at the structure's few
    change points) by linear least squares through its exactly linear
    response. (The paper removes a constant offset; these clips rest, raise,
-   wave and lower, so the offset is a few goals.)
+   wave and lower, so the offset is a few goals.) Each joint's stiffness is
+   part of its offset: picked from the structure's grid by the same least
+   squares, as the fast learner picks it, and picked again when the offset
+   is back-fitted (step 4).
 2. **Train one UPG unit on the residual** with eNAC: a unit is the oscillator
    at one harmonic of the clock, ``(phase, amplitude)`` inside the loop,
    started from the residual's spectral line at that harmonic. Each iteration
@@ -30,12 +33,13 @@ per joint (all joints advance in lock-step so their episodes share one batched r
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from core.optim.base import Learner, LearnerSettings, register_learner
-from core.optim.compact import find_structure
+from core.optim.compact import find_structure, structure_settings
 from core.optim.compact_fit import bounded_least_squares, goal_bounds, goal_value_columns
 from core.optim.compact_layout import CompactLayout
 from core.optim.structure import goal_step_basis, loop_envelope
@@ -135,10 +139,21 @@ class ENACLearner(Learner):
         const = [(j.name, float(j.values[j.valid].mean())) for j in problem.joints if j.range_deg <= 1e-9]
         if not moving:
             return lay.motion([], np.zeros((0, lay.dim)), problem.duration, s, const)
-        disc = goal_value_columns(goal_step_basis(times, st.goal_times, st.b, s.d, s.dt, st.ramps))
         env = loop_envelope(times, st.loop_start, st.loop_end, s.a, s.c) if st.has_loop else np.zeros_like(times)
-        offsets = [self._offset(disc, j.values, j.valid, j.range_deg, times, st.goal_times) for j in moving]
-        residual = [j.values - disc @ c for j, c in zip(moving, offsets)]
+        # Each joint's discrete stiffness is part of its offset: picked from the structure's grid by
+        # the offset's least squares, as the fast learner picks it (one stiffness for every joint
+        # left a slow shoulder and a quick elbow each with the other's response).
+        steps = {b: goal_value_columns(goal_step_basis(times, st.goal_times, b, s.d, s.dt, st.ramps))
+                 for b in structure_settings(s).stiffness_grid}
+        stiffness, discs, offsets = [], [], []
+        for j in moving:
+            b, disc, coef = min(((b, d, self._offset(d, j.values, j.valid, j.range_deg, times, st.goal_times))
+                                 for b, d in steps.items()),
+                                key=lambda item: _offset_sse(item[1], item[2], j))
+            stiffness.append(b)
+            discs.append(disc)
+            offsets.append(coef)
+        residual = [j.values - disc @ c for j, disc, c in zip(moving, discs, offsets)]
         err = np.array([_nrmse(r, j) for r, j in zip(residual, moving)])
         reporter(float(np.mean(err)), {}, {}, stage="offset")   # a cancel stops before any unit is trained
         units = [np.zeros((lay.n_osc, 2)) for _ in moving]      # per joint: (phase, amplitude) per harmonic
@@ -159,12 +174,17 @@ class ENACLearner(Learner):
         for k, j in enumerate(moving):
             osc = sum((_unit_output(lay, times, h + 1, units[k][h][None])[0] for h in range(lay.n_osc)),
                       np.zeros_like(times))
-            coef = self._offset(disc, j.values - osc, j.valid, j.range_deg, times, st.goal_times,
-                                bounds_of=j.values)  # back-fit the offset
+            # back-fit the offset (and its stiffness) on what the units leave
+            rest = dataclasses.replace(j, values=j.values - osc)
+            b, disc, coef = min(((b, d, self._offset(d, rest.values, j.valid, j.range_deg, times, st.goal_times,
+                                                     bounds_of=j.values)) for b, d in steps.items()),
+                                key=lambda item: _offset_sse(item[1], item[2], rest))
+            stiffness[k] = b
             theta = np.concatenate([coef, units[k][:, 0], units[k][:, 1]])
             thetas.append(theta)
-            losses.append(_nrmse(j.values - disc @ coef - osc, j))
-        motion = lay.motion([j.name for j in moving], np.stack(thetas), problem.duration, s, const, losses)
+            losses.append(_nrmse(rest.values - disc @ coef, j))
+        motion = lay.motion([j.name for j in moving], np.stack(thetas), problem.duration, s, const, losses,
+                            stiffness=stiffness)
         motion.meta["coupling"] = _coupling(motion)
         return motion
 
@@ -217,6 +237,12 @@ def _unit_output(lay: CompactLayout, times: np.ndarray, h: int, units: np.ndarra
     amps = np.abs(units[:, 1])[:, None, None] * on[None, None, :]
     return rhythmic_batch(np.full(p, lay.structure.omega), np.full((p, 1), float(h)), units[:, :1].copy(),
                           amp_times, np.ascontiguousarray(amps), np.full(p, lay.a), np.full(p, lay.c), times)
+
+
+def _offset_sse(disc: np.ndarray, coef: np.ndarray, joint) -> float:
+    """Squared error (deg^2) the offset ``disc @ coef`` leaves on the joint's valid samples."""
+    r = (joint.values - disc @ coef)[joint.valid]
+    return float(r @ r)
 
 
 def _nrmse(residual: np.ndarray, joint) -> float:
