@@ -71,3 +71,16 @@ def test_msr_raise_and_lower_does_not_swing_the_held_shoulder(msr_dir, learner):
     osc = oscillator_part(motion, clip.times - clip.times[0])
     k = clip.joints.index("r_shoulder_pitch")
     assert np.abs(osc[:, k]).max() < 2.0
+
+
+def test_a_wave_whose_clock_is_the_octave_below_keeps_its_loop(bandai_files):
+    # Left-hand wave 013, its seen half: the shoulder sways once per two strokes, so the clock is
+    # the octave below the 1.45 Hz wave. The loop search held only the clock's first harmonic, which
+    # explains almost none of the wave, and goals alone beat that loop: the wave was lost.
+    from core.optim.continuation import split_clip
+
+    path = next(p for p in bandai_files if p.name == "dataset-2_wave-left-hand_normal_013.bvh")
+    train = split_clip(clip_trajectory(str(path), "bioloid")).training()
+    motion = fit(train, "fast")
+    assert motion.has_loop
+    assert abs(2 * motion.omega / (2 * np.pi) - 1.45) < 0.1

@@ -95,11 +95,12 @@ def find_structure(problem, settings) -> Structure:
     b = s.stiffness_grid[len(s.stiffness_grid) // 2]
     basis = goal_step_basis(t, grid.starts, b, settings.d, settings.dt, grid.lengths)
     criterion: dict = {}
-    omega, loop, rhythm = _find_rhythm(t, search, joints, grid, basis, b, duration, s)
+    omega, loop, rhythm, wave_h = _find_rhythm(t, search, joints, grid, basis, b, duration, s)
     criterion["rhythm_share"] = rhythm
     if loop is not None:
-        crit, chosen, start, end = _search_loop(t, search, basis, b, grid, omega, loop, s, settings)
-        crit, chosen = _loop_criterion(t, search, basis, b, grid, omega, start, end, s, settings, refine=True)
+        crit, chosen, start, end = _search_loop(t, search, basis, b, grid, omega, loop, s, settings, wave_h)
+        crit, chosen = _loop_criterion(t, search, basis, b, grid, omega, start, end, s, settings, refine=True,
+                                       harmonics=wave_h)
     # The loop must earn its numbers: the information criterion that places the goals also
     # weighs the loop (its rhythm columns counted as parameters) against goals alone. A raise,
     # hold and lower whose edges ring through the band-pass found a "loop" that ran to the end
@@ -114,7 +115,7 @@ def find_structure(problem, settings) -> Structure:
         start = end = None
         chosen, crit = plain, plain_crit
     times, ramps, crit = _nudge(t, search, grid.starts[chosen], grid.lengths[chosen], b, omega, start, end, s,
-                                settings)
+                                settings, wave_h)
     times, ramps = merge_close_changes(times, ramps)
     criterion["chosen"] = crit
     if start is None:
@@ -180,7 +181,7 @@ def merge_close_changes(times: np.ndarray, ramps: np.ndarray,
     return times, ramps
 
 
-def _nudge(t, search, times, ramps, b, omega, start, end, s, settings):
+def _nudge(t, search, times, ramps, b, omega, start, end, s, settings, harmonics: int = SEARCH_HARMONICS):
     """Move each chosen change's time and ramp off the candidate grid, then drop changes, while the criterion falls.
 
     The candidate grid is coarse in ramp length (a finer one would cost every
@@ -196,8 +197,8 @@ def _nudge(t, search, times, ramps, b, omega, start, end, s, settings):
     extra = 0
     if start is not None:
         env = loop_envelope(t, start, end, settings.a, settings.c)
-        fixed.append(harmonic_columns(t, env, omega, SEARCH_HARMONICS))
-        extra = search.n_joints * 2 * SEARCH_HARMONICS + 1 + (1 if end is None else 2)
+        fixed.append(harmonic_columns(t, env, omega, harmonics))
+        extra = search.n_joints * 2 * harmonics + 1 + (1 if end is None else 2)
     times, ramps = list(map(float, times)), list(map(float, ramps))
 
     cache: dict = {}
@@ -307,7 +308,7 @@ def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
     f_lo = max(s.f_min_hz, s.min_cycles / duration)
     f_hi = min(s.f_max_hz, 0.45 / float(np.median(np.diff(t))))
     if t.size < 8 or f_lo >= f_hi:
-        return 2 * np.pi, None, float("nan")
+        return 2 * np.pi, None, float("nan"), SEARCH_HARMONICS
     s_band = StructureSettings(**{**s.__dict__, "f_min_hz": f_lo, "f_max_hz": f_hi})
     # steps and slow drifts only: a ramp as short as a wave's half period could follow the wave itself
     steps_only = (grid.lengths == 0) | (grid.lengths >= 1.0 / f_lo)
@@ -338,7 +339,10 @@ def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
         else:
             omega = fundamental
     if loop is None:
-        return omega, None, float("nan")
+        return omega, None, float("nan"), SEARCH_HARMONICS
+    # the wave itself is the clock's 2nd harmonic when the clock is the octave below it: the
+    # search's rhythm columns must hold it, or a loop at that clock explains almost nothing
+    octave = omega < 0.75 * fundamental
     inside = (t >= loop[0]) & (t <= (loop[1] if loop[1] is not None else t[-1]))
     omega = refine_frequency(t, waves, omega, s.max_harmonics, inside.astype(float))
     w = waves[inside]
@@ -348,6 +352,7 @@ def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
         run = steady_run(t, waves, omega, loop, s_band, RHYTHM_SHARE)
         if run is not None:
             omega, loop, explained = run
+            octave = False
             inside = (t >= loop[0]) & (t <= (loop[1] if loop[1] is not None else t[-1]))
             w = waves[inside]
     # and it must be a motion the robot shows: the waving's RMS well above the resolution floor
@@ -355,7 +360,8 @@ def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
     rms = np.sqrt(np.mean((w - w.mean(axis=0)) ** 2, axis=0))          # range-scaled, per joint
     floors = np.sqrt([floor_squared(j.scale) for j in scored])
     visible = bool(np.any(rms >= WAVE_VISIBLE * floors))
-    return omega, (loop if explained >= RHYTHM_SHARE and visible else None), explained
+    return omega, (loop if explained >= RHYTHM_SHARE and visible else None), explained, \
+        (2 * SEARCH_HARMONICS if octave else SEARCH_HARMONICS)
 
 
 def _residual(search: GoalSearch, joints, goal_cols: np.ndarray, first: np.ndarray) -> np.ndarray:
@@ -427,10 +433,11 @@ def observable(cands: Candidates, times: np.ndarray, seen: np.ndarray, b: float)
     return ok & (after <= cands.ends + half)
 
 
-def _loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, settings, refine: bool = False):
+def _loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, settings, refine: bool = False,
+                    harmonics: int = SEARCH_HARMONICS):
     """Criterion and goals of one loop placement: (criterion, chosen candidate indices)."""
     env = loop_envelope(t, start, end, settings.a, settings.c)
-    rhythm = harmonic_columns(t, env, omega, SEARCH_HARMONICS)
+    rhythm = harmonic_columns(t, env, omega, harmonics)
     fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0], rhythm])
     period = 2 * np.pi / omega
     # no goal change inside the loop after its first period (a raise may end once the waving has begun)
@@ -438,13 +445,13 @@ def _loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, setti
     inside = (grid.ends > start + period) & (grid.starts < (end if end is not None else np.inf)) \
         & (grid.lengths < period)
     allowed = observable(grid, t, search.seen, basis_b) & ~inside
-    extra = search.n_joints * 2 * SEARCH_HARMONICS + 1 + (1 if end is None else 2)
+    extra = search.n_joints * 2 * harmonics + 1 + (1 if end is None else 2)
     chosen, crit, _ = select_goal_times(search, fixed, basis, allowed, s.max_goals, extra,
                                         starts=grid.starts, ends=grid.ends, refine=refine)
     return crit, chosen
 
 
-def _search_loop(t, search, basis, basis_b, grid, omega, loop, s, settings):
+def _search_loop(t, search, basis, basis_b, grid, omega, loop, s, settings, harmonics: int = SEARCH_HARMONICS):
     """Coordinate search of the loop's edges in quarter periods around the envelope's: (crit, chosen, start, end).
 
     The start moves from half a period earlier to a period later, a closed end a period either way;
@@ -458,7 +465,8 @@ def _search_loop(t, search, basis, basis_b, grid, omega, loop, s, settings):
     def evaluate(a, e):
         key = (round(a, 6), None if e is None else round(e, 6))
         if key not in cache:
-            cache[key] = _loop_criterion(t, search, basis, basis_b, grid, omega, a, e, s, settings)
+            cache[key] = _loop_criterion(t, search, basis, basis_b, grid, omega, a, e, s, settings,
+                                         harmonics=harmonics)
         return cache[key]
 
     def ends(a):
