@@ -203,11 +203,27 @@ class EngineControl(QObject):
         self.playing_name = motion.name
         self._watch(engine.play(player, loop=loop, name=motion.name), f"seek {motion.name}")
 
-    def hold_loop(self, on: bool) -> None:
-        """Sustain: hold the playing motion's loop (``on``) or let it play on to its end."""
+    def hold_loop(self, on: bool) -> bool:
+        """Sustain: hold the playing motion's loop (``on``) or let it play on to its end.
+
+        Returns False (and says why in the status bar) when there is no loop to hold:
+        nothing is playing, or the playing motion has no loop section (a reach, or a
+        take too short for its waving to count as a rhythm): Hold would do nothing.
+        """
         engine = self.host.engine
+        if on:
+            # the motion last asked to play (its play command may still be queued)
+            playing = next((m for m in self.document.trained() if m.name == self.playing_name), None) \
+                if engine is not None else None
+            if playing is None:
+                self.statusMessage.emit("hold: nothing is playing (play a motion, then Hold keeps its loop)")
+                return False
+            if not playing.model.has_loop:
+                self.statusMessage.emit(f"hold: {playing.name!r} has no loop section to sustain; it plays once")
+                return False
         if engine is not None:
             self._watch(engine.hold_loop(bool(on)), "hold loop")
+        return True
 
     def finish(self) -> None:
         """End the held loop at its phase, play the outro, then hold the final pose."""

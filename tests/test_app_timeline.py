@@ -168,3 +168,33 @@ def test_hold_keeps_the_loop_and_finish_plays_the_outro(qtbot, window, demo_moti
     assert not tr.hold_button.isChecked()
     _wait_engine(qtbot, model, lambda st: st.section in ("outro", "return", "end"), "into the outro")
     assert not model.engine.state.holding
+
+
+def test_hold_on_a_motion_without_a_loop_says_so_and_does_not_stay_pressed(qtbot, window, demo_motion):
+    import copy
+
+    from core.optim import fit
+    from core.trajectory import JointTrajectory
+
+    model, tr = window.model, window.transport
+    messages = []
+    model.statusMessage.connect(messages.append)
+    qtbot.mouseClick(tr.hold_button, Qt.LeftButton)                    # nothing playing yet
+    assert not tr.hold_button.isChecked()
+    assert any("nothing is playing" in m for m in messages), messages
+    # a reach: raise, hold, lower; no rhythm, so no loop to hold
+    t = np.arange(60) / 15.0
+    up = np.clip((t - 0.8) / 0.6, 0, 1) * (1 - np.clip((t - 2.8) / 0.6, 0, 1))
+    reach = copy.deepcopy(demo_motion)
+    reach.name = "reach"
+    reach.model = fit(JointTrajectory(t, (20 + 90 * up)[:, None], ("r_shoulder_pitch",), source="reach"), "fast")
+    assert not reach.model.has_loop
+    model.add_motion(reach)
+    model.document.select("reach")
+    model.connect_servos(None)
+    qtbot.waitUntil(lambda: model.engine is not None and not model.connecting, timeout=WAIT_MS)
+    model.play_selected(loop=False)
+    _wait_engine(qtbot, model, lambda st: st.mode == "play", "playing the reach")
+    qtbot.mouseClick(tr.hold_button, Qt.LeftButton)
+    assert not tr.hold_button.isChecked()
+    assert any("'reach' has no loop section" in m for m in messages), messages

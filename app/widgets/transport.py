@@ -121,7 +121,11 @@ class TransportBar(QWidget):
 
     # --- sustain ------------------------------------------------------------------------
     def _hold(self, on: bool) -> None:
-        self._model.hold_loop(on)
+        if not self._model.hold_loop(on) and on:
+            # nothing to hold: the button must not claim a hold (the status bar says why)
+            self.hold_button.blockSignals(True)
+            self.hold_button.setChecked(False)
+            self.hold_button.blockSignals(False)
 
     def _finish(self) -> None:
         self.hold_button.blockSignals(True)
