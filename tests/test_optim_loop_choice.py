@@ -7,7 +7,7 @@ import pytest
 
 from core.optim import fit
 from core.optim.data import clip_trajectory
-from core.optim.metrics import oscillator_part
+from core.optim.metrics import oscillator_part, score_motion
 from core.trajectory import JointTrajectory
 
 
@@ -84,3 +84,27 @@ def test_a_wave_whose_clock_is_the_octave_below_keeps_its_loop(bandai_files):
     motion = fit(train, "fast")
     assert motion.has_loop
     assert abs(2 * motion.omega / (2 * np.pi) - 1.45) < 0.1
+
+
+def test_the_last_refinement_never_ends_worse_than_the_search_by_its_own_criterion():
+    # The refinement that moves each change off the grid scored its sets with columns that leave
+    # out the soft start (the first 2 s): on clips of 2 s it dropped changes the search had found
+    # (an MSR throw was fitted by one constant goal), 5 of these 20 clips ended worse.
+    from core.optim.metrics import bandpass
+
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        t = np.arange(30) / 15.0
+        w = bandpass(rng.normal(0, 1, (t.size, 2)), t, None, (0.3, 2.0))
+        clip = JointTrajectory(t, 40 + 20 * w / w.std(axis=0), ("r_shoulder_pitch", "r_elbow"), source="random")
+        crit = fit(clip, "fast").meta["structure"]["criterion"]
+        searched = min(c for c in (crit["loop"], crit["no_loop"]) if c is not None)
+        assert crit["chosen"] <= searched + 1e-3, (seed, crit)
+
+
+def test_a_short_msr_throw_keeps_the_changes_the_search_found(msr_dir):
+    clip = clip_trajectory(str(msr_dir / "a07_s05_e01_skeleton3D.txt"), "bioloid")
+    motion = fit(clip, "fast")
+    assert motion.meta["structure"]["goals"] >= 2
+    err = {s.joint: s.nrmse for s in score_motion(motion, clip)}
+    assert err["r_shoulder_pitch"] < 15.0, err          # one constant goal: 21.3 %

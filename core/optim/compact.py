@@ -186,8 +186,10 @@ def _nudge(t, search, times, ramps, b, omega, start, end, s, settings, harmonics
 
     The candidate grid is coarse in ramp length (a finer one would cost every
     search); a reach between two grid lengths otherwise buys a second change.
-    The columns here leave out the soft start (closed forms: cheap); the final
-    fit uses the exact ones.
+    The columns are the exact ones the search used: columns that left out the
+    soft start (the first 2 s, with d = 10) scored sets differently from the
+    search on short clips and dropped changes it had found (an MSR throw of
+    1.7 s fitted by one constant goal).
     Returns ``(times, ramps, criterion)`` sorted by time.
     """
     from core.optim.goals import _Design
@@ -208,7 +210,7 @@ def _nudge(t, search, times, ramps, b, omega, start, end, s, settings, harmonics
         missing = sorted({(round(a, 9), round(r, 9)) for a, r in pairs} - set(cache))
         if missing:
             cols = goal_step_basis(t, np.array([m[0] for m in missing]), b, settings.d, settings.dt,
-                                   np.array([m[1] for m in missing]), exact=False)
+                                   np.array([m[1] for m in missing]))
             cache.update({m: cols[:, i] for i, m in enumerate(missing)})
 
     def design_of(ts, rs):

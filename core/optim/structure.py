@@ -133,8 +133,9 @@ def goal_step_basis(times: np.ndarray, step_times: np.ndarray, b: float, d: floa
     (that column is the response to a goal from the start; ``1 - column 0`` is
     the response to the initial value y0). The candidates are independent of
     each other (their ramps may overlap). ``exact=False`` leaves out the soft
-    start (closed forms throughout; the structure search's columns, ten times
-    cheaper, differ from the rollout only in the first second).
+    start (closed forms throughout, ten times cheaper; they differ from the
+    rollout over the soft start, the first ``log(1e9) / d`` seconds: 2 s at
+    d = 10, most of a short clip, so the structure search does not use them).
     """
     from core.upg import kernels
     from core.upg.rollout import _transition_table, step_grid, _MERGE_TOL
