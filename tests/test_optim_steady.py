@@ -64,6 +64,18 @@ def test_the_demo_performers_twenty_seconds_of_drumming_have_a_loop_to_sustain()
     assert drum[0] - 0.5 < motion.loop_start and motion.loop_end is not None and motion.loop_end < drum[1] + 0.5
 
 
+def test_a_short_demo_take_whose_tempo_changes_keeps_a_loop_inside_one_tempo():
+    # 8 s: drumming 1.6-6.4 s at 0.8, 1.2, 1.0 Hz. The envelope's span straddles the changes and
+    # passes the rhythm test, but a loop over it loses to goals alone; its steady run wins.
+    from core.capture.retarget import clip_to_robot
+    from core.demo import DemoPerformer
+
+    motion = fit(clip_to_robot(DemoPerformer(seed=0, seconds=8.0).clip()), "fast")
+    assert motion.has_loop
+    assert 1.6 - 0.5 <= motion.loop_start and motion.loop_end is not None and motion.loop_end <= 6.4 + 0.5
+    assert 0.9 < motion.omega / (2 * np.pi) < 1.3
+
+
 def test_no_steady_run_is_found_in_random_motion():
     s = StructureSettings(f_min_hz=0.4, f_max_hz=4.0)
     found = []

@@ -95,7 +95,7 @@ def find_structure(problem, settings) -> Structure:
     b = s.stiffness_grid[len(s.stiffness_grid) // 2]
     basis = goal_step_basis(t, grid.starts, b, settings.d, settings.dt, grid.lengths)
     criterion: dict = {}
-    omega, loop, rhythm, wave_h = _find_rhythm(t, search, joints, grid, basis, b, duration, s)
+    omega, loop, rhythm, wave_h, steady = _find_rhythm(t, search, joints, grid, basis, b, duration, s)
     criterion["rhythm_share"] = rhythm
     if loop is not None:
         crit, chosen, start, end = _search_loop(t, search, basis, b, grid, omega, loop, s, settings, wave_h)
@@ -111,6 +111,17 @@ def find_structure(problem, settings) -> Structure:
                                              starts=grid.starts, ends=grid.ends, refine=True)
     criterion["loop"] = crit if loop is not None else float("nan")
     criterion["no_loop"] = plain_crit
+    if loop is not None and plain_crit <= crit and steady is not None:
+        # A span that straddles a tempo change can pass the rhythm test and still lose to goals
+        # alone (an 8 s demo take: drumming at 0.8, 1.2 and 1.0 Hz, 1.6 s each): its longest
+        # steady run is then the loop, if that one earns its numbers.
+        run = steady()
+        if run is not None:
+            run_omega, run_loop, _ = run
+            c2, ch2, a2, e2 = _search_loop(t, search, basis, b, grid, run_omega, run_loop, s, settings)
+            c2, ch2 = _loop_criterion(t, search, basis, b, grid, run_omega, a2, e2, s, settings, refine=True)
+            if c2 < plain_crit:
+                omega, loop, start, end, chosen, crit, wave_h = run_omega, run_loop, a2, e2, ch2, c2, SEARCH_HARMONICS
     if loop is None or plain_crit <= crit:
         start = end = None
         chosen, crit = plain, plain_crit
@@ -154,11 +165,16 @@ WAVE_VISIBLE = 2.0
 
 
 def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
-    """Step 1 of :func:`find_structure`: ``(omega, loop span or None, rhythm share inside it)``."""
+    """Step 1 of :func:`find_structure`: ``(omega, loop or None, rhythm share in it, search harmonics, steady)``.
+
+    The search harmonics are the clock's harmonics the loop search holds (2 when the clock is
+    the octave below the wave); ``steady`` is None or a function giving the span's longest steady
+    run (:func:`~core.optim.steady.steady_run`) when the loop is the envelope's whole span.
+    """
     f_lo = max(s.f_min_hz, s.min_cycles / duration)
     f_hi = min(s.f_max_hz, 0.45 / float(np.median(np.diff(t))))
     if t.size < 8 or f_lo >= f_hi:
-        return 2 * np.pi, None, float("nan"), SEARCH_HARMONICS
+        return 2 * np.pi, None, float("nan"), SEARCH_HARMONICS, None
     s_band = StructureSettings(**{**s.__dict__, "f_min_hz": f_lo, "f_max_hz": f_hi})
     # steps and slow drifts only: a ramp as short as a wave's half period could follow the wave itself
     steps_only = (grid.lengths == 0) | (grid.lengths >= 1.0 / f_lo)
@@ -189,7 +205,7 @@ def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
         else:
             omega = fundamental
     if loop is None:
-        return omega, None, float("nan"), SEARCH_HARMONICS
+        return omega, None, float("nan"), SEARCH_HARMONICS, None
     # the wave itself is the clock's 2nd harmonic when the clock is the octave below it: the
     # search's rhythm columns must hold it, or a loop at that clock explains almost nothing
     octave = omega < 0.75 * fundamental
@@ -197,9 +213,16 @@ def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
     omega = refine_frequency(t, waves, omega, s.max_harmonics, inside.astype(float))
     w = waves[inside]
     explained = explained_share(t[inside], w, omega, harmonics_below(omega, t, s.max_harmonics))
+    span_omega, span = omega, loop
+
+    def steady():
+        """The span's longest steady run (a loop at its own clock), or None."""
+        return steady_run(t, waves, span_omega, span, s_band, RHYTHM_SHARE)
+
     if explained < RHYTHM_SHARE:
         # the waving changed tempo inside the span: the loop is its longest steady run, if any
-        run = steady_run(t, waves, omega, loop, s_band, RHYTHM_SHARE)
+        run = steady()
+        steady = None
         if run is not None:
             omega, loop, explained = run
             octave = False
@@ -211,7 +234,7 @@ def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
     floors = np.sqrt([floor_squared(j.scale) for j in scored])
     visible = bool(np.any(rms >= WAVE_VISIBLE * floors))
     return omega, (loop if explained >= RHYTHM_SHARE and visible else None), explained, \
-        (2 * SEARCH_HARMONICS if octave else SEARCH_HARMONICS)
+        (2 * SEARCH_HARMONICS if octave else SEARCH_HARMONICS), steady
 
 
 def _residual(search: GoalSearch, joints, goal_cols: np.ndarray, first: np.ndarray) -> np.ndarray:
