@@ -33,7 +33,6 @@ per joint (all joints advance in lock-step so their episodes share one batched r
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -147,9 +146,7 @@ class ENACLearner(Learner):
                  for b in structure_settings(s).stiffness_grid}
         stiffness, discs, offsets = [], [], []
         for j in moving:
-            b, disc, coef = min(((b, d, self._offset(d, j.values, j.valid, j.range_deg, times, st.goal_times))
-                                 for b, d in steps.items()),
-                                key=lambda item: _offset_sse(item[1], item[2], j))
+            b, disc, coef = self._offset_at_best_stiffness(steps, j.values, j, times, st.goal_times)
             stiffness.append(b)
             discs.append(disc)
             offsets.append(coef)
@@ -175,14 +172,12 @@ class ENACLearner(Learner):
             osc = sum((_unit_output(lay, times, h + 1, units[k][h][None])[0] for h in range(lay.n_osc)),
                       np.zeros_like(times))
             # back-fit the offset (and its stiffness) on what the units leave
-            rest = dataclasses.replace(j, values=j.values - osc)
-            b, disc, coef = min(((b, d, self._offset(d, rest.values, j.valid, j.range_deg, times, st.goal_times,
-                                                     bounds_of=j.values)) for b, d in steps.items()),
-                                key=lambda item: _offset_sse(item[1], item[2], rest))
+            rest = j.values - osc
+            b, disc, coef = self._offset_at_best_stiffness(steps, rest, j, times, st.goal_times, bounds_of=j.values)
             stiffness[k] = b
             theta = np.concatenate([coef, units[k][:, 0], units[k][:, 1]])
             thetas.append(theta)
-            losses.append(_nrmse(rest.values - disc @ coef, j))
+            losses.append(_nrmse(rest - disc @ coef, j))
         motion = lay.motion([j.name for j in moving], np.stack(thetas), problem.duration, s, const, losses,
                             stiffness=stiffness)
         motion.meta["coupling"] = _coupling(motion)
@@ -199,6 +194,21 @@ class ENACLearner(Learner):
         lo, hi = goal_bounds(values if bounds_of is None else bounds_of, valid, scale, times, goal_times)
         coef = bounded_least_squares(disc[valid], values[valid] / scale, lo, hi, self.settings.ridge)
         return coef * scale
+
+    def _offset_at_best_stiffness(self, steps: dict, values: np.ndarray, joint, times: np.ndarray,
+                                  goal_times: np.ndarray, bounds_of: np.ndarray | None = None):
+        """``(stiffness, discrete columns, [y0, goals])`` of the grid stiffness whose offset fits ``values`` best.
+
+        ``steps`` maps each stiffness to its goal-value columns, shape (n, 1 + K); the error is
+        the squared residual (deg^2) over the joint's valid samples.
+        """
+        best = None
+        for b, disc in steps.items():
+            coef = self._offset(disc, values, joint.valid, joint.range_deg, times, goal_times, bounds_of=bounds_of)
+            r = (values - disc @ coef)[joint.valid]
+            if best is None or float(r @ r) < best[0]:
+                best = (float(r @ r), b, disc, coef)
+        return best[1:]
 
     def _train_units(self, lay: CompactLayout, times: np.ndarray, env: np.ndarray, h: int, residuals: list,
                      joints: list, rng: np.random.Generator, reporter) -> list[np.ndarray]:
@@ -237,12 +247,6 @@ def _unit_output(lay: CompactLayout, times: np.ndarray, h: int, units: np.ndarra
     amps = np.abs(units[:, 1])[:, None, None] * on[None, None, :]
     return rhythmic_batch(np.full(p, lay.structure.omega), np.full((p, 1), float(h)), units[:, :1].copy(),
                           amp_times, np.ascontiguousarray(amps), np.full(p, lay.a), np.full(p, lay.c), times)
-
-
-def _offset_sse(disc: np.ndarray, coef: np.ndarray, joint) -> float:
-    """Squared error (deg^2) the offset ``disc @ coef`` leaves on the joint's valid samples."""
-    r = (joint.values - disc @ coef)[joint.valid]
-    return float(r @ r)
 
 
 def _nrmse(residual: np.ndarray, joint) -> float:
