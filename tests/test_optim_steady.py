@@ -145,3 +145,17 @@ def test_a_high_rate_take_is_searched_at_30_hz_and_a_very_long_one_is_refused():
     long_take = JointTrajectory(t, np.column_stack([30 + 20 * np.sin(t)]), ("r_elbow",), source="a whole show")
     with pytest.raises(LearnError, match="a whole show: 125 s is longer than the 120 s"):
         fit(long_take, "fast")
+
+
+def test_a_long_take_whose_tempo_changes_by_three_to_two_keeps_a_loop():
+    # 90 s: drumming at 0.8, then 1.2, then 1.0 Hz, 18 s each. 0.8 and 1.2 Hz are the 2nd and 3rd
+    # harmonics of 0.4 Hz, so the octave below the first tempo "explained" the span better than
+    # 0.8 Hz did, and its clock, explaining no part of the drumming, found no loop at all.
+    from core.capture.retarget import clip_to_robot
+    from core.demo import DemoPerformer
+
+    motion = fit(clip_to_robot(DemoPerformer(seed=0, seconds=90.0).clip()), "fast")
+    assert motion.has_loop
+    f = motion.omega / (2 * np.pi)
+    assert min(abs(f / tempo - 1) for tempo in (0.8, 1.2, 1.0)) < 0.05, f
+    assert motion.loop_end is not None and motion.loop_end - motion.loop_start >= 10.0

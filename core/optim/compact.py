@@ -197,6 +197,7 @@ def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
         omega = octave_below(t, waves, fundamental, s_band, inside.astype(float))
     else:
         omega = octave_below(t, waves, fundamental, s_band)
+    fundamental_loop = loop
     if omega != fundamental:
         lower_loop = loop_span(t, complex_envelope(t, waves, omega), omega, s)
         # a clock that finds no steady rhythm is no better clock than one that does
@@ -213,6 +214,16 @@ def _find_rhythm(t, search, joints, grid, basis, b, duration, s):
     omega = refine_frequency(t, waves, omega, s.max_harmonics, inside.astype(float))
     w = waves[inside]
     explained = explained_share(t[inside], w, omega, harmonics_below(omega, t, s.max_harmonics))
+    if octave and explained < RHYTHM_SHARE and fundamental_loop is not None:
+        # The octave below can win by fitting a tempo change, not a wave: drumming at 0.8 then
+        # 1.2 Hz is the 2nd and 3rd harmonics of 0.4 Hz, a clock that explains neither part (a
+        # 90 s demo take got that clock and no loop). Its steady runs are searched from the
+        # fundamental then, like any span whose clock does not explain it.
+        omega, loop, octave = fundamental, fundamental_loop, False
+        inside = (t >= loop[0]) & (t <= (loop[1] if loop[1] is not None else t[-1]))
+        omega = refine_frequency(t, waves, omega, s.max_harmonics, inside.astype(float))
+        w = waves[inside]
+        explained = explained_share(t[inside], w, omega, harmonics_below(omega, t, s.max_harmonics))
     span_omega, span = omega, loop
 
     def steady():
