@@ -108,3 +108,14 @@ def test_a_short_msr_throw_keeps_the_changes_the_search_found(msr_dir):
     assert motion.meta["structure"]["goals"] >= 2
     err = {s.joint: s.nrmse for s in score_motion(motion, clip)}
     assert err["r_shoulder_pitch"] < 15.0, err          # one constant goal: 21.3 %
+
+
+def test_a_whole_wave_that_ends_with_a_lowering_closes_its_loop_before_it(bandai_files):
+    # Both arms wave for 5.5 s and are lowered in the last 0.8 s; the envelope stays high to the
+    # end, the open loop cannot lower (goals hold in a loop) and lost to goals alone: no loop.
+    path = next(p for p in bandai_files if p.name == "dataset-2_wave-both-hands_normal_001.bvh")
+    clip = clip_trajectory(str(path), "bioloid")
+    motion = fit(clip, "fast")
+    assert motion.has_loop
+    assert motion.loop_end is not None and motion.loop_end < clip.times[-1] - clip.times[0] - 0.5
+    assert max(s.nrmse for s in score_motion(motion, clip)) < 6.0

@@ -122,6 +122,16 @@ def find_structure(problem, settings) -> Structure:
             c2, ch2 = _loop_criterion(t, search, basis, b, grid, run_omega, a2, e2, s, settings, refine=True)
             if c2 < plain_crit:
                 omega, loop, start, end, chosen, crit, wave_h = run_omega, run_loop, a2, e2, ch2, c2, SEARCH_HARMONICS
+    if loop is not None and plain_crit <= crit and end is None:
+        # An open loop (the envelope high to the end of the data) can lose to goals alone because
+        # the demonstration ends with a lowering the envelope did not tell from the waving: the
+        # goals hold inside a loop, so the lowering is unexplained (a Bandai wave of 6.7 s, both
+        # arms lowered in its last 0.8 s, lost its loop). Closing it up to two periods before the
+        # end, with an outro, is then weighed too. Only then: a loop that beats goals alone open
+        # stays open (closed early, the seen half of a wave stops waving when played on).
+        closed = _close_open_loop(t, search, basis, b, grid, omega, start, s, settings, wave_h)
+        if closed is not None and closed[0] < plain_crit:
+            crit, chosen, end = closed
     if loop is None or plain_crit <= crit:
         start = end = None
         chosen, crit = plain, plain_crit
@@ -333,6 +343,22 @@ def _loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, setti
     chosen, crit, _ = select_goal_times(search, fixed, basis, allowed, s.max_goals, extra,
                                         starts=grid.starts, ends=grid.ends, refine=refine)
     return crit, chosen
+
+
+def _close_open_loop(t, search, basis, basis_b, grid, omega, start, s, settings, harmonics):
+    """The best closing of an open loop up to two periods before the data's end: ``(crit, chosen, end)`` or None."""
+    period = 2 * np.pi / omega
+    t_end = float(t[-1])
+    ends = [t_end - 0.25 * k * period for k in range(2, 9)]
+    ends = [e for e in ends if start + s.min_cycles * period <= e]
+    if not ends:
+        return None
+    scored = [(_loop_criterion(t, search, basis, basis_b, grid, omega, start, e, s, settings,
+                               harmonics=harmonics)[0], e) for e in ends]
+    _, end = min(scored)
+    crit, chosen = _loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, settings, refine=True,
+                                   harmonics=harmonics)
+    return crit, chosen, end
 
 
 def _search_loop(t, search, basis, basis_b, grid, omega, loop, s, settings, harmonics: int = SEARCH_HARMONICS):
