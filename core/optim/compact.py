@@ -109,8 +109,6 @@ def find_structure(problem, settings) -> Structure:
     fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0]])
     plain, plain_crit, _ = select_goal_times(search, fixed, basis, observable(grid, t, search.seen, b), s.max_goals,
                                              starts=grid.starts, ends=grid.ends, refine=True)
-    criterion["loop"] = crit if loop is not None else float("nan")
-    criterion["no_loop"] = plain_crit
     if loop is not None and plain_crit <= crit and steady is not None:
         # A span that straddles a tempo change can pass the rhythm test and still lose to goals
         # alone (an 8 s demo take: drumming at 0.8, 1.2 and 1.0 Hz, 1.6 s each): its longest
@@ -132,6 +130,8 @@ def find_structure(problem, settings) -> Structure:
         closed = _close_open_loop(t, search, basis, b, grid, omega, start, s, settings, wave_h)
         if closed is not None and closed[0] < plain_crit:
             crit, chosen, end = closed
+    criterion["loop"] = crit if loop is not None else float("nan")     # the best loop weighed
+    criterion["no_loop"] = plain_crit
     if loop is None or plain_crit <= crit:
         start = end = None
         chosen, crit = plain, plain_crit
