@@ -17,20 +17,17 @@ outside the loop and ``A_h`` inside it, integer frequency ratios ``h``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from core.optim.metrics import bandpass
 from core.optim.goals import GoalSearch, JointData, floor_squared, select_goal_times
 from core.optim.structure import (Structure, StructureSettings, complex_envelope, explained_share, goal_step_basis,
-                                  harmonic_columns, harmonics_below, loop_envelope, loop_span, octave_below,
-                                  refine_frequency, shared_frequency)
+                                  harmonics_below, loop_span, octave_below, refine_frequency, shared_frequency)
+from core.optim.candidates import Candidates, observable
+from core.optim.loop_placement import SEARCH_HARMONICS, close_open_loop, loop_criterion, search_loop
 from core.optim.refine_changes import merge_close_changes, refine_changes
 from core.optim.steady import steady_run
 
-OBSERVE_END = 1.0
-SEARCH_HARMONICS = 1
 #: The structure is searched on samples at most this dense. The angles are low-passed at 4 Hz and
 #: the criterion counts 10 independent samples a second, so 120 fps mocap holds no more structure
 #: than 30 fps; searched at the full rate (every candidate change's response at every sample),
@@ -98,8 +95,8 @@ def find_structure(problem, settings) -> Structure:
     omega, loop, rhythm, wave_h, steady = _find_rhythm(t, search, joints, grid, basis, b, duration, s)
     criterion["rhythm_share"] = rhythm
     if loop is not None:
-        crit, chosen, start, end = _search_loop(t, search, basis, b, grid, omega, loop, s, settings, wave_h)
-        crit, chosen = _loop_criterion(t, search, basis, b, grid, omega, start, end, s, settings, refine=True,
+        crit, chosen, start, end = search_loop(t, search, basis, b, grid, omega, loop, s, settings, wave_h)
+        crit, chosen = loop_criterion(t, search, basis, b, grid, omega, start, end, s, settings, refine=True,
                                        harmonics=wave_h)
     # The loop must earn its numbers: the information criterion that places the goals also
     # weighs the loop (its rhythm columns counted as parameters) against goals alone. A raise,
@@ -116,8 +113,8 @@ def find_structure(problem, settings) -> Structure:
         run = steady()
         if run is not None:
             run_omega, run_loop, _ = run
-            c2, ch2, a2, e2 = _search_loop(t, search, basis, b, grid, run_omega, run_loop, s, settings)
-            c2, ch2 = _loop_criterion(t, search, basis, b, grid, run_omega, a2, e2, s, settings, refine=True)
+            c2, ch2, a2, e2 = search_loop(t, search, basis, b, grid, run_omega, run_loop, s, settings)
+            c2, ch2 = loop_criterion(t, search, basis, b, grid, run_omega, a2, e2, s, settings, refine=True)
             if c2 < plain_crit:
                 omega, loop, start, end, chosen, crit, wave_h = run_omega, run_loop, a2, e2, ch2, c2, SEARCH_HARMONICS
     if loop is not None and plain_crit <= crit and end is None:
@@ -127,7 +124,7 @@ def find_structure(problem, settings) -> Structure:
         # arms lowered in its last 0.8 s, lost its loop). Closing it up to two periods before the
         # end, with an outro, is then weighed too. Only then: a loop that beats goals alone open
         # stays open (closed early, the seen half of a wave stops waving when played on).
-        closed = _close_open_loop(t, search, basis, b, grid, omega, start, s, settings, wave_h)
+        closed = close_open_loop(t, search, basis, b, grid, omega, start, s, settings, wave_h)
         if closed is not None and closed[0] < plain_crit:
             crit, chosen, end = closed
     criterion["loop"] = crit if loop is not None else float("nan")     # the best loop weighed
@@ -268,141 +265,3 @@ def _residual(search: GoalSearch, joints, goal_cols: np.ndarray, first: np.ndarr
         coef, *_ = np.linalg.lstsq(a[v], j.values[v] / j.scale, rcond=None)
         out[:, k] = j.values / j.scale - a @ coef
     return out
-
-
-@dataclass
-class Candidates:
-    """Candidate goal changes: a start time and a ramp length each (index 0 is the first goal, at 0).
-
-    Attributes
-    ----------
-    starts, lengths : ndarray, shape (C,)
-    """
-
-    starts: np.ndarray
-    lengths: np.ndarray
-
-    @property
-    def ends(self) -> np.ndarray:
-        return self.starts + self.lengths
-
-    @classmethod
-    def of(cls, duration: float, s: StructureSettings) -> "Candidates":
-        """Every grid time with every ramp length of ``s`` (the first goal: at 0, no ramp)."""
-        grid = np.arange(0.0, duration, s.goal_step_s)
-        ramps = np.asarray(s.ramp_grid, dtype=np.float64)
-        starts = np.repeat(grid[1:], ramps.size)
-        lengths = np.tile(ramps, grid.size - 1)
-        # slow drifts of the posture (a ramp over seconds) need no fine start grid: every 0.2 s
-        slow = np.asarray(s.slow_ramp_grid, dtype=np.float64)
-        coarse = grid[1:][::max(1, int(round(0.2 / s.goal_step_s)))]
-        starts = np.concatenate([[0.0], starts, np.repeat(coarse, slow.size)])
-        lengths = np.concatenate([[0.0], lengths, np.tile(slow, coarse.size)])
-        order = np.lexsort((lengths, starts))
-        return cls(starts[order], lengths[order])
-
-
-def observable(cands: Candidates, times: np.ndarray, seen: np.ndarray, b: float) -> np.ndarray:
-    """Candidate goal changes the data can tell the value of, shape (C,).
-
-    A step response ``1 - (1 + x) e^-x`` (``x = b t / 2``) is half way at
-    ``x = 1.678``: a change counts when its ramp has ended and its response
-    reached half its height before the data ends, and some sample is seen
-    while it rises (not only a gap of lost frames). Otherwise its goal would
-    be a wild extrapolation.
-
-    Parameters
-    ----------
-    cands : Candidates
-    times : ndarray, shape (n,)
-    seen : ndarray of bool, shape (n,)
-        Samples where some scored joint is valid.
-    b : float
-    """
-    half = 2 * 1.678 / b
-    ok = cands.ends <= times[-1] - OBSERVE_END * half
-    t_seen = times[seen]
-    first = np.searchsorted(t_seen, cands.starts, side="left")
-    after = np.where(first < t_seen.size, t_seen[np.minimum(first, t_seen.size - 1)], np.inf)
-    return ok & (after <= cands.ends + half)
-
-
-def _loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, settings, refine: bool = False,
-                    harmonics: int = SEARCH_HARMONICS):
-    """Criterion and goals of one loop placement: (criterion, chosen candidate indices)."""
-    env = loop_envelope(t, start, end, settings.a, settings.c)
-    rhythm = harmonic_columns(t, env, omega, harmonics)
-    fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0], rhythm])
-    period = 2 * np.pi / omega
-    # no goal change inside the loop after its first period (a raise may end once the waving has begun)
-    # inside the loop the goals hold, but for drifts slower than a period (posture, not rhythm)
-    inside = (grid.ends > start + period) & (grid.starts < (end if end is not None else np.inf)) \
-        & (grid.lengths < period)
-    allowed = observable(grid, t, search.seen, basis_b) & ~inside
-    extra = search.n_joints * 2 * harmonics + 1 + (1 if end is None else 2)
-    chosen, crit, _ = select_goal_times(search, fixed, basis, allowed, s.max_goals, extra,
-                                        starts=grid.starts, ends=grid.ends, refine=refine)
-    return crit, chosen
-
-
-def _close_open_loop(t, search, basis, basis_b, grid, omega, start, s, settings, harmonics):
-    """The best closing of an open loop up to two periods before the data's end: ``(crit, chosen, end)`` or None."""
-    period = 2 * np.pi / omega
-    t_end = float(t[-1])
-    ends = [t_end - 0.25 * k * period for k in range(2, 9)]
-    ends = [e for e in ends if start + s.min_cycles * period <= e]
-    if not ends:
-        return None
-    scored = [(_loop_criterion(t, search, basis, basis_b, grid, omega, start, e, s, settings,
-                               harmonics=harmonics)[0], e) for e in ends]
-    _, end = min(scored)
-    crit, chosen = _loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, settings, refine=True,
-                                   harmonics=harmonics)
-    return crit, chosen, end
-
-
-def _search_loop(t, search, basis, basis_b, grid, omega, loop, s, settings, harmonics: int = SEARCH_HARMONICS):
-    """Coordinate search of the loop's edges in quarter periods around the envelope's: (crit, chosen, start, end).
-
-    The start moves from half a period earlier to a period later, a closed end a period either way;
-    an open end (the waving lasts to the end of the data) stays open.
-    """
-    period = 2 * np.pi / omega
-    t_end = float(t[-1])
-    start, end = loop
-    cache: dict = {}
-
-    def evaluate(a, e):
-        key = (round(a, 6), None if e is None else round(e, 6))
-        if key not in cache:
-            cache[key] = _loop_criterion(t, search, basis, basis_b, grid, omega, a, e, s, settings,
-                                         harmonics=harmonics)
-        return cache[key]
-
-    def ends(a):
-        # an open loop stays open: the envelope says the waving lasts to the end of the data
-        if end is None:
-            return {None}
-        cands = set()
-        for k in range(-4, 5, 2):
-            e = end + 0.25 * k * period
-            if e >= t_end - 0.5 * period:
-                cands.add(None)
-            elif a + s.min_cycles * period <= e:
-                cands.add(e)
-        return cands or {end}
-
-    def starts(e):
-        cands = set()
-        for k in (-1, 0, 1, 2):
-            a = max(0.0, start + 0.25 * k * period)
-            a = 0.0 if a < 0.5 * period else a
-            if (e if e is not None else t_end) - a >= s.min_cycles * period:
-                cands.add(a)
-        return cands or {start}
-
-    best_start, best_end = start, end
-    best_end = min(ends(best_start), key=lambda e: evaluate(best_start, e)[0])
-    best_start = min(starts(best_end), key=lambda a: evaluate(a, best_end)[0])
-    crit, chosen = evaluate(best_start, best_end)
-    return crit, chosen, best_start, best_end

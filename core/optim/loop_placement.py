@@ -1,0 +1,100 @@
+"""Where the loop lies: its criterion at one placement, its edges searched, an open loop closed.
+
+Used by :func:`core.optim.compact.find_structure`: each placement of the loop
+is scored by the information criterion with the loop's rhythm columns in the
+design and no goal change inside it (:func:`loop_criterion`);
+:func:`search_loop` moves its edges in quarter periods; :func:`close_open_loop`
+weighs closings of an open loop before the data's end.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core.optim.candidates import observable
+from core.optim.goals import select_goal_times
+from core.optim.structure import harmonic_columns, loop_envelope
+
+#: Harmonics of the clock the loop search holds (the final fit holds those the samples show).
+SEARCH_HARMONICS = 1
+
+
+def loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, settings, refine: bool = False,
+                    harmonics: int = SEARCH_HARMONICS):
+    """Criterion and goals of one loop placement: (criterion, chosen candidate indices)."""
+    env = loop_envelope(t, start, end, settings.a, settings.c)
+    rhythm = harmonic_columns(t, env, omega, harmonics)
+    fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0], rhythm])
+    period = 2 * np.pi / omega
+    # no goal change inside the loop after its first period (a raise may end once the waving has begun)
+    # inside the loop the goals hold, but for drifts slower than a period (posture, not rhythm)
+    inside = (grid.ends > start + period) & (grid.starts < (end if end is not None else np.inf)) \
+        & (grid.lengths < period)
+    allowed = observable(grid, t, search.seen, basis_b) & ~inside
+    extra = search.n_joints * 2 * harmonics + 1 + (1 if end is None else 2)
+    chosen, crit, _ = select_goal_times(search, fixed, basis, allowed, s.max_goals, extra,
+                                        starts=grid.starts, ends=grid.ends, refine=refine)
+    return crit, chosen
+
+
+def close_open_loop(t, search, basis, basis_b, grid, omega, start, s, settings, harmonics):
+    """The best closing of an open loop up to two periods before the data's end: ``(crit, chosen, end)`` or None."""
+    period = 2 * np.pi / omega
+    t_end = float(t[-1])
+    ends = [t_end - 0.25 * k * period for k in range(2, 9)]
+    ends = [e for e in ends if start + s.min_cycles * period <= e]
+    if not ends:
+        return None
+    scored = [(loop_criterion(t, search, basis, basis_b, grid, omega, start, e, s, settings,
+                               harmonics=harmonics)[0], e) for e in ends]
+    _, end = min(scored)
+    crit, chosen = loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, settings, refine=True,
+                                   harmonics=harmonics)
+    return crit, chosen, end
+
+
+def search_loop(t, search, basis, basis_b, grid, omega, loop, s, settings, harmonics: int = SEARCH_HARMONICS):
+    """Coordinate search of the loop's edges in quarter periods around the envelope's: (crit, chosen, start, end).
+
+    The start moves from half a period earlier to a period later, a closed end a period either way;
+    an open end (the waving lasts to the end of the data) stays open.
+    """
+    period = 2 * np.pi / omega
+    t_end = float(t[-1])
+    start, end = loop
+    cache: dict = {}
+
+    def evaluate(a, e):
+        key = (round(a, 6), None if e is None else round(e, 6))
+        if key not in cache:
+            cache[key] = loop_criterion(t, search, basis, basis_b, grid, omega, a, e, s, settings,
+                                         harmonics=harmonics)
+        return cache[key]
+
+    def ends(a):
+        # an open loop stays open: the envelope says the waving lasts to the end of the data
+        if end is None:
+            return {None}
+        cands = set()
+        for k in range(-4, 5, 2):
+            e = end + 0.25 * k * period
+            if e >= t_end - 0.5 * period:
+                cands.add(None)
+            elif a + s.min_cycles * period <= e:
+                cands.add(e)
+        return cands or {end}
+
+    def starts(e):
+        cands = set()
+        for k in (-1, 0, 1, 2):
+            a = max(0.0, start + 0.25 * k * period)
+            a = 0.0 if a < 0.5 * period else a
+            if (e if e is not None else t_end) - a >= s.min_cycles * period:
+                cands.add(a)
+        return cands or {start}
+
+    best_start, best_end = start, end
+    best_end = min(ends(best_start), key=lambda e: evaluate(best_start, e)[0])
+    best_start = min(starts(best_end), key=lambda a: evaluate(a, best_end)[0])
+    crit, chosen = evaluate(best_start, best_end)
+    return crit, chosen, best_start, best_end
