@@ -40,12 +40,12 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _window_size(text: str) -> str:
-    """``WxH`` with positive whole numbers (argparse type: a bad value is a usage error, not a traceback)."""
+def _window_size(text: str) -> tuple[int, int]:
+    """``WxH`` in positive whole pixels as ``(w, h)`` (argparse type: a bad value is a usage error, not a traceback)."""
     w, sep, h = text.lower().partition("x")
     if not (sep and w.isdigit() and h.isdigit() and int(w) > 0 and int(h) > 0):
         raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels, e.g. 1600x1000, got {text!r}")
-    return text
+    return int(w), int(h)
 
 
 def make_settings(path: str | None):
@@ -143,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if args.screenshot or args.bench:
-        w, h = (int(x) for x in args.size.lower().split("x"))
+        w, h = args.size
         window.resize(w, h)
     window.show()
     if args.bench:

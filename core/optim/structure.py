@@ -124,7 +124,7 @@ class Structure:
 
 
 def goal_step_basis(times: np.ndarray, step_times: np.ndarray, b: float, d: float, dt: float,
-                    ramps: np.ndarray | None = None, exact: bool = True) -> np.ndarray:
+                    ramps: np.ndarray | None = None) -> np.ndarray:
     """Discrete-part responses to unit goal changes, shape (n, C).
 
     Column ``c`` is the rollout (from y0 = 0, at rest, soft start from t = 0) of
@@ -132,10 +132,11 @@ def goal_step_basis(times: np.ndarray, step_times: np.ndarray, b: float, d: floa
     ``ramps[c]`` seconds (0: at once); ``step_times[0]`` must be 0 with no ramp
     (that column is the response to a goal from the start; ``1 - column 0`` is
     the response to the initial value y0). The candidates are independent of
-    each other (their ramps may overlap). ``exact=False`` leaves out the soft
-    start (closed forms throughout, ten times cheaper; they differ from the
-    rollout over the soft start, the first ``log(1e9) / d`` seconds: 2 s at
-    d = 10, most of a short clip, so the structure search does not use them).
+    each other (their ramps may overlap). Changes during the soft start (the
+    first ``log(1e9) / d`` s: 2 s at d = 10, most of a short clip) are rolled
+    out; later ones have closed forms. (Closed forms throughout, as the
+    structure search's last pass used until 24 Dec, scored goal sets unlike
+    the search on short clips.)
     """
     from core.upg import kernels
     from core.upg.rollout import _transition_table, step_grid, _MERGE_TOL
@@ -147,7 +148,7 @@ def goal_step_basis(times: np.ndarray, step_times: np.ndarray, b: float, d: floa
     # Once the soft start has saturated (1 - h < 1e-9) the responses have closed forms, exactly what
     # the rollout's exact steps give: a step 1 - (1 + x) e^-x (x = b (t - t_step) / 2), a ramp of
     # length T the difference of its integral Psi at t and t - T, over T. Only earlier changes need a rollout.
-    late = (starts >= np.log(1e9) / d) | (not exact)
+    late = starts >= np.log(1e9) / d
     a = 0.5 * b
     lag = times[:, None] - starts[None, late]
     length = lengths[late]
