@@ -119,3 +119,16 @@ def test_a_whole_wave_that_ends_with_a_lowering_closes_its_loop_before_it(bandai
     assert motion.has_loop
     assert motion.loop_end is not None and motion.loop_end < clip.times[-1] - clip.times[0] - 0.5
     assert max(s.nrmse for s in score_motion(motion, clip)) < 6.0
+
+
+def test_goals_alone_also_start_from_the_goal_set_the_loop_search_found(msr_dir):
+    # a17_s04_e02 (tennis swing): the loop lost to goals alone, but the forward path of goals alone
+    # had stopped early (criterion -705.7); the loop's goal set, refined without the loop, is
+    # better (-711.9), and the shoulder it fits 7.2 % -> 2.2 %.
+    clip = clip_trajectory(str(msr_dir / "a17_s04_e02_skeleton3D.txt"), "bioloid")
+    motion = fit(clip, "fast")
+    assert not motion.has_loop
+    crit = motion.meta["structure"]["criterion"]
+    assert crit["chosen"] < crit["no_loop"] - 3.0, crit
+    err = {s.joint: s.nrmse for s in score_motion(motion, clip)}
+    assert err["r_shoulder_pitch"] < 4.0, err

@@ -130,10 +130,19 @@ def find_structure(problem, settings) -> Structure:
     criterion["loop"] = crit if loop is not None else float("nan")     # the best loop weighed
     criterion["no_loop"] = plain_crit
     if loop is None or plain_crit <= crit:
+        times, ramps, crit = refine_changes(t, search, grid.starts[plain], grid.lengths[plain], b, omega, None, None,
+                                            s, settings)
+        if loop is not None:
+            # the loop's goal set is weighed too: the forward path of goals alone can stop early
+            # where the rhythm columns had carried the search further
+            alt = refine_changes(t, search, grid.starts[chosen], grid.lengths[chosen], b, omega, None, None,
+                                 s, settings)
+            if alt[2] < crit:
+                times, ramps, crit = alt
         start = end = None
-        chosen, crit = plain, plain_crit
-    times, ramps, crit = refine_changes(t, search, grid.starts[chosen], grid.lengths[chosen], b, omega, start, end,
-                                        s, settings, wave_h)
+    else:
+        times, ramps, crit = refine_changes(t, search, grid.starts[chosen], grid.lengths[chosen], b, omega, start,
+                                            end, s, settings, wave_h)
     times, ramps = merge_close_changes(times, ramps)
     criterion["chosen"] = crit
     if start is None:
