@@ -24,7 +24,8 @@ from core.optim.goals import GoalSearch, JointData, floor_squared, select_goal_t
 from core.optim.structure import (Structure, StructureSettings, complex_envelope, explained_share, goal_step_basis,
                                   harmonics_below, loop_span, octave_below, refine_frequency, shared_frequency)
 from core.optim.candidates import Candidates, observable
-from core.optim.loop_placement import SEARCH_HARMONICS, close_open_loop, loop_criterion, search_loop
+from core.optim.loop_placement import (SEARCH_HARMONICS, close_open_loop, loop_criterion, rhythm_carries_posture,
+                                      search_loop)
 from core.optim.refine_changes import merge_close_changes, refine_changes
 from core.optim.steady import steady_run
 
@@ -52,7 +53,7 @@ def problem_joints(problem, min_range_deg: float) -> list[JointData]:
             for j in problem.joints if j.range_deg > 1e-9]
 
 
-def find_structure(problem, settings) -> Structure:
+def find_structure(problem, settings, allow_loop: bool = True) -> Structure:
     """The compact structure of a training problem (see :mod:`core.optim.structure`).
 
     1. **Rhythm**: what a few goal steps leave of the joints (steps only: a
@@ -69,7 +70,12 @@ def find_structure(problem, settings) -> Structure:
        (each joint picks its own when its numbers are fitted). The
        information criterion picks; the winner's goal set is refined stepwise.
        The loop is kept only if that criterion (its rhythm counted as
-       parameters) beats goals alone.
+       parameters) beats goals alone; goals alone start from their own
+       forward path and from the loop's goal sets. A loop whose oscillators
+       carry a posture change on some joint
+       (:func:`~core.optim.loop_placement.rhythm_carries_posture`) is searched
+       again with goal changes allowed inside it (kept if fewer joints'
+       oscillators then carry posture).
 
     Parameters
     ----------
@@ -77,6 +83,9 @@ def find_structure(problem, settings) -> Structure:
     settings : LearnerSettings
         ``dt``, ``d``, ``a``, ``c``, ``min_range_deg``, ``max_oscillators`` and
         the structure fields of :class:`~core.optim.structure.StructureSettings`.
+    allow_loop : bool
+        False: goals alone, the loop searched only for its goal set (a learner whose every
+        oscillator carried a posture change asks for this).
     """
     s = structure_settings(settings)
     problem = search_samples(problem)
@@ -127,22 +136,39 @@ def find_structure(problem, settings) -> Structure:
         closed = close_open_loop(t, search, basis, b, grid, omega, start, s, settings, wave_h)
         if closed is not None and closed[0] < plain_crit:
             crit, chosen, end = closed
+    changes_inside = False
+    loop_sets = []      # the loop's goal sets: goals alone may start from them too
+    if loop is not None and crit < plain_crit:
+        flagged = rhythm_carries_posture(t, joints, basis, chosen, omega, start, end, settings, wave_h)
+        if flagged:
+            # A loop whose oscillators fit a posture change (goals hold inside it) is weighed again
+            # with goal changes allowed inside it; kept if fewer joints' rhythm is then posture
+            # (goals free inside a loop can also follow the waving, which then leaves the oscillators)
+            c2, ch2 = loop_criterion(t, search, basis, b, grid, omega, start, end, s, settings, refine=True,
+                                     harmonics=wave_h, changes_inside=True)
+            criterion["posture_in_loop"] = crit
+            loop_sets.append(ch2)
+            if len(rhythm_carries_posture(t, joints, basis, ch2, omega, start, end, settings, wave_h)) < len(flagged):
+                crit, chosen, changes_inside = c2, ch2, True
     criterion["loop"] = crit if loop is not None else float("nan")     # the best loop weighed
     criterion["no_loop"] = plain_crit
-    if loop is None or plain_crit <= crit:
+    if loop is None or plain_crit <= crit or not allow_loop:
         times, ramps, crit = refine_changes(t, search, grid.starts[plain], grid.lengths[plain], b, omega, None, None,
                                             s, settings)
         if loop is not None:
-            # the loop's goal set is weighed too: the forward path of goals alone can stop early
-            # where the rhythm columns had carried the search further
-            alt = refine_changes(t, search, grid.starts[chosen], grid.lengths[chosen], b, omega, None, None,
-                                 s, settings)
-            if alt[2] < crit:
-                times, ramps, crit = alt
+            # the loop's goal sets are weighed too: the forward path of goals alone can stop early
+            # where the rhythm columns had carried the search further (a17_s04_e02; an MSR
+            # draw-circle, a09_s01_e02, whose oscillators all carried posture: 3 changes alone,
+            # criterion -398; the loop's 10 with changes inside it, refined: -531)
+            for alt_set in [chosen] + loop_sets:
+                alt = refine_changes(t, search, grid.starts[alt_set], grid.lengths[alt_set], b, omega, None, None,
+                                     s, settings)
+                if alt[2] < crit:
+                    times, ramps, crit = alt
         start = end = None
     else:
         times, ramps, crit = refine_changes(t, search, grid.starts[chosen], grid.lengths[chosen], b, omega, start,
-                                            end, s, settings, wave_h)
+                                            end, s, settings, wave_h, changes_inside)
     times, ramps = merge_close_changes(times, ramps)
     criterion["chosen"] = crit
     if start is None:

@@ -15,6 +15,7 @@ import numpy as np
 from core.optim.compact import find_structure, structure_settings
 from core.optim.goals import EFFECTIVE_SAMPLES_PER_S, floor_squared, information_criterion
 from core.optim.structure import Structure, goal_step_basis, harmonic_columns, loop_envelope
+from core.optim.loop_placement import carries_posture
 from core.upg.model import DiscretePart, JointModel, LearnedMotion, RhythmicPart
 
 _RIDGE = 1e-6
@@ -46,6 +47,11 @@ class JointFit:
         NRMSE% of the fit on the joint's valid samples (the linear model is the rollout).
     b : float
         The joint's discrete stiffness (1/s).
+    posture_in_loop : bool
+        Its oscillators were dropped: they carried a posture change, not waving.
+    goal_times, ramps : ndarray, shape (K,), optional
+        The joint's own goal-change times and ramps (a joint out of the loop,
+        :func:`fit_still_joint`); None: the structure's.
     """
 
     name: str
@@ -56,6 +62,9 @@ class JointFit:
     phases: np.ndarray
     nrmse: float = float("nan")
     b: float = 20.0
+    posture_in_loop: bool = False
+    goal_times: np.ndarray | None = None
+    ramps: np.ndarray | None = None
 
 
 def goal_value_columns(steps: np.ndarray) -> np.ndarray:
@@ -179,6 +188,12 @@ def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, ti
             b2 = crit(s2, trial)
             if b2 <= current:
                 harmonics, coef, sse, current = trial, c2, s2, b2
+    posture = bool(harmonics) and _rhythm_is_posture(values, v, scale, times, envelope, all_cols, coef[1 + k:],
+                                                     harmonics, st.omega)
+    if posture:
+        # oscillators that fit a posture change would swing the joint for as long as the loop is held
+        harmonics = []
+        coef, sse = solve(disc, harmonics)
     y0 = float(coef[0]) * scale
     goals = coef[1:1 + k] * scale
     rc = coef[1 + k:].reshape(-1, 2) * scale   # (M, [cos, sin])
@@ -186,7 +201,41 @@ def fit_joint(name: str, values: np.ndarray, valid: np.ndarray, scale: float, ti
     # A cos(x + p) = A cos p cos x - A sin p sin x
     phases = np.arctan2(-rc[:, 1], rc[:, 0])
     return JointFit(name, y0, goals, np.asarray(harmonics, dtype=int), amps, phases,
-                    100.0 * float(np.sqrt(sse / max(n, 1))), float(b))
+                    100.0 * float(np.sqrt(sse / max(n, 1))), float(b), posture)
+
+
+def fit_still_joint(problem, joint, settings) -> JointFit:
+    """A joint out of the loop: goals alone, at change times of its own (same criterion, one joint).
+
+    Goals hold inside a loop, so a joint whose oscillators had to fit a posture change there
+    (a lowering inside the loop) gets its own change points instead, played once as
+    demonstrated; while the loop is held it holds its last goal. (Weighing the motion's shared
+    change times for it too changed 2 of 1483 MSR trajectories, so it is not done.)
+
+    Parameters
+    ----------
+    problem : core.optim.data.Problem
+    joint : core.optim.data.JointTarget
+    settings : LearnerSettings
+    """
+    from core.optim.data import Problem
+
+    sub = Problem(times=problem.times, duration=problem.duration, joints=[joint], settings=problem.settings)
+    st = find_structure(sub, settings, allow_loop=False)
+    steps = {b: goal_step_basis(problem.times, st.goal_times, b, settings.d, settings.dt, st.ramps)
+             for b in structure_settings(settings).stiffness_grid}
+    f = fit_joint(joint.name, joint.values, joint.valid, joint.range_deg, problem.times, st, steps,
+                  np.zeros_like(problem.times))
+    f.posture_in_loop, f.goal_times, f.ramps = True, st.goal_times.copy(), st.ramps.copy()
+    return f
+
+
+def _rhythm_is_posture(values, valid, scale, times, envelope, all_cols, rhythm_coef, harmonics, omega) -> bool:
+    """The joint's fitted oscillators carry a posture change (:func:`~core.optim.loop_placement.carries_posture`)."""
+    sel = np.concatenate([[2 * (h - 1), 2 * (h - 1) + 1] for h in harmonics]).astype(int)
+    osc = np.zeros(times.size)
+    osc[valid] = all_cols[:, sel] @ rhythm_coef
+    return carries_posture(values / scale, valid, times, osc, envelope > 0.5, scale, 2 * np.pi / omega)
 
 
 def _bounded(a: np.ndarray, y: np.ndarray, n_bounded: int, lo: np.ndarray, hi: np.ndarray,
@@ -231,7 +280,9 @@ def build_compact_motion(st: Structure, fits: list[JointFit], duration: float, s
         keep = f.amplitudes > 1e-9
         rhy = RhythmicPart(f.harmonics[keep].astype(float), _wrap(f.phases[keep]), amp_times_arr.copy(),
                            f.amplitudes[keep, None] * on_arr[None, :], settings.a, settings.c)
-        disc = DiscretePart(f.y0, st.goal_times.copy(), f.goals.copy(), f.b, settings.d, st.ramps.copy())
+        own = f.goal_times is not None
+        disc = DiscretePart(f.y0, (f.goal_times if own else st.goal_times).copy(), f.goals.copy(), f.b, settings.d,
+                            (f.ramps if own else st.ramps).copy())
         models.append(JointModel(f.name, disc, rhy))
     for name, value in constant:
         models.append(JointModel(name, DiscretePart(float(value), np.zeros(1), np.array([float(value)]), st.b,
@@ -266,4 +317,11 @@ def fit_all(problem, settings, st: Structure | None = None) -> tuple[Structure, 
             const.append((j.name, float(j.values[j.valid].mean())))
             continue
         fits.append(fit_joint(j.name, j.values, j.valid, j.range_deg, times, st, steps, env))
+    scored = {j.name for j in problem.joints if j.scored}
+    if st.has_loop and not any(f.harmonics.size for f in fits if f.name in scored):
+        # no scored joint keeps its oscillators (they carried posture changes): no loop, and goals
+        # free to change anywhere
+        return fit_all(problem, settings, find_structure(problem, settings, allow_loop=False))
+    by_name = {j.name: j for j in problem.joints}
+    fits = [fit_still_joint(problem, by_name[f.name], settings) if f.posture_in_loop else f for f in fits]
     return st, fits, const

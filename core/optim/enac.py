@@ -39,8 +39,10 @@ import numpy as np
 
 from core.optim.base import Learner, LearnerSettings, register_learner
 from core.optim.compact import find_structure, structure_settings
-from core.optim.compact_fit import bounded_least_squares, goal_bounds, goal_value_columns
+from core.optim.compact_fit import (bounded_least_squares, build_compact_motion, fit_still_joint, goal_bounds,
+                                   goal_value_columns)
 from core.optim.compact_layout import CompactLayout
+from core.optim.loop_placement import carries_posture
 from core.optim.structure import goal_step_basis, loop_envelope
 
 
@@ -129,9 +131,9 @@ class ENACLearner(Learner):
     name = "enac"
     Settings = ENACSettings
 
-    def _fit(self, problem, reporter, rng):
+    def _fit(self, problem, reporter, rng, st=None):
         s: ENACSettings = self.settings
-        st = find_structure(problem, s)
+        st = find_structure(problem, s) if st is None else st
         lay = CompactLayout(st, s.d, s.a, s.c, s.dt)
         times = problem.times
         moving = [j for j in problem.joints if j.range_deg > 1e-9]
@@ -167,10 +169,25 @@ class ENACLearner(Learner):
                     units[k][h - 1] = unit
                     residual[k] = residual[k] - out
                     err[k] = new_err
-        thetas, losses = [], []
+        outputs, still = [], set()
         for k, j in enumerate(moving):
             osc = sum((_unit_output(lay, times, h + 1, units[k][h][None])[0] for h in range(lay.n_osc)),
                       np.zeros_like(times))
+            if st.has_loop and np.any(units[k][:, 1] != 0) and carries_posture(
+                    j.values / j.range_deg, j.valid, times, osc / j.range_deg, env > 0.5, j.range_deg,
+                    2 * np.pi / st.omega):
+                # units that fit a posture change would swing the joint for as long as the loop is held
+                units[k][:] = 0.0
+                osc = np.zeros_like(times)
+                still.add(k)
+            outputs.append(osc)
+        if st.has_loop and not any(np.any(u[:, 1] != 0) for u, j in zip(units, moving) if j.scored):
+            # no scored joint keeps a unit (they carried posture changes): no loop, and goals free to
+            # change anywhere
+            return self._fit(problem, reporter, rng, find_structure(problem, s, allow_loop=False))
+        thetas, losses = [], []
+        for k, j in enumerate(moving):
+            osc = outputs[k]
             # back-fit the offset (and its stiffness) on what the units leave
             rest = j.values - osc
             b, disc, coef = self._offset_at_best_stiffness(steps, rest, j, times, st.goal_times, bounds_of=j.values)
@@ -178,8 +195,10 @@ class ENACLearner(Learner):
             theta = np.concatenate([coef, units[k][:, 0], units[k][:, 1]])
             thetas.append(theta)
             losses.append(_nrmse(rest - disc @ coef, j))
-        motion = lay.motion([j.name for j in moving], np.stack(thetas), problem.duration, s, const, losses,
-                            stiffness=stiffness)
+        # a joint out of the loop gets goal changes of its own, by the same least squares as the offset
+        fits = [fit_still_joint(problem, j, s) if k in still else lay.joint_fit(j.name, th, loss, b)
+                for k, (j, th, loss, b) in enumerate(zip(moving, thetas, losses, stiffness))]
+        motion = build_compact_motion(st, fits, problem.duration, s, const)
         motion.meta["coupling"] = _coupling(motion)
         return motion
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from core.optim.candidates import observable
-from core.optim.goals import select_goal_times
+from core.optim.goals import floor_squared, select_goal_times
 from core.optim.structure import harmonic_columns, loop_envelope
 
 #: Harmonics of the clock the loop search holds (the final fit holds those the samples show).
@@ -20,8 +20,11 @@ SEARCH_HARMONICS = 1
 
 
 def loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, settings, refine: bool = False,
-                    harmonics: int = SEARCH_HARMONICS):
-    """Criterion and goals of one loop placement: (criterion, chosen candidate indices)."""
+                    harmonics: int = SEARCH_HARMONICS, changes_inside: bool = False):
+    """Criterion and goals of one loop placement: (criterion, chosen candidate indices).
+
+    ``changes_inside``: goal changes may lie inside the loop too (see :func:`rhythm_carries_posture`).
+    """
     env = loop_envelope(t, start, end, settings.a, settings.c)
     rhythm = harmonic_columns(t, env, omega, harmonics)
     fixed = np.column_stack([1.0 - basis[:, 0], basis[:, 0], rhythm])
@@ -29,7 +32,7 @@ def loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, settin
     # no goal change inside the loop after its first period (a raise may end once the waving has begun)
     # inside the loop the goals hold, but for drifts slower than a period (posture, not rhythm)
     inside = (grid.ends > start + period) & (grid.starts < (end if end is not None else np.inf)) \
-        & (grid.lengths < period)
+        & (grid.lengths < period) & (not changes_inside)
     allowed = observable(grid, t, search.seen, basis_b) & ~inside
     extra = search.n_joints * 2 * harmonics + 1 + (1 if end is None else 2)
     chosen, crit, _ = select_goal_times(search, fixed, basis, allowed, s.max_goals, extra,
@@ -98,3 +101,73 @@ def search_loop(t, search, basis, basis_b, grid, omega, loop, s, settings, harmo
     best_start = min(starts(best_end), key=lambda a: evaluate(a, best_end)[0])
     crit, chosen = evaluate(best_start, best_end)
     return crit, chosen, best_start, best_end
+
+
+#: A joint's oscillators carry a posture change, not a rhythm, when they explain less than
+#: nothing of the joint's own waving inside the loop (its rhythm share below this) ...
+POSTURE_SHARE = 0.0
+#: ... while swinging it by at least this many resolution floors RMS (:func:`~core.optim.goals.floor_squared`).
+POSTURE_VISIBLE = 1.0
+
+
+def carries_posture(y: np.ndarray, valid: np.ndarray, times: np.ndarray, osc: np.ndarray, inside: np.ndarray,
+                    scale: float, period: float) -> bool:
+    """The oscillators' part ``osc`` of one joint is a posture change, not its waving.
+
+    The joint's waving is what it does about its posture, the running median of its
+    samples over one period of the clock (a median keeps a raise or a lowering and
+    removes an oscillation; the benchmark's band-pass is not used, as it would call a
+    slow rhythm near its edge posture). The oscillators carry a posture change when they
+    explain less than nothing of that waving inside the loop
+    (``var(wave - osc) > var(wave)``, :data:`POSTURE_SHARE`) while they swing the joint
+    visibly (:data:`POSTURE_VISIBLE`).
+
+    Parameters
+    ----------
+    y, osc : ndarray, shape (n,)
+        The joint's samples and its oscillators' part, both divided by ``scale``.
+    valid, inside : ndarray of bool, shape (n,)
+        The valid samples; the loop's samples.
+    times : ndarray, shape (n,)
+    scale : float
+        The joint's range (deg).
+    period : float
+        The clock's period (s).
+    """
+    from scipy.ndimage import median_filter
+
+    use = valid & inside
+    if use.sum() < 8:
+        return False
+    filled = np.interp(times, times[valid], y[valid])
+    width = max(3, int(round(period / float(np.median(np.diff(times))))) | 1)     # one period, odd
+    wave = filled - median_filter(filled, size=width, mode="nearest")
+    var_wave = float(np.var(wave[use]))
+    var_miss = float(np.var(wave[use] - osc[use]))
+    swing = float(np.sqrt(np.mean(osc[use] ** 2)))
+    return var_miss > (1.0 - POSTURE_SHARE) * var_wave and swing >= POSTURE_VISIBLE * np.sqrt(floor_squared(scale))
+
+
+def rhythm_carries_posture(t, joints, basis, chosen, omega, start, end, settings,
+                           harmonics: int = SEARCH_HARMONICS) -> list[int]:
+    """Scored joints whose fitted rhythm inside the loop is a posture change, not waving: their indices.
+
+    Goals hold inside a loop, so a lowering (or a raise) the loop covers can only be fitted by
+    the oscillators, and it can be cheaper in the criterion than the goal change that is really
+    there (MSR a01_s03_e01: a shoulder held at 150 degrees, lowered in the clip's last 0.7 s
+    inside an open loop, got 22 degrees of 1.3 Hz swing). Such a joint's oscillators explain
+    less than nothing of its own waving while they swing it visibly (:func:`carries_posture`).
+    """
+    scored = [j for j in joints if j.scored] or joints
+    env = loop_envelope(t, start, end, settings.a, settings.c)
+    rhythm = harmonic_columns(t, env, omega, harmonics)
+    inside = env > 0.5
+    design = np.column_stack([1.0 - basis[:, 0], basis[:, 0], basis[:, chosen], rhythm])
+    out = []
+    for k, j in enumerate(scored):
+        v = j.valid
+        y = j.values / j.scale
+        coef, *_ = np.linalg.lstsq(design[v], y[v], rcond=None)
+        if carries_posture(y, v, t, rhythm @ coef[-rhythm.shape[1]:], inside, j.scale, 2 * np.pi / omega):
+            out.append(k)
+    return out

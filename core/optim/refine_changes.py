@@ -50,7 +50,8 @@ def merge_close_changes(times: np.ndarray, ramps: np.ndarray,
     return times, ramps
 
 
-def refine_changes(t, search, times, ramps, b, omega, start, end, s, settings, harmonics: int = 1):
+def refine_changes(t, search, times, ramps, b, omega, start, end, s, settings, harmonics: int = 1,
+                   changes_inside: bool = False):
     """Move each chosen change's time and ramp off the candidate grid, then drop changes, while the criterion falls.
 
     The candidate grid is coarse in ramp length (a finer one would cost every
@@ -59,6 +60,7 @@ def refine_changes(t, search, times, ramps, b, omega, start, end, s, settings, h
     soft start (the first 2 s, with d = 10) scored sets differently from the
     search on short clips and dropped changes it had found (an MSR throw of
     1.7 s fitted by one constant goal).
+    ``changes_inside``: the loop allows goal changes inside it (as the search did).
     Returns ``(times, ramps, criterion)`` sorted by time.
     """
     from core.optim.goals import _Design
@@ -113,7 +115,7 @@ def refine_changes(t, search, times, ramps, b, omega, start, end, s, settings, h
             return False
         if np.any(ts_[:-1] + rs_[:-1] > ts_[1:] + 1e-9) or ts_[-1] + rs_[-1] > t[-1]:
             return False
-        if start is not None:
+        if start is not None and not changes_inside:
             inside = (ts_ + rs_ > start + period) & (ts_ < (end if end is not None else np.inf)) & (rs_ < period)
             if inside.any():
                 return False

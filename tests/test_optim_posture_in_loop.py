@@ -1,0 +1,94 @@
+"""Oscillators carry waving, not posture: a joint lowered inside a loop gets goal changes of its own."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.optim import fit
+from core.optim.data import clip_trajectory
+from core.optim.metrics import oscillator_part, score_motion
+from core.trajectory import JointTrajectory
+from core.upg.player import MotionPlayer
+
+
+def smoothstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3 - 2 * x)
+
+
+def wave_then_lower_one_arm(seed: int, fps: float = 30.0) -> JointTrajectory:
+    """5 s: both arms raised, the right forearm waves to the end; the left arm is lowered at 4.0-4.6 s."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(5.0 * fps) + 1) / fps
+    raised = smoothstep((t - 0.3) / 0.5)
+    env = smoothstep((t - 0.8) / 0.3)
+    phase = 2 * np.pi * (1.1 + 0.05 * seed) * (t - 0.8)
+    roll = 6 + 34 * raised + env * 15 * np.sin(phase)
+    elbow = 10 + 30 * raised + env * 10 * np.sin(phase - 0.8)
+    left = 20 + 120 * raised - 110 * smoothstep((t - 4.0) / 0.6)
+    angles = np.column_stack([roll, elbow, left]) + rng.normal(0, 0.7, (t.size, 3))
+    return JointTrajectory(t, angles, ("r_shoulder_roll", "r_elbow", "l_shoulder_pitch"), source="wave, lower left")
+
+
+@pytest.mark.parametrize("learner", ["fast", "enac"])
+def test_a_joint_lowered_inside_an_open_loop_does_not_swing(learner):
+    for seed in range(4):
+        clip = wave_then_lower_one_arm(seed)
+        motion = fit(clip, learner, seed=0)
+        assert motion.has_loop, seed
+        t = clip.times - clip.times[0]
+        osc = oscillator_part(motion, t)
+        # the lowered arm holds still while the loop is held: at most a swing under its resolution
+        # floor (1.5 % of its 120-degree range) ...
+        assert np.abs(osc[:, 2]).max() < 1.8, (seed, np.abs(osc[:, 2]).max())
+        # ... and its lowering is a goal change, so it is still reproduced; the waving arm keeps its wave
+        scores = {s.joint: s for s in score_motion(motion, clip, with_rhythm=True)}
+        assert scores["l_shoulder_pitch"].nrmse < 5.0, (seed, scores["l_shoulder_pitch"].nrmse)
+        assert scores["r_shoulder_roll"].rhythm_share > 0.6, (seed, scores["r_shoulder_roll"].rhythm_share)
+
+
+def test_while_the_loop_is_held_the_lowered_arm_holds_its_last_goal_and_the_other_waves():
+    clip = wave_then_lower_one_arm(0)
+    motion = fit(clip, "fast", seed=0)
+    left = motion.joint_names.index("l_shoulder_pitch")
+    player = MotionPlayer(motion, loop=False)
+    player.hold_loop(True)
+    dt = 0.01
+    out = np.array([player.step(dt) for _ in range(int(25.0 / dt))])
+    assert player.holding
+    late = out[int(15.0 / dt):]
+    assert np.ptp(late[:, left]) < 1.0                                      # held still ...
+    assert abs(late[-1, left] - motion.joint("l_shoulder_pitch").discrete.goals[-1]) < 1.0   # ... lowered
+    roll = motion.joint_names.index("r_shoulder_roll")
+    assert np.ptp(late[:, roll]) > 20.0                                     # still waving
+
+
+@pytest.mark.parametrize("learner", ["fast", "enac"])
+def test_real_clip_a_held_shoulder_lowered_in_the_loop_does_not_swing(msr_dir, learner):
+    # MSR a01_s03_e01: the right shoulder held at 150 degrees while the forearm waves 1.5 cycles,
+    # lowered in the clip's last 0.7 s; an open loop ran over the lowering and its oscillators
+    # swung the held shoulder by 22 degrees (for as long as the loop was held).
+    clip = clip_trajectory(str(msr_dir / "a01_s03_e01_skeleton3D.txt"), "bioloid")
+    motion = fit(clip, learner, seed=0)
+    osc = oscillator_part(motion, clip.times - clip.times[0])
+    k = clip.joints.index("r_shoulder_pitch")
+    assert np.abs(osc[:, k]).max() < 2.0
+    score = {s.joint: s for s in score_motion(motion, clip)}["r_shoulder_pitch"]
+    assert score.nrmse < 5.0
+
+
+def test_real_clip_whose_every_oscillator_carried_posture_has_no_loop(msr_dir):
+    # MSR a09_s01_e02 (draw circle): a 0.54 Hz loop over the whole clip fitted the raise and the
+    # lowering (rhythm shares -2.5 to -11); without it, goals alone from the loop search's goal set
+    # (the forward path of goals alone stopped at 3 changes) fit the shoulder to 1.5 %.
+    clip = clip_trajectory(str(msr_dir / "a09_s01_e02_skeleton3D.txt"), "bioloid")
+    motion = fit(clip, "fast", seed=0)
+    assert not motion.has_loop
+    err = {s.joint: s.nrmse for s in score_motion(motion, clip)}
+    assert err["r_shoulder_pitch"] < 3.0, err
+    # eNAC keeps units at the clock's 3rd harmonic (1.6 Hz) that do carry some of the waving
+    enac = fit(clip, "enac", seed=0)
+    scores = score_motion(enac, clip, with_rhythm=True)
+    assert min(s.rhythm_share for s in scores) >= 0.0, [(s.joint, s.rhythm_share) for s in scores]
+    assert max(s.nrmse for s in scores) < 12.0
