@@ -62,6 +62,32 @@ def test_a_short_wave_with_three_cycles_keeps_its_loop(amplitude):
         assert abs(motion.omega / (2 * np.pi) - 1.2) < 0.06
 
 
+def one_arm_wave(seed: int, amplitude: float, cycles: float, fps: float = 15.0, f: float = 1.2) -> JointTrajectory:
+    """An MSR-like clip of both arms: the right one raised and waved ``cycles`` cycles, the left one drifting."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int((1.2 + cycles / f) * fps) + 1) / fps
+    raised = smoothstep((t - 0.1) / 0.5)
+    env = smoothstep((t - 0.6) / 0.2)
+    phase = 2 * np.pi * f * (t - 0.6)
+    cols = [20 + 100 * raised, 10 + 30 * raised + env * amplitude * np.sin(phase),
+            15 + 40 * raised + env * 0.8 * amplitude * np.sin(phase - 1.0),
+            20 + 12 * smoothstep((t - 0.5) / 2.0), 8 + 11 * smoothstep((t - 0.3) / 1.5),
+            12 + 10 * smoothstep((t - 1.0) / 1.5)]
+    names = ("r_shoulder_pitch", "r_shoulder_roll", "r_elbow", "l_shoulder_pitch", "l_shoulder_roll", "l_elbow")
+    return JointTrajectory(t, np.column_stack(cols) + rng.normal(0, 0.7, (t.size, 6)), names, source="one arm")
+
+
+def test_a_short_one_arm_wave_keeps_its_loop_though_the_other_arm_does_not_wave():
+    # The loop's criterion charged every scored joint for rhythm columns, so a wave of one arm paid
+    # for the other arm's oscillators too: 1.5 cycles of 5 degrees got a loop in 6 of these 10
+    # clips. Each joint now takes part in the loop only where that pays, as the final fit prunes.
+    for seed in range(10):
+        motion = fit(one_arm_wave(seed, 5.0, 1.5), "fast")
+        assert motion.has_loop, seed
+        left = [motion.joint(n).rhythmic.freq_ratio.size for n in ("l_shoulder_pitch", "l_shoulder_roll", "l_elbow")]
+        assert sum(left) == 0, (seed, left)          # the arm that does not wave has no oscillator
+
+
 @pytest.mark.parametrize("learner", ["fast", "enac"])
 def test_msr_raise_and_lower_does_not_swing_the_held_shoulder(msr_dir, learner):
     # a01_s01_e02: the right arm is raised to 118 degrees, waved 1.5 cycles at the roll, lowered at
@@ -122,13 +148,13 @@ def test_a_whole_wave_that_ends_with_a_lowering_closes_its_loop_before_it(bandai
 
 
 def test_goals_alone_also_start_from_the_goal_set_the_loop_search_found(msr_dir):
-    # a17_s04_e02 (tennis swing): the loop lost to goals alone, but the forward path of goals alone
-    # had stopped early (criterion -705.7); the loop's goal set, refined without the loop, is
-    # better (-711.9), and the shoulder it fits 7.2 % -> 2.2 %.
-    clip = clip_trajectory(str(msr_dir / "a17_s04_e02_skeleton3D.txt"), "bioloid")
+    # a18_s05_e03 (tennis serve): the loop loses to goals alone, whose forward path had stopped early
+    # (criterion -500.5, -501.6 after the last pass); the loop's goal sets, refined without the
+    # loop, are far better (-561): the left elbow 10.8 -> 5.1 %, the left shoulder roll 6.5 -> 2.3 %.
+    clip = clip_trajectory(str(msr_dir / "a18_s05_e03_skeleton3D.txt"), "bioloid")
     motion = fit(clip, "fast")
     assert not motion.has_loop
     crit = motion.meta["structure"]["criterion"]
-    assert crit["chosen"] < crit["no_loop"] - 3.0, crit
+    assert crit["chosen"] < crit["no_loop"] - 30.0, crit
     err = {s.joint: s.nrmse for s in score_motion(motion, clip)}
-    assert err["r_shoulder_pitch"] < 4.0, err
+    assert err["l_elbow"] < 7.0 and err["l_shoulder_roll"] < 4.0, err

@@ -78,17 +78,14 @@ def test_real_clip_a_held_shoulder_lowered_in_the_loop_does_not_swing(msr_dir, l
     assert score.nrmse < 5.0
 
 
-def test_real_clip_whose_every_oscillator_carried_posture_has_no_loop(msr_dir):
+@pytest.mark.parametrize("learner", ["fast", "enac"])
+def test_real_clip_whose_loop_fitted_a_raise_and_lowering(msr_dir, learner):
     # MSR a09_s01_e02 (draw circle): a 0.54 Hz loop over the whole clip fitted the raise and the
-    # lowering (rhythm shares -2.5 to -11); without it, goals alone from the loop search's goal set
-    # (the forward path of goals alone stopped at 3 changes) fit the shoulder to 1.5 %.
+    # lowering with every joint's oscillators (rhythm shares -2.5 to -11). Now no oscillator adds
+    # motion that is not there, and the joints that left the loop keep a good fit from their own goals.
     clip = clip_trajectory(str(msr_dir / "a09_s01_e02_skeleton3D.txt"), "bioloid")
-    motion = fit(clip, "fast", seed=0)
-    assert not motion.has_loop
-    err = {s.joint: s.nrmse for s in score_motion(motion, clip)}
-    assert err["r_shoulder_pitch"] < 3.0, err
-    # eNAC keeps units at the clock's 3rd harmonic (1.6 Hz) that do carry some of the waving
-    enac = fit(clip, "enac", seed=0)
-    scores = score_motion(enac, clip, with_rhythm=True)
+    motion = fit(clip, learner, seed=0)
+    scores = score_motion(motion, clip, with_rhythm=True)
     assert min(s.rhythm_share for s in scores) >= 0.0, [(s.joint, s.rhythm_share) for s in scores]
-    assert max(s.nrmse for s in scores) < 12.0
+    err = {s.joint: s.nrmse for s in scores}
+    assert err["r_shoulder_pitch"] < 5.0 and max(err.values()) < 12.5, err

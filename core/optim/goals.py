@@ -119,6 +119,22 @@ class GoalSearch:
         fit = np.sum(self.n_eff_joint * np.log(np.maximum(sse, 0.0) / self.n_joint + self.floor2_joint))
         return float(fit + params * np.log(max(self.n_eff, 2.0)))
 
+    def criterion_with_participation(self, sse_with: np.ndarray, sse_without: np.ndarray, rhythm_params: int,
+                                     params: int) -> float:
+        """The criterion when each joint takes part in the loop only if that pays.
+
+        Per joint the better of its fit with the rhythm columns (paying their
+        ``rhythm_params`` numbers) and its fit without them; ``params``: the
+        numbers every model pays (goals, their times and ramps, the clock, the edges).
+        """
+        log_n = np.log(max(self.n_eff, 2.0))
+
+        def fit(sse):
+            return self.n_eff_joint * np.log(np.maximum(sse, 0.0) / self.n_joint + self.floor2_joint)
+
+        per_joint = np.minimum(fit(sse_without), fit(sse_with) + rhythm_params * log_n)
+        return float(per_joint.sum() + params * log_n)
+
     def weights(self, sse: np.ndarray) -> np.ndarray:
         """d criterion / d sse_j (with the sign flipped): what a unit of each joint's error is worth now."""
         return self.n_eff_joint / (sse / self.n_joint + self.floor2_joint) / self.n_joint

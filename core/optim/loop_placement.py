@@ -37,7 +37,25 @@ def loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, settin
     extra = search.n_joints * 2 * harmonics + 1 + (1 if end is None else 2)
     chosen, crit, _ = select_goal_times(search, fixed, basis, allowed, s.max_goals, extra,
                                         starts=grid.starts, ends=grid.ends, refine=refine)
-    return crit, chosen
+    return participation_criterion(search, basis, rhythm, chosen, grid, 1 + (1 if end is None else 2)), chosen
+
+
+def participation_criterion(search, basis, rhythm, chosen, grid, loop_params: int) -> float:
+    """The criterion of a loop and goal set in which each joint takes part in the loop only if that pays.
+
+    A joint that does not wave would pay for rhythm columns it does not use (a one-arm wave
+    paid for both arms' oscillators); each joint counts the better of its fit with the rhythm
+    columns (and their ``2 H`` numbers) and its fit without them, as the final fit prunes them.
+    """
+    from core.optim.goals import _Design
+
+    goals = np.column_stack([1.0 - basis[:, 0], basis[:, chosen]])
+    empty = np.zeros((basis.shape[0], 1))
+    sse_without = _Design(search, goals, empty).sse()
+    sse_with = _Design(search, np.column_stack([goals, rhythm]), empty).sse()
+    ramp = (grid.ends > grid.starts).astype(int)
+    params = search.n_joints * len(chosen) + sum(1 + ramp[c] for c in chosen if c != 0) + loop_params
+    return search.criterion_with_participation(sse_with, sse_without, rhythm.shape[1], params)
 
 
 def close_open_loop(t, search, basis, basis_b, grid, omega, start, s, settings, harmonics):

@@ -71,7 +71,8 @@ def refine_changes(t, search, times, ramps, b, omega, start, end, s, settings, h
     if start is not None:
         env = loop_envelope(t, start, end, settings.a, settings.c)
         fixed.append(harmonic_columns(t, env, omega, harmonics))
-        extra = search.n_joints * 2 * harmonics + 1 + (1 if end is None else 2)
+        extra = 1 + (1 if end is None else 2)         # the clock and the edges; each joint's rhythm pays
+        # for itself where it takes part (GoalSearch.criterion_with_participation)
     times, ramps = list(map(float, times)), list(map(float, ramps))
 
     cache: dict = {}
@@ -84,28 +85,40 @@ def refine_changes(t, search, times, ramps, b, omega, start, end, s, settings, h
                                    np.array([m[1] for m in missing]))
             cache.update({m: cols[:, i] for i, m in enumerate(missing)})
 
-    def design_of(ts, rs):
+    def design_of(ts, rs, rhythm: bool = True):
         columns(zip(ts, rs))
         cols = np.column_stack([cache[(round(a, 9), round(r, 9))] for a, r in zip(ts, rs)])
-        return np.column_stack([1.0 - cols[:, 0]] + [np.atleast_2d(f.T).T for f in fixed[1:]] + [cols])
+        loop = [np.atleast_2d(f.T).T for f in fixed[1:]] if rhythm else []
+        return np.column_stack([1.0 - cols[:, 0]] + loop + [cols])
 
     def params_of(rs):
         return search.n_joints * len(rs) + extra + sum(1 + (r > 0) for r in rs[1:])
 
+    def sse_with_one_more(ts, rs, cand, rhythm):
+        """Per-joint SSE of the set and of it plus each candidate column: one QR, exact one-column updates."""
+        d = _Design(search, design_of(ts, rs, rhythm), cand)
+        sse = d.sse()
+        more = []
+        for c in range(cand.shape[1]):
+            drop = [proj[c] ** 2 / norm[c] if norm[c] > 1e-12 else np.zeros(proj.shape[1])
+                    for _, _, norm, proj, _ in d.items]
+            more.append(np.maximum(sse - np.concatenate(drop), 0.0))
+        return sse, more
+
+    def crit_of(sse_with, sse_without, rs):
+        if start is None:
+            return search.criterion(sse_with, params_of(rs))
+        return search.criterion_with_participation(sse_with, sse_without, 2 * harmonics, params_of(rs))
+
     def with_one_more(ts, rs, pairs):
-        """Criteria of the set ``ts, rs`` and of it plus each of ``pairs``: one QR, exact one-column updates."""
+        """Criteria of the set ``ts, rs`` and of it plus each of ``pairs``."""
         columns(pairs)
         cand = np.column_stack([cache[(round(a, 9), round(r, 9))] for a, r in pairs]) if pairs \
-            else np.zeros((t.size, 0))
-        d = _Design(search, design_of(ts, rs), cand if pairs else np.zeros((t.size, 1)))
-        sse = d.sse()
-        base = search.criterion(sse, params_of(rs))
-        out = []
-        for c, (_, r) in enumerate(pairs):
-            drop = []
-            for _, _, norm, proj, _ in d.items:
-                drop.append(proj[c] ** 2 / norm[c] if norm[c] > 1e-12 else np.zeros(proj.shape[1]))
-            out.append(search.criterion(np.maximum(sse - np.concatenate(drop), 0.0), params_of(rs + [r])))
+            else np.zeros((t.size, 1))
+        sse, more = sse_with_one_more(ts, rs, cand, True)
+        sse0, more0 = sse_with_one_more(ts, rs, cand, False) if start is not None else (sse, more)
+        base = crit_of(sse, sse0, rs)
+        out = [crit_of(m, m0, rs + [r]) for m, m0, (_, r) in zip(more, more0, pairs)]
         return base, out
 
     def valid(ts, rs):
