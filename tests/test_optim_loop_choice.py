@@ -158,3 +158,12 @@ def test_goals_alone_also_start_from_the_goal_set_the_loop_search_found(msr_dir)
     assert crit["chosen"] < crit["no_loop"] - 30.0, crit
     err = {s.joint: s.nrmse for s in score_motion(motion, clip)}
     assert err["l_elbow"] < 7.0 and err["l_shoulder_roll"] < 4.0, err
+
+
+def test_the_forward_path_of_goals_is_walked_to_its_end(msr_dir):
+    # a07_s05_e01 (1.7 s): the goal set that fits it pays only after more than four additions to
+    # the forward path; stopping after four without a new best left 10.9-21.0 % on four joints.
+    clip = clip_trajectory(str(msr_dir / "a07_s05_e01_skeleton3D.txt"), "bioloid")
+    motion = fit(clip, "fast")
+    err = {s.joint: s.nrmse for s in score_motion(motion, clip)}
+    assert max(err.values()) < 6.0, err

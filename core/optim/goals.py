@@ -8,8 +8,11 @@ each joint has its own error level and each change costs its goals, its time
 and its ramp length:
 
 * :func:`select_goal_times` walks the forward path of orthogonal matching
-  pursuit (each round the candidate that lowers the criterion most), keeps its
-  best prefix (so a dip and its return, which pay only together, are found),
+  pursuit (each round the candidate that lowers the criterion most) to the
+  end (``max_goals``, or no candidate left that lowers the error), keeps its
+  best prefix (so a dip and its return, which pay only together, are found;
+  stopping after 4 additions without a new best missed sets that pay only
+  after more),
   then refines the set stepwise: a member is swapped for a better candidate or
   dropped while that lowers the criterion (forward selection alone keeps the
   staircases it built before it found the one change that does their job).
@@ -36,8 +39,6 @@ EFFECTIVE_SAMPLES_PER_S = 10.0
 RESOLUTION_SHARE = 0.015
 #: ... and so is one closer than this many degrees RMS: an AX-12A resolves 0.29 degrees.
 RESOLUTION_DEG = 0.5
-#: The forward path stops after this many additions without a new best criterion.
-LOOKAHEAD = 4
 
 
 def floor_squared(range_deg: float) -> float:
@@ -255,8 +256,6 @@ def select_goal_times(search: GoalSearch, fixed: np.ndarray, basis: np.ndarray, 
         path.append((search.criterion(sse, params_of(order)), len(order)))
         if first_minimum and path[-1][0] >= path[-2][0]:
             break
-        if len(path) > LOOKAHEAD and min(path[-LOOKAHEAD:])[0] >= min(path[:-LOOKAHEAD])[0]:
-            break   # nothing better for a while: the best prefix lies behind
     best_crit, n_goals = min(path)
     members = order[:n_goals]
     # --- stepwise refinement: swap a member for the best candidate given the others, or drop it
