@@ -89,3 +89,16 @@ def test_real_clip_whose_loop_fitted_a_raise_and_lowering(msr_dir, learner):
     assert min(s.rhythm_share for s in scores) >= 0.0, [(s.joint, s.rhythm_share) for s in scores]
     err = {s.joint: s.nrmse for s in scores}
     assert err["r_shoulder_pitch"] < 5.0 and max(err.values()) < 12.5, err
+
+
+@pytest.mark.parametrize("learner", ["fast", "enac"])
+def test_real_clip_a_joint_without_oscillators_follows_its_raise_and_lowering_inside_the_loop(msr_dir, learner):
+    # MSR a02_s02_e01: an open loop from 0.37 s on; the right shoulder pitch takes no part in it (its
+    # oscillators do not pay) but is raised, dipped and lowered inside it, where the shared goals
+    # hold: 18.8 %. Its own goal changes pay by its criterion and fit it.
+    clip = clip_trajectory(str(msr_dir / "a02_s02_e01_skeleton3D.txt"), "bioloid")
+    motion = fit(clip, learner, seed=0)
+    assert motion.has_loop
+    assert motion.joint("r_shoulder_pitch").rhythmic.freq_ratio.size == 0
+    err = {s.joint: s.nrmse for s in score_motion(motion, clip)}
+    assert err["r_shoulder_pitch"] < 5.0, err

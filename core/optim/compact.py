@@ -53,7 +53,7 @@ def problem_joints(problem, min_range_deg: float) -> list[JointData]:
             for j in problem.joints if j.range_deg > 1e-9]
 
 
-def find_structure(problem, settings, allow_loop: bool = True) -> Structure:
+def find_structure(problem, settings, allow_loop: bool = True, search_rhythm: bool = True) -> Structure:
     """The compact structure of a training problem (see :mod:`core.optim.structure`).
 
     1. **Rhythm**: what a few goal steps leave of the joints (steps only: a
@@ -86,6 +86,8 @@ def find_structure(problem, settings, allow_loop: bool = True) -> Structure:
     allow_loop : bool
         False: goals alone, the loop searched only for its goal set (a learner whose every
         oscillator carried a posture change asks for this).
+    search_rhythm : bool
+        False: goals alone, with no loop searched at all (a joint fitted out of the loop).
     """
     s = structure_settings(settings)
     problem = search_samples(problem)
@@ -101,7 +103,8 @@ def find_structure(problem, settings, allow_loop: bool = True) -> Structure:
     b = s.stiffness_grid[len(s.stiffness_grid) // 2]
     basis = goal_step_basis(t, grid.starts, b, settings.d, settings.dt, grid.lengths)
     criterion: dict = {}
-    omega, loop, rhythm, wave_h, steady = _find_rhythm(t, search, joints, grid, basis, b, duration, s)
+    omega, loop, rhythm, wave_h, steady = _find_rhythm(t, search, joints, grid, basis, b, duration, s) \
+        if search_rhythm else (2 * np.pi, None, float("nan"), SEARCH_HARMONICS, None)
     criterion["rhythm_share"] = rhythm
     if loop is not None:
         crit, chosen, start, end = search_loop(t, search, basis, b, grid, omega, loop, s, settings, wave_h)

@@ -221,13 +221,34 @@ def fit_still_joint(problem, joint, settings) -> JointFit:
     from core.optim.data import Problem
 
     sub = Problem(times=problem.times, duration=problem.duration, joints=[joint], settings=problem.settings)
-    st = find_structure(sub, settings, allow_loop=False)
+    st = find_structure(sub, settings, allow_loop=False, search_rhythm=False)
     steps = {b: goal_step_basis(problem.times, st.goal_times, b, settings.d, settings.dt, st.ramps)
              for b in structure_settings(settings).stiffness_grid}
     f = fit_joint(joint.name, joint.values, joint.valid, joint.range_deg, problem.times, st, steps,
                   np.zeros_like(problem.times))
-    f.posture_in_loop, f.goal_times, f.ramps = True, st.goal_times.copy(), st.ramps.copy()
+    f.goal_times, f.ramps = st.goal_times.copy(), st.ramps.copy()
     return f
+
+
+def own_goals_pay(shared: JointFit, own: JointFit, joint, times: np.ndarray, n_stiffness: int) -> bool:
+    """A joint without oscillators in a loop: do goal changes of its own (:func:`fit_still_joint`) pay?
+
+    Goals hold inside a loop, so a joint that takes no part in it cannot follow a raise or a
+    lowering there with the motion's shared changes (MSR a02_s02_e01: a shoulder raised and
+    lowered inside the loop, 18.8 %). By the joint's information criterion, its own changes
+    paying for their times and ramps, against the shared ones, whose times the motion pays.
+    """
+    n = int(joint.valid.sum())
+    n_eff = max(min(float(n), EFFECTIVE_SAMPLES_PER_S * float(times[-1] - times[0])), 2.0)
+    floor = floor_squared(joint.range_deg)
+    extra = 1 if n_stiffness > 1 else 0
+
+    def crit(f: JointFit, params: int) -> float:
+        return information_criterion((f.nrmse / 100.0) ** 2 * n, n, n_eff, params + extra, floor)
+
+    k_own = own.goals.size
+    own_params = 1 + k_own + (k_own - 1) + int(np.count_nonzero(own.ramps))
+    return crit(own, own_params) < crit(shared, 1 + shared.goals.size)
 
 
 def _rhythm_is_posture(values, valid, scale, times, envelope, all_cols, rhythm_coef, harmonics, omega) -> bool:
@@ -323,5 +344,11 @@ def fit_all(problem, settings, st: Structure | None = None) -> tuple[Structure, 
         # free to change anywhere
         return fit_all(problem, settings, find_structure(problem, settings, allow_loop=False))
     by_name = {j.name: j for j in problem.joints}
-    fits = [fit_still_joint(problem, by_name[f.name], settings) if f.posture_in_loop else f for f in fits]
+    n_stiffness = len(structure_settings(settings).stiffness_grid)
+    for i, f in enumerate(fits):
+        if st.has_loop and not f.harmonics.size:
+            own = fit_still_joint(problem, by_name[f.name], settings)
+            if f.posture_in_loop or own_goals_pay(f, own, by_name[f.name], times, n_stiffness):
+                own.posture_in_loop = f.posture_in_loop
+                fits[i] = own
     return st, fits, const
