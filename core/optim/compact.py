@@ -160,9 +160,8 @@ def find_structure(problem, settings, allow_loop: bool = True, search_rhythm: bo
                                             s, settings)
         if loop is not None:
             # the loop's goal sets are weighed too: the forward path of goals alone can stop early
-            # where the rhythm columns had carried the search further (a17_s04_e02; an MSR
-            # draw-circle, a09_s01_e02, whose oscillators all carried posture: 3 changes alone,
-            # criterion -398; the loop's 10 with changes inside it, refined: -531)
+            # where the rhythm columns had carried the search further (MSR a18_s05_e03: criterion
+            # -501.6 from its own path, refined; -561 from the loop's sets)
             for alt_set in [chosen] + loop_sets:
                 alt = refine_changes(t, search, grid.starts[alt_set], grid.lengths[alt_set], b, omega, None, None,
                                      s, settings)

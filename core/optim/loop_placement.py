@@ -23,7 +23,10 @@ def loop_criterion(t, search, basis, basis_b, grid, omega, start, end, s, settin
                     harmonics: int = SEARCH_HARMONICS, changes_inside: bool = False):
     """Criterion and goals of one loop placement: (criterion, chosen candidate indices).
 
-    ``changes_inside``: goal changes may lie inside the loop too (see :func:`rhythm_carries_posture`).
+    The goals are searched with every scored joint's rhythm columns in the design; the
+    criterion returned lets each joint take part in the loop only where that pays
+    (:func:`participation_criterion`). ``changes_inside``: goal changes may lie inside the
+    loop too (see :func:`rhythm_carries_posture`).
     """
     env = loop_envelope(t, start, end, settings.a, settings.c)
     rhythm = harmonic_columns(t, env, omega, harmonics)
