@@ -231,3 +231,42 @@ def test_sections_are_described_for_people():
     assert text.startswith("intro 0.0-") and "loop " in text and f"{looped.omega / (2 * np.pi):.2f} Hz" in text
     still = JointTrajectory(np.arange(60) / 30.0, np.column_stack([np.linspace(10, 60, 60)]), ("r_elbow",))
     assert describe_sections(fit(still, "fast")).endswith("no loop (a discrete motion: it plays once)")
+
+
+def held_ramp_motion() -> LearnedMotion:
+    """A waving elbow and a shoulder whose goal ramps 20 -> 100 over 1-3 s, across the loop's end at 2 s.
+
+    The goal in force over 3-4 s, 130, lies past the final posture (a goal may aim beyond the
+    posture it drives to); it is still in force at the loop's end for a second shoulder joint.
+    """
+    ramp = JointModel("r_shoulder_pitch", DiscretePart(20.0, np.array([0.0, 1.0, 3.5]), np.array([20.0, 100.0, 60.0]),
+                                                       8.0, 10.0, np.array([0.0, 2.0, 0.0])), RhythmicPart.empty())
+    far = JointModel("l_shoulder_pitch", DiscretePart(10.0, np.array([0.0, 1.5, 2.5]), np.array([10.0, 130.0, 40.0]),
+                                                      8.0, 10.0), RhythmicPart.empty())
+    wave = JointModel("r_elbow", DiscretePart(30.0, np.array([0.0]), np.array([30.0]), 20.0, 10.0),
+                      RhythmicPart(np.array([1.0]), np.array([0.0]), np.array([0.0, 0.5, 2.0]),
+                                   np.array([[0.0, 10.0, 0.0]]), 10.0, 5.0))
+    return LearnedMotion((ramp, far, wave), 2 * np.pi * 1.0, 4.5, 0.01, loop_start=0.5, loop_end=2.0)
+
+
+def test_a_held_loop_pauses_a_goal_ramp_and_holds_each_joint_where_it_is():
+    # Held, the schedule stops at the loop's end: a ramp under way kept moving its goal at its rate
+    # (a learned shoulder's goal reached 4660 degrees after 10 s), and a joint settled on a goal past
+    # the range it was driving through.
+    motion = held_ramp_motion()
+    player = MotionPlayer(motion, loop=False)
+    player.hold_loop(True)
+    dt = 0.01
+    out = play(player, 2.0 + 20.0, dt)
+    assert player.holding
+    at_end = out[int(round(2.0 / dt)) - 1]
+    late = out[-500:]
+    for k in (0, 1):
+        assert np.ptp(late[:, k]) < 0.5                                      # held still ...
+        assert abs(late[-1, k] - at_end[k]) < 3.0, (k, late[-1, k], at_end[k])  # ... where it was at the loop's end
+    assert np.ptp(late[:, 2]) > 15.0                                         # the elbow still waves
+    player.finish()
+    rest = play(player, 6.0, dt)
+    assert player.finished
+    assert abs(rest[-1, 0] - 60.0) < 0.5 and abs(rest[-1, 1] - 40.0) < 0.5   # the outro as demonstrated
+    assert np.abs(np.diff(np.vstack([out, rest]), axis=0)).max() < 2.0       # no jump at the release

@@ -121,6 +121,8 @@ class MotionPlayer:
         self._goal = lay.y0.copy()  # so that y = y0 until the first goal is installed
         self._rate = np.zeros(n_joints)
         self._ramping = False
+        self._held_rate = None      # a goal ramp paused by the loop's hold (resumed on release)
+        self._held_sched = None     # the schedule's goals when the hold began (restored on release)
         self._v = np.zeros(n_joints)
         self._u = np.where(lay.modelled, 1.0, 0.0)  # 1 - h: soft start for modelled joints
         self._offset = np.zeros(n_joints)
@@ -154,6 +156,7 @@ class MotionPlayer:
         self._ended = False
         self._b_motion = self._b
         self._sections.install(self._motion)
+        self._held_rate = self._held_sched = None
         self._apply_event(0)
         self._dr = radius - self._amp_target
         self._drho = rho - self._amp_target
@@ -434,11 +437,28 @@ class MotionPlayer:
         elif kind == "hold":
             self._tau = boundary
             sec.enter_hold(boundary, self._lay.omega)
+            # The schedule stops while the loop is held: a goal ramp under way (one that ends after
+            # the loop's end) pauses with it. Left running, its goal moved on at its rate for as long
+            # as the hold lasted (a shoulder's goal reached 4660 degrees after 10 s held).
+            self._held_rate, self._rate, self._ramping = self._rate, np.zeros_like(self._rate), False
+            # ... and each joint holds the posture it has at the loop's end: a goal in force there
+            # may lie past the demonstrated range (a goal may aim beyond the posture it drives to, so
+            # that the lag reaches it in time), and held for ever the joint would settle on it
+            self._held_sched = self._goal_sched
+            posture = self._goal + self._e
+            self._goal_sched = posture - self._offset
+            self._set_goal(posture)
         elif kind == "release":
             if sec.release() == "loop":
                 # whole periods back: with integer harmonics no oscillator's phase moves
                 self._rebase(self._tau - sec.loop_point)
                 self._tau = sec.loop_point
+                if self._held_rate is not None:
+                    self._rate, self._held_rate = self._held_rate, None
+                    self._ramping = bool(np.any(self._rate != 0.0))
+                if self._held_sched is not None:
+                    self._goal_sched, self._held_sched = self._held_sched, None
+                    self._set_goal(self._goal_sched + self._offset)
             else:  # the return to the start has settled: replay from the start
                 self._rebase(self._tau)
                 self._tau = 0.0
