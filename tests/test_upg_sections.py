@@ -270,3 +270,17 @@ def test_a_held_loop_pauses_a_goal_ramp_and_holds_each_joint_where_it_is():
     assert player.finished
     assert abs(rest[-1, 0] - 60.0) < 0.5 and abs(rest[-1, 1] - 40.0) < 0.5   # the outro as demonstrated
     assert np.abs(np.diff(np.vstack([out, rest]), axis=0)).max() < 2.0       # no jump at the release
+
+
+def test_held_excess_measures_a_held_loop_against_the_demonstrated_range():
+    from core.optim.metrics import held_excess
+    from core.upg.rollout import rollout_motion
+
+    motion = held_ramp_motion()
+    t = np.arange(0.0, motion.duration, 1 / 30)
+    demo = JointTrajectory(t, rollout_motion(motion, t, motion.dt), motion.joint_names, source="the motion itself")
+    held = held_excess(motion, demo)
+    assert set(held) == {"r_shoulder_pitch", "l_shoulder_pitch", "r_elbow"}
+    assert max(held.values()) < 5.0, held          # the old player: the ramp's goal ran off (595 %)
+    no_loop = LearnedMotion(motion.joints, motion.omega, motion.duration, motion.dt)
+    assert held_excess(no_loop, demo) == {}

@@ -94,7 +94,7 @@ def run_clip(path: str, optimizers: list[str], seed: int, robot: str) -> list[di
     """Fit one clip with each learner; one result dict per (learner, scored joint)."""
     from core.optim.base import fit
     from core.optim.data import clip_trajectory
-    from core.optim.metrics import RHYTHMIC_ACTIONS, playback_excess, score_motion
+    from core.optim.metrics import RHYTHMIC_ACTIONS, held_excess, playback_excess, score_motion
     from core.robot import load_profile
 
     from core.optim.bench_continue import count_parameters
@@ -117,6 +117,7 @@ def run_clip(path: str, optimizers: list[str], seed: int, robot: str) -> list[di
             continue
         elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
         excess = playback_excess(motion, traj, speeds)
+        held = held_excess(motion, traj)
         for sc in score_motion(motion, traj, with_rhythm=True):
             k = traj.joints.index(sc.joint)
             beyond, over = excess.get(sc.joint, (None, None))
@@ -126,7 +127,8 @@ def run_clip(path: str, optimizers: list[str], seed: int, robot: str) -> list[di
                          "rhythmic_action": action in RHYTHMIC_ACTIONS if action is not None else True,
                          "params": count_parameters(motion, sc.joint) if sc.joint in motion.joint_names else None,
                          "samples": int(traj.valid[:, k].sum()), "train_time_s": elapsed, "train_cpu_s": cpu,
-                         "beyond_range_pct": beyond, "overspeed_ticks_pct": over})
+                         "beyond_range_pct": beyond, "overspeed_ticks_pct": over,
+                         "held_beyond_range_pct": held.get(sc.joint)})
         if not any(r["method"] == name for r in rows):
             rows.append({"method": name, "clip": Path(path).name, "action": action, "subject": subject,
                          "execution": execution, "joint": None, "nrmse": None, "range_deg": None,
@@ -174,10 +176,14 @@ def table_rows(results: list[dict], optimizers: list[str]) -> list[dict]:
         samples = [r["samples"] for r in mine if r.get("samples") is not None]
         beyond = [r["beyond_range_pct"] for r in mine if r.get("beyond_range_pct") is not None]
         over = [r["overspeed_ticks_pct"] for r in mine if r.get("overspeed_ticks_pct") is not None]
+        held = [r["held_beyond_range_pct"] for r in mine if r.get("held_beyond_range_pct") is not None]
         out.append({"method": name, **summarize(errs, list(per_clip.values())), "n_clips": len(per_clip),
                     "beyond_range_max_pct": float(np.max(beyond)) if beyond else float("nan"),
                     "beyond_range_p95_pct": float(np.percentile(beyond, 95)) if beyond else float("nan"),
                     "overspeed_ticks_pct": float(np.mean(over)) if over else float("nan"),
+                    "held_beyond_range_p95_pct": float(np.percentile(held, 95)) if held else float("nan"),
+                    "held_beyond_range_max_pct": float(np.max(held)) if held else float("nan"),
+                    "n_held_trajectories": len(held),
                     "params_per_joint_median": float(np.median(params)) if params else float("nan"),
                     "samples_per_joint_median": float(np.median(samples)) if samples else float("nan"),
                     "train_cpu_median_s": float(np.median(cpu)) if cpu else float("nan"),
@@ -190,7 +196,8 @@ def format_table(rows: list[dict], title: str) -> str:
     nan = float("nan")
     lines = [title, f"{'method':<26s} {'conv. rate %':>12s} {'mean err %':>10s} {'median err %':>12s} "
              f"{'time median':>12s} {'time total':>11s} {'cpu median':>11s} {'trajs':>6s} {'rhythm share':>12s} "
-             f"{'params':>7s} {'samples':>7s} {'beyond p95/max %':>16s} {'over-speed %':>12s}"]
+             f"{'params':>7s} {'samples':>7s} {'beyond p95/max %':>16s} {'over-speed %':>12s} "
+             f"{'held beyond p95/max %':>21s}"]
     for r in rows:
         lines.append(f"{r['method']:<26s} {r['convergence_rate']:12.1f} {r['mean_nrmse']:10.2f} "
                      f"{r['median_nrmse']:12.2f} {_dur(r['train_time_median_s']):>12s} "
@@ -199,7 +206,8 @@ def format_table(rows: list[dict], title: str) -> str:
                      f"{r.get('params_per_joint_median', nan):7.1f} "
                      f"{r.get('samples_per_joint_median', nan):7.0f} "
                      f"{r.get('beyond_range_p95_pct', nan):7.1f}/{r.get('beyond_range_max_pct', nan):<8.1f} "
-                     f"{r.get('overspeed_ticks_pct', nan):12.2f}")
+                     f"{r.get('overspeed_ticks_pct', nan):12.2f} "
+                     f"{r.get('held_beyond_range_p95_pct', nan):10.1f}/{r.get('held_beyond_range_max_pct', nan):<10.1f}")
     return "\n".join(lines)
 
 
@@ -280,7 +288,8 @@ def run_learn_bench(args: argparse.Namespace) -> int:
     print("params: fitted numbers per joint model (metrics.md); samples: valid samples per joint")
     print("beyond: how far the motion played at 100 Hz leaves the range the performer showed (% of the joint's "
           "range; p95 and max over the trajectories); over-speed: share of its ticks faster than the robot "
-          "joint's speed limit (the safety layer clamps them)")
+          "joint's speed limit (the safety layer clamps them); held beyond: the same for the motions with a "
+          "loop, played by the player with the loop held 10 s (the last 5 s; p95 and max over their trajectories)")
     print(f"\nwall time {_dur(wall)} on {platform.machine()} ({args.jobs} jobs)")
     if args.json:
         from core.io.atomic import atomic_write_text

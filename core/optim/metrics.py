@@ -306,6 +306,54 @@ def playback_excess(motion: LearnedMotion, trajectories: JointTrajectory, max_sp
     return result
 
 
+#: How long :func:`held_excess` holds a loop (s): long past any settling of the lags.
+HOLD_SECONDS = 10.0
+
+
+def held_excess(motion: LearnedMotion, trajectories: JointTrajectory, min_range_deg: float = 10.0,
+                hold_s: float = HOLD_SECONDS, dt: float = 0.01) -> dict[str, float]:
+    """How far a motion's held loop takes each scored joint beyond the range the performer showed.
+
+    Played by :class:`core.upg.player.MotionPlayer` (the object ``play --sustain``
+    and the control room's Hold use) with the loop held: the intro, then
+    ``hold_s`` seconds held; the last 5 s are compared with the demonstration's
+    range (% of that range, at least ``min_range_deg``). A motion without a loop
+    gives an empty dict.
+
+    Parameters
+    ----------
+    motion : LearnedMotion
+    trajectories : JointTrajectory
+        The demonstration, shape (n_frames, n_joints), degrees.
+
+    Returns
+    -------
+    dict of str to float
+        ``joint -> held_beyond_range_pct``.
+    """
+    from core.upg.player import MotionPlayer
+
+    if not motion.has_loop:
+        return {}
+    player = MotionPlayer(motion, loop=False)
+    player.hold_loop(True)
+    steps = int(round((float(motion.duration) + hold_s) / dt))
+    out = np.array([player.step(dt) for _ in range(steps)])[-int(round(min(5.0, hold_s) / dt)):]
+    result = {}
+    for k, name in enumerate(trajectories.joints):
+        valid = trajectories.valid[:, k] & np.isfinite(trajectories.angles[:, k])
+        if valid.sum() < 2 or name not in player.joint_names:
+            continue
+        seen = trajectories.angles[valid, k]
+        span = float(np.ptp(seen))
+        if span < min_range_deg:
+            continue
+        col = list(player.joint_names).index(name)
+        beyond = max(0.0, float(out[:, col].max() - seen.max()), float(seen.min() - out[:, col].min()))
+        result[name] = 100.0 * beyond / max(span, min_range_deg)
+    return result
+
+
 def summarize(nrmse: list[float] | np.ndarray, train_times_s: list[float] | np.ndarray) -> dict:
     """Table 1 figures from per-trajectory NRMSE% and per-clip training times.
 
