@@ -10,11 +10,7 @@ from core.optim.data import clip_trajectory
 from core.optim.metrics import oscillator_part, score_motion
 from core.trajectory import JointTrajectory
 from core.upg.player import MotionPlayer
-
-
-def smoothstep(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3 - 2 * x)
+from tests.test_optim_loop_choice import smoothstep
 
 
 def wave_then_lower_one_arm(seed: int, fps: float = 30.0) -> JointTrajectory:

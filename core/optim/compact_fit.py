@@ -343,12 +343,25 @@ def fit_all(problem, settings, st: Structure | None = None) -> tuple[Structure, 
         # no scored joint keeps its oscillators (they carried posture changes): no loop, and goals
         # free to change anywhere
         return fit_all(problem, settings, find_structure(problem, settings, allow_loop=False))
+    return st, joints_out_of_loop(problem, settings, st, fits), const
+
+
+def joints_out_of_loop(problem, settings, st: Structure, fits: list[JointFit]) -> list[JointFit]:
+    """The fits, with goal changes of its own for each joint of a loop that has no oscillators.
+
+    Where its oscillators carried a posture change (``posture_in_loop``) always, otherwise
+    where that pays (:func:`own_goals_pay`). The fast learner and eNAC both end here.
+    """
+    if not st.has_loop:
+        return fits
     by_name = {j.name: j for j in problem.joints}
     n_stiffness = len(structure_settings(settings).stiffness_grid)
-    for i, f in enumerate(fits):
-        if st.has_loop and not f.harmonics.size:
+    out = []
+    for f in fits:
+        if not f.harmonics.size:
             own = fit_still_joint(problem, by_name[f.name], settings)
-            if f.posture_in_loop or own_goals_pay(f, own, by_name[f.name], times, n_stiffness):
+            if f.posture_in_loop or own_goals_pay(f, own, by_name[f.name], problem.times, n_stiffness):
                 own.posture_in_loop = f.posture_in_loop
-                fits[i] = own
-    return st, fits, const
+                f = own
+        out.append(f)
+    return out

@@ -39,8 +39,8 @@ import numpy as np
 
 from core.optim.base import Learner, LearnerSettings, register_learner
 from core.optim.compact import find_structure, structure_settings
-from core.optim.compact_fit import (bounded_least_squares, build_compact_motion, fit_still_joint, goal_bounds,
-                                   goal_value_columns, own_goals_pay)
+from core.optim.compact_fit import (bounded_least_squares, build_compact_motion, goal_bounds, goal_value_columns,
+                                   joints_out_of_loop)
 from core.optim.compact_layout import CompactLayout
 from core.optim.loop_placement import carries_posture
 from core.optim.structure import goal_step_basis, loop_envelope
@@ -198,13 +198,9 @@ class ENACLearner(Learner):
         # a joint out of the loop gets goal changes of its own (by the same least squares as the
         # offset) where its units carried a posture change, or where it has none and they pay
         fits = [lay.joint_fit(j.name, th, loss, b) for j, th, loss, b in zip(moving, thetas, losses, stiffness)]
-        n_stiffness = len(structure_settings(s).stiffness_grid)
-        for k, j in enumerate(moving):
-            if st.has_loop and not np.any(units[k][:, 1] != 0):
-                own = fit_still_joint(problem, j, s)
-                if k in still or own_goals_pay(fits[k], own, j, times, n_stiffness):
-                    fits[k] = own
-        motion = build_compact_motion(st, fits, problem.duration, s, const)
+        for k in still:
+            fits[k].posture_in_loop = True
+        motion = build_compact_motion(st, joints_out_of_loop(problem, s, st, fits), problem.duration, s, const)
         motion.meta["coupling"] = _coupling(motion)
         return motion
 

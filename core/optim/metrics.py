@@ -289,20 +289,41 @@ def playback_excess(motion: LearnedMotion, trajectories: JointTrajectory, max_sp
         return {}
     out = rollout_motion(motion, fine, motion.dt)
     speed = np.abs(np.diff(out, axis=0)) / dt
+    beyond = beyond_range(out, motion.joint_names, trajectories, min_range_deg)
+    result = {}
+    for name, pct in beyond.items():
+        col = motion.joint_names.index(name)
+        limit = max_speed_dps.get(name)
+        over = float(np.mean(speed[:, col] > limit * (1 + 1e-6))) if limit else 0.0
+        result[name] = (pct, 100.0 * over)
+    return result
+
+
+def beyond_range(out: np.ndarray, names, trajectories: JointTrajectory, min_range_deg: float = 10.0) -> dict:
+    """How far played joint angles leave the range the performer showed, per scored joint (% of that range).
+
+    Parameters
+    ----------
+    out : ndarray, shape (n_ticks, len(names))
+        Played angles (deg).
+    names : sequence of str
+        The joints of ``out``'s columns.
+    trajectories : JointTrajectory
+        The demonstration; joints spanning under ``min_range_deg`` are not scored.
+    """
+    names = list(names)
     result = {}
     for k, name in enumerate(trajectories.joints):
         valid = trajectories.valid[:, k] & np.isfinite(trajectories.angles[:, k])
-        if valid.sum() < 2 or name not in motion.joint_names:
+        if valid.sum() < 2 or name not in names:
             continue
         seen = trajectories.angles[valid, k]
         span = float(np.ptp(seen))
         if span < min_range_deg:
             continue
-        col = motion.joint_names.index(name)
-        beyond = max(0.0, float(out[:, col].max() - seen.max()), float(seen.min() - out[:, col].min()))
-        limit = max_speed_dps.get(name)
-        over = float(np.mean(speed[:, col] > limit * (1 + 1e-6))) if limit else 0.0
-        result[name] = (100.0 * beyond / max(span, min_range_deg), 100.0 * over)
+        col = out[:, names.index(name)]
+        beyond = max(0.0, float(col.max() - seen.max()), float(seen.min() - col.min()))
+        result[name] = 100.0 * beyond / max(span, min_range_deg)
     return result
 
 
@@ -339,19 +360,7 @@ def held_excess(motion: LearnedMotion, trajectories: JointTrajectory, min_range_
     player.hold_loop(True)
     steps = int(round((float(motion.duration) + hold_s) / dt))
     out = np.array([player.step(dt) for _ in range(steps)])[-int(round(min(5.0, hold_s) / dt)):]
-    result = {}
-    for k, name in enumerate(trajectories.joints):
-        valid = trajectories.valid[:, k] & np.isfinite(trajectories.angles[:, k])
-        if valid.sum() < 2 or name not in player.joint_names:
-            continue
-        seen = trajectories.angles[valid, k]
-        span = float(np.ptp(seen))
-        if span < min_range_deg:
-            continue
-        col = list(player.joint_names).index(name)
-        beyond = max(0.0, float(out[:, col].max() - seen.max()), float(seen.min() - out[:, col].min()))
-        result[name] = 100.0 * beyond / max(span, min_range_deg)
-    return result
+    return beyond_range(out, player.joint_names, trajectories, min_range_deg)
 
 
 def summarize(nrmse: list[float] | np.ndarray, train_times_s: list[float] | np.ndarray) -> dict:
