@@ -44,20 +44,30 @@ def test_a_joint_lowered_inside_an_open_loop_does_not_swing(learner):
         assert scores["r_shoulder_roll"].rhythm_share > 0.6, (seed, scores["r_shoulder_roll"].rhythm_share)
 
 
-def test_while_the_loop_is_held_the_lowered_arm_holds_its_last_goal_and_the_other_waves():
+def test_while_the_loop_is_held_the_lowered_arm_holds_the_loops_posture_and_finishes_lowered():
+    # The left arm is lowered in the loop's last second; the loop held, the body goes on as it was
+    # for most of the loop (left arm raised, right forearm waving), and Finish lowers it again.
     clip = wave_then_lower_one_arm(0)
     motion = fit(clip, "fast", seed=0)
     left = motion.joint_names.index("l_shoulder_pitch")
-    player = MotionPlayer(motion, loop=False)
+    player = MotionPlayer(motion, loop=False, max_speed_dps=300.0)
     player.hold_loop(True)
     dt = 0.01
     out = np.array([player.step(dt) for _ in range(int(25.0 / dt))])
     assert player.holding
     late = out[int(15.0 / dt):]
     assert np.ptp(late[:, left]) < 1.0                                      # held still ...
-    assert abs(late[-1, left] - motion.joint("l_shoulder_pitch").discrete.goals[-1]) < 1.0   # ... lowered
+    assert abs(late[-1, left] - 140.0) < 5.0, late[-1, left]               # ... raised, as in the loop
     roll = motion.joint_names.index("r_shoulder_roll")
     assert np.ptp(late[:, roll]) > 20.0                                     # still waving
+    player.finish()
+    rest = np.array([player.step(dt) for _ in range(int(5.0 / dt))])
+    assert player.finished
+    assert abs(rest[-1, left] - motion.joint("l_shoulder_pitch").discrete.goals[-1]) < 1.0   # lowered again
+    # raised again when the hold begins and lowered on release, both under the speed limit
+    # (the demonstrated raise itself is faster: 400 deg/s)
+    after = np.vstack([out[int(motion.duration / dt) - 1:], rest])[:, left]
+    assert np.abs(np.diff(after)).max() / dt < 300.0
 
 
 @pytest.mark.parametrize("learner", ["fast", "enac"])

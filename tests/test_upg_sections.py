@@ -249,7 +249,7 @@ def held_ramp_motion() -> LearnedMotion:
     return LearnedMotion((ramp, far, wave), 2 * np.pi * 1.0, 4.5, 0.01, loop_start=0.5, loop_end=2.0)
 
 
-def test_a_held_loop_pauses_a_goal_ramp_and_holds_each_joint_where_it_is():
+def test_a_held_loop_pauses_a_goal_ramp_and_holds_each_joint_inside_the_loop():
     # Held, the schedule stops at the loop's end: a ramp under way kept moving its goal at its rate
     # (a learned shoulder's goal reached 4660 degrees after 10 s), and a joint settled on a goal past
     # the range it was driving through.
@@ -259,11 +259,12 @@ def test_a_held_loop_pauses_a_goal_ramp_and_holds_each_joint_where_it_is():
     dt = 0.01
     out = play(player, 2.0 + 20.0, dt)
     assert player.holding
-    at_end = out[int(round(2.0 / dt)) - 1]
+    in_loop = out[int(round(0.5 / dt)):int(round(2.0 / dt))]
     late = out[-500:]
     for k in (0, 1):
         assert np.ptp(late[:, k]) < 0.5                                      # held still ...
-        assert abs(late[-1, k] - at_end[k]) < 3.0, (k, late[-1, k], at_end[k])  # ... where it was at the loop's end
+        # ... at a posture the loop went through, not on a goal past it (130) nor run off
+        assert in_loop[:, k].min() - 1.0 <= late[-1, k] <= in_loop[:, k].max() + 1.0, (k, late[-1, k])
     assert np.ptp(late[:, 2]) > 15.0                                         # the elbow still waves
     player.finish()
     rest = play(player, 6.0, dt)

@@ -96,7 +96,9 @@ class MotionTargets:
             raise InputFormatError(f"motion joints {', '.join(unknown)} are not joints of robot "
                                    f"{profile.name!r} ({', '.join(profile.joint_names)})", path)
         rest = dict(zip(profile.joint_names, profile.rest_deg.tolist()))
-        self.player = MotionPlayer(motion, joint_names=profile.joint_names, loop=loop, rest=rest)
+        # the engine's settings (its speed-bounded steps), so the video shows what the robot plays
+        self.player = MotionPlayer(motion, joint_names=profile.joint_names, loop=loop, rest=rest,
+                                   max_speed_dps=profile.max_speed_dps)
 
     def step(self, dt: float) -> np.ndarray:
         return np.asarray(self.player.step(dt), dtype=np.float64)

@@ -51,7 +51,7 @@ from core.upg.hopf import TWO_PI, cascade_gain, wrap_angle
 from core.upg.model import LearnedMotion
 from core.upg.network import build_layout, rest_vector
 from core.upg.rollout import ramp_fixed_point
-from core.upg.sections import SectionClock, return_stiffness
+from core.upg.sections import SectionClock, held_cycle_trim, return_stiffness
 
 TEMPO_RATE = 4.0  # 1/s: a tempo change settles to 2% in about one second
 # soft start counted as finished once 1 - h^4 < 1e-12 (4 (1 - h) < 1e-12)
@@ -127,6 +127,7 @@ class MotionPlayer:
         self._u = np.where(lay.modelled, 1.0, 0.0)  # 1 - h: soft start for modelled joints
         self._offset = np.zeros(n_joints)
         self._amp_scale = 1.0
+        self._amp_gain = np.ones((n_joints, 1))  # per joint, on the amplitudes while a loop is held
         self._tempo = self._tempo_target = 1.0
         self._cache: dict[float, tuple] = {}
         shape = lay.amp_table[0].shape
@@ -156,6 +157,8 @@ class MotionPlayer:
         self._ended = False
         self._b_motion = self._b
         self._sections.install(self._motion)
+        self._hold_shift, self._hold_gain = held_cycle_trim(self._motion, self._names)
+        self._amp_gain = np.ones((len(self._names), 1))
         self._held_rate = self._held_sched = None
         self._apply_event(0)
         self._dr = radius - self._amp_target
@@ -257,7 +260,7 @@ class MotionPlayer:
         if not (np.isfinite(k) and k >= 0):
             raise ValueError(f"amplitude scale must be >= 0, got {k!r}")
         self._amp_scale = float(k)
-        self._set_amp_target(self._amp_scale * self._amp_sched)
+        self._set_amp_target(self._amp_scale * self._amp_gain * self._amp_sched)
 
     def set_offset(self, offset: float | Sequence[float]) -> None:
         """Add ``offset`` degrees (scalar or one per joint) to every goal (smoothed by the discrete part)."""
@@ -420,7 +423,28 @@ class MotionPlayer:
         self._rate = self._lay.rate_table[index]
         self._ramping = bool(np.any(self._rate != 0.0))
         self._amp_sched[:, self._n_fading:] = self._lay.amp_table[index]
-        self._set_amp_target(self._amp_scale * self._amp_sched)
+        self._set_amp_target(self._amp_scale * self._amp_gain * self._amp_sched)
+
+    def _bound_step(self) -> None:
+        """The step to a held posture, or back to the schedule's goals, keeps under the speed limit.
+
+        Such a step is the player's, not the demonstration's (a lowering done inside the loop is
+        undone while it is held and done again on release): a critically damped step of D at the
+        motion's stiffness peaks at D b / (2 e), which for a whole arm's lowering passes an AX-12's
+        speed. The stiffness is lowered per joint as for a looping motion's return (with
+        ``max_speed_dps``; without it the step is the motion's own), until the next knot.
+        """
+        if self._max_speed is None:
+            return
+        b, settle = return_stiffness(self._e, self._b_motion, self._max_speed)
+        if settle is not None or self._b is not self._b_motion:
+            self._b = b if settle is not None else self._b_motion
+            self._cache.clear()
+
+    def _set_held_gain(self, gain: np.ndarray) -> None:
+        """Per-joint factor on the amplitudes (J, 1); the oscillators' rates smooth the change."""
+        self._amp_gain = gain
+        self._set_amp_target(self._amp_scale * self._amp_gain * self._amp_sched)
 
     def _next_boundary(self) -> tuple[float, str]:
         events = self._events
@@ -432,6 +456,10 @@ class MotionPlayer:
         sec = self._sections
         if kind == "event":
             self._tau = boundary
+            if self._b is not self._b_motion and self._sections.hold is None:
+                # a step bounded at the hold's start or end has had its time: the motion's own stiffness
+                self._b = self._b_motion
+                self._cache.clear()
             self._apply_event(self._next_event)
             self._next_event += 1
         elif kind == "hold":
@@ -441,13 +469,16 @@ class MotionPlayer:
             # the loop's end) pauses with it. Left running, its goal moved on at its rate for as long
             # as the hold lasted (a shoulder's goal reached 4660 degrees after 10 s held).
             self._held_rate, self._rate, self._ramping = self._rate, np.zeros_like(self._rate), False
-            # ... and each joint holds the posture it has at the loop's end: a goal in force there
-            # may lie past the demonstrated range (a goal may aim beyond the posture it drives to, so
-            # that the lag reaches it in time), and held for ever the joint would settle on it
+            # ... and each joint holds a posture, not the goal in force at the loop's end: that may
+            # lie past the demonstrated range (a goal may aim beyond the posture it drives to, so that
+            # the lag reaches it in time), and held for ever the joint would settle on it. The posture
+            # is the loop's steady one, its swing no wider than its last cycle (held_cycle_trim).
             self._held_sched = self._goal_sched
-            posture = self._goal + self._e
+            posture = self._goal + self._e + self._hold_shift
             self._goal_sched = posture - self._offset
             self._set_goal(posture)
+            self._set_held_gain(self._hold_gain[:, None])
+            self._bound_step()
         elif kind == "release":
             if sec.release() == "loop":
                 # whole periods back: with integer harmonics no oscillator's phase moves
@@ -459,6 +490,8 @@ class MotionPlayer:
                 if self._held_sched is not None:
                     self._goal_sched, self._held_sched = self._held_sched, None
                     self._set_goal(self._goal_sched + self._offset)
+                self._set_held_gain(np.ones_like(self._amp_gain))
+                self._bound_step()
             else:  # the return to the start has settled: replay from the start
                 self._rebase(self._tau)
                 self._tau = 0.0

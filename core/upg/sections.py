@@ -142,6 +142,74 @@ class SectionClock:
             self.hold = ("return", float(settle_time))
 
 
+def held_cycle_trim(motion: LearnedMotion, names) -> tuple[np.ndarray, np.ndarray]:
+    """Per output joint: the posture a held loop swings about, and how much of its swing it keeps.
+
+    A held loop goes on as the loop's steady part went. Where the goals still
+    change inside the loop (a lowering fitted inside an open loop, a circle
+    drawn once and a half, a goal that shapes the wave), goals held at the
+    hold point and oscillators at the loop's amplitude are not that:
+
+    * the posture at the hold point may be a transition's: after a wave then
+      a lowering inside an open loop the arm was held lowered and waved
+      there (a Bandai wave: held 60 % of the joint's range below where it
+      waved). The held posture is the discrete part's median over the loop,
+      the posture it kept for most of it;
+    * the oscillators alone may swing wider than the motion did, the goals
+      cancelling part of them (a shoulder held swinging 3..71 degrees after a
+      demonstration within 17..61). The held amplitudes are scaled so the
+      held swing is no wider than the motion's over its last clock period
+      before the hold point (never widened).
+
+    Parameters
+    ----------
+    motion : LearnedMotion
+    names : sequence of str, length J
+        Output joints; joints the motion does not model get (0, 1).
+
+    Returns
+    -------
+    shift : ndarray, shape (J,)
+        Degrees to add to the posture at the hold point (zeros without a loop).
+    gain : ndarray, shape (J,)
+        Factor in (0, 1] on each joint's held amplitudes.
+    """
+    from core.upg.rollout import discrete_batch, rhythmic_batch, rollout_motion
+
+    names = list(names)
+    shift, gain = np.zeros(len(names)), np.ones(len(names))
+    if motion.loop_start is None:
+        return shift, gain
+    point = float(motion.duration if motion.loop_end is None else motion.loop_end)
+    period = TWO_PI / float(motion.omega)
+    loop_times = np.linspace(min(float(motion.loop_start), point), point, 257)
+    last_times = np.linspace(max(0.0, point - period), point, 129)
+    played = rollout_motion(motion, last_times)
+    cycle = np.linspace(0.0, period, 256, endpoint=False)
+    omega = np.array([float(motion.omega)])
+    for j, joint in enumerate(motion.joints):
+        if joint.name not in names:
+            continue
+        k = names.index(joint.name)
+        disc, rhy = joint.discrete, joint.rhythmic
+        path = discrete_batch(np.array([disc.y0]), disc.goal_times, disc.goals[None, :], np.array([disc.b]),
+                              np.array([disc.d]), loop_times, motion.dt,
+                              ramps=disc.ramps if disc.has_ramps else None)[0]
+        shift[k] = float(np.median(path)) - float(path[-1])
+        if rhy.freq_ratio.size == 0:
+            continue
+        # the amplitudes a hold keeps: the knot in force just before the hold point
+        # (a knot at the loop's end belongs to the outro)
+        knot = max(int(np.searchsorted(rhy.amp_times, point - 1e-9, side="right")) - 1, 0)
+        held = rhythmic_batch(omega, rhy.freq_ratio[None, :], rhy.phase[None, :], np.zeros(1),
+                              rhy.amplitudes[None, :, knot:knot + 1], np.array([rhy.a]), np.array([rhy.c]),
+                              cycle)[0]
+        swing, shown = float(np.ptp(held)), float(np.ptp(played[:, j]))
+        if swing > shown > 0.0:
+            gain[k] = shown / swing
+    return shift, gain
+
+
 def phase_match(point: float, tau: float, omega: float) -> float:
     """The first motion time >= ``tau`` at which a clock of ``omega`` has the phase it had at ``point``."""
     period = TWO_PI / omega
