@@ -10,11 +10,7 @@ from core.optim.metrics import bandpass
 from core.optim.steady import STEADY_MIN_CYCLES, adjusted_share, steady_run
 from core.optim.structure import StructureSettings
 from core.trajectory import JointTrajectory
-
-
-def smoothstep(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3 - 2 * x)
+from tests.test_optim_loop_choice import smoothstep
 
 
 def tempo_change_demo(f1=0.75, f2=1.25, change_at=4.5, lower_at=11.5, seconds=14.0, fps=30.0, seed=0):

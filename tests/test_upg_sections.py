@@ -9,11 +9,7 @@ from core.optim import fit
 from core.trajectory import JointTrajectory
 from core.upg.model import DiscretePart, JointModel, LearnedMotion, RhythmicPart
 from core.upg.player import MotionPlayer
-
-
-def smoothstep(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3 - 2 * x)
+from tests.test_optim_loop_choice import smoothstep
 
 
 def wave_demo(freq_hz=1.3, amp=15.0, phase_deg=70.0, seconds=8.0, fps=30.0, noise=0.5, seed=0,
