@@ -158,7 +158,9 @@ def test_oscillators_carry_the_wave_over_a_smooth_offset(freq_hz):
 def test_each_learner_gets_the_same_structure():
     traj = synthetic_trajectory(synthetic_motion(1.0, 5.0), fps=30.0)
     fast = fit(traj, "fast")
-    cheap = {"enac": {"iterations": 5}, "pso": {"budget": 120}, "cmaes": {"budget": 120}}
+    # the population learners at their own budget: with 120 rollouts their oscillators were no fit of
+    # the wave, failed the posture test shared by every learner, and the motion rightly lost its loop
+    cheap = {"enac": {"iterations": 5}, "pso": {}, "cmaes": {}}
     for name, overrides in cheap.items():
         settings = default_settings(name)
         for k, v in overrides.items():

@@ -70,11 +70,12 @@ def test_while_the_loop_is_held_the_lowered_arm_holds_the_loops_posture_and_fini
     assert np.abs(np.diff(after)).max() / dt < 300.0
 
 
-@pytest.mark.parametrize("learner", ["fast", "enac"])
+@pytest.mark.parametrize("learner", ["fast", "enac", "cmaes", "pso", "ica", "abc"])
 def test_real_clip_a_held_shoulder_lowered_in_the_loop_does_not_swing(msr_dir, learner):
     # MSR a01_s03_e01: the right shoulder held at 150 degrees while the forearm waves 1.5 cycles,
     # lowered in the clip's last 0.7 s; an open loop ran over the lowering and its oscillators
-    # swung the held shoulder by 22 degrees (for as long as the loop was held).
+    # swung the held shoulder by 22 degrees (for as long as the loop was held). Every learner
+    # shares the rule (the population learners' shoulders had rhythm shares of -560 to -934).
     clip = clip_trajectory(str(msr_dir / "a01_s03_e01_skeleton3D.txt"), "bioloid")
     motion = fit(clip, learner, seed=0)
     osc = oscillator_part(motion, clip.times - clip.times[0])

@@ -11,7 +11,10 @@ ask/tell protocol (:class:`AskTell`); per iteration the candidates of all
 joints are rolled out together in ONE call of
 :func:`core.upg.rollout.rollout_joint_batch`, and the cost of a candidate is
 its NRMSE% on the joint's valid samples. The budget (``budget`` rollouts per
-joint) is the same setting for every optimiser, so their rows compare.
+joint) is the same setting for every optimiser, so their rows compare. As
+for the fast learner and eNAC, a joint whose found oscillators fit a posture
+change inside the loop leaves it and gets goal changes of its own
+(:func:`core.optim.compact_fit.joints_out_of_loop`).
 """
 
 from __future__ import annotations
@@ -23,7 +26,11 @@ import numpy as np
 
 from core.optim.base import Learner, LearnerSettings
 from core.optim.compact import find_structure
+from core.optim.compact_fit import build_compact_motion, joints_out_of_loop
 from core.optim.compact_layout import CompactLayout
+from core.optim.loop_placement import carries_posture
+from core.optim.metrics import oscillator_part
+from core.optim.structure import loop_envelope
 
 
 class AskTell(Protocol):
@@ -64,9 +71,9 @@ class PopulationLearner(Learner):
     def make_optimizer(self, dim: int, rng: np.random.Generator) -> AskTell:
         raise NotImplementedError
 
-    def _fit(self, problem, reporter, rng):
+    def _fit(self, problem, reporter, rng, st=None):
         s = self.settings
-        st = find_structure(problem, s)
+        st = find_structure(problem, s) if st is None else st
         lay = CompactLayout(st, s.d, s.a, s.c, s.dt)
         moving = [j for j in problem.joints if j.range_deg > 1e-9]
         const = [(j.name, float(j.values[j.valid].mean())) for j in problem.joints if j.range_deg <= 1e-9]
@@ -93,4 +100,24 @@ class PopulationLearner(Learner):
             reporter(float(np.mean([o.best[1] for o in opts])), *lay.describe(names, thetas),
                      stage=self.name, rollouts=used)
         thetas = np.stack([lo + o.best[0] * (hi - lo) for o, (lo, hi) in zip(opts, boxes)])
-        return lay.motion(names, thetas, problem.duration, s, const, [o.best[1] for o in opts])
+        fits = [lay.joint_fit(n, th, o.best[1]) for n, th, o in zip(names, thetas, opts)]
+        if st.has_loop:
+            # the same rule as the fast learner and eNAC: oscillators that fit a posture change
+            # leave the loop (they would swing the joint for as long as it is held), and the joint
+            # gets goal changes of its own
+            motion = build_compact_motion(st, fits, problem.duration, s, const)
+            osc = oscillator_part(motion, problem.times)
+            inside = loop_envelope(problem.times, st.loop_start, st.loop_end, s.a, s.c) > 0.5
+            for k, (j, f) in enumerate(zip(moving, fits)):
+                col = motion.joint_names.index(j.name)
+                if f.harmonics.size and carries_posture(j.values / j.range_deg, j.valid, problem.times,
+                                                        osc[:, col] / j.range_deg, inside, j.range_deg,
+                                                        2 * np.pi / st.omega):
+                    theta = thetas[k].copy()
+                    theta[lay.s_amp] = 0.0
+                    fits[k] = lay.joint_fit(j.name, theta, f.nrmse)
+                    fits[k].posture_in_loop = True
+            if not any(f.harmonics.size for f, j in zip(fits, moving) if j.scored):
+                # no scored joint keeps an oscillator: no loop, goals free to change anywhere
+                return self._fit(problem, reporter, rng, find_structure(problem, s, allow_loop=False))
+        return build_compact_motion(st, joints_out_of_loop(problem, s, st, fits), problem.duration, s, const)
