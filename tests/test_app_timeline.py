@@ -198,3 +198,30 @@ def test_hold_on_a_motion_without_a_loop_says_so_and_does_not_stay_pressed(qtbot
     qtbot.mouseClick(tr.hold_button, Qt.LeftButton)
     assert not tr.hold_button.isChecked()
     assert any("'reach' has no loop section" in m for m in messages), messages
+
+
+def test_past_an_open_loop_the_timeline_draws_what_hold_plays(qtbot, window, demo_motion):
+    # A loop that runs to the end, through a lowering: the rollout past the end waved on at the
+    # lowered goals, where Hold waves at the loop's steady posture (core.upg.held)
+    import copy
+
+    from core.upg.held import held_output
+    from tests.test_upg_held_cycle import wave_then_lowering
+
+    model, tl = window.model, window.timeline
+    opened = copy.deepcopy(demo_motion)
+    opened.name = "wave then lower"
+    opened.model = wave_then_lowering()
+    model.add_motion(opened)
+    model.document.select("wave then lower")
+    qtbot.waitUntil(lambda: tl.shown_motion == "wave then lower", timeout=WAIT_MS)
+    t, cols, _ = tl._rollout(opened)
+    names = list(tl.joint_names)
+    held = held_output(opened.model, t)
+    played = rollout_motion(opened.model, t)
+    after = t > opened.model.duration + 2.0
+    for j, name in enumerate(opened.model.joint_names):
+        np.testing.assert_allclose(cols[:, names.index(name)], held[:, j])
+    shoulder = names.index("r_shoulder_pitch")
+    assert np.all(np.abs(cols[after, shoulder] - 100.0) < 2.0)                       # raised, as it waved
+    assert np.all(np.abs(played[after, 0] - 15.0) < 1.0)                              # not the lowered end

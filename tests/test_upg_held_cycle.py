@@ -8,7 +8,7 @@ import pytest
 from core.upg.model import DiscretePart, JointModel, LearnedMotion, RhythmicPart
 from core.upg.player import MotionPlayer
 from core.upg.rollout import rollout_motion
-from core.upg.sections import held_cycle_trim
+from core.upg.held import held_cycle_trim, held_output
 
 
 def play(player: MotionPlayer, seconds: float, dt: float = 0.01) -> np.ndarray:
@@ -54,6 +54,18 @@ def test_finishing_after_the_held_wave_ends_lowered_again():
     assert player.finished
     assert abs(rest[-1, 0] - 15.0) < 1.0 and abs(rest[-1, 1] - 20.0) < 1.5  # the demonstrated final pose
     assert np.abs(np.diff(np.vstack([out, rest]), axis=0)).max() < 2.5       # no jump, either way (at 100 Hz)
+
+
+def test_held_output_is_the_rollout_until_the_hold_then_the_held_loop():
+    motion = wave_then_lowering()
+    t = np.arange(0.0, motion.duration + 6.0, 1 / 30)
+    out = held_output(motion, t)
+    before = t <= motion.duration
+    np.testing.assert_allclose(out[before], rollout_motion(motion, t[before]), atol=0.01)
+    late = out[t > motion.duration + 3.0]
+    assert np.all(np.abs(late[:, 0] - 100.0) < 2.0) and np.ptp(late[:, 1]) > 25.0
+    with pytest.raises(ValueError, match="evenly spaced"):
+        held_output(motion, np.array([0.0, 0.1, 0.3]))
 
 
 def cancelled_wave() -> LearnedMotion:

@@ -2,7 +2,8 @@
 
 One lane per joint (each scaled to its own range), the demonstration (grey)
 under the learned rollout (blue); the rollout runs on past the end of the
-demonstration (to :data:`CONTINUE_FACTOR` times its length, ``core.upg.rollout``)
+demonstration (to :data:`CONTINUE_FACTOR` times its length, ``core.upg.rollout``;
+for a loop that runs to the end, the player with the loop held, ``core.upg.held``)
 so the puppeteer sees whether the wave goes on; the motion's sections (intro,
 loop, outro) are shaded; a playhead follows playback; a click seeks (plays the
 motion from that time, on the preview and on the servos when connected, through
@@ -173,7 +174,14 @@ class TimelinePanel(QWidget):
         except ValueError as exc:
             return np.empty(0), None, f"{motion.name}: {exc}"
         t = np.arange(0.0, CONTINUE_FACTOR * model.duration, 1.0 / SAMPLE_HZ)
-        out = rollout_motion(trimmed, t)
+        if model.has_loop and model.loop_end is None:
+            # an open loop is held at the motion's end: past it, draw what Hold plays (the loop's
+            # steady posture and swing, core.upg.held), not the end's goals waving on
+            from core.upg.held import held_output
+
+            out = held_output(trimmed, t)
+        else:
+            out = rollout_motion(trimmed, t)
         cols = np.full((t.size, len(self.joint_names)), np.nan)
         names = list(trimmed.joint_names)
         for k, name in enumerate(self.joint_names):

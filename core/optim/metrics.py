@@ -352,15 +352,13 @@ def held_excess(motion: LearnedMotion, trajectories: JointTrajectory, min_range_
     dict of str to float
         ``joint -> held_beyond_range_pct``.
     """
-    from core.upg.player import MotionPlayer
+    from core.upg.held import held_output
 
     if not motion.has_loop:
         return {}
-    player = MotionPlayer(motion, loop=False)
-    player.hold_loop(True)
     steps = int(round((float(motion.duration) + hold_s) / dt))
-    out = np.array([player.step(dt) for _ in range(steps)])[-int(round(min(5.0, hold_s) / dt)):]
-    return beyond_range(out, player.joint_names, trajectories, min_range_deg)
+    out = held_output(motion, dt * np.arange(steps + 1))[-int(round(min(5.0, hold_s) / dt)):]
+    return beyond_range(out, motion.joint_names, trajectories, min_range_deg)
 
 
 def summarize(nrmse: list[float] | np.ndarray, train_times_s: list[float] | np.ndarray) -> dict:

@@ -51,7 +51,8 @@ from core.upg.hopf import TWO_PI, cascade_gain, wrap_angle
 from core.upg.model import LearnedMotion
 from core.upg.network import build_layout, rest_vector
 from core.upg.rollout import ramp_fixed_point
-from core.upg.sections import SectionClock, held_cycle_trim, return_stiffness
+from core.upg.held import held_cycle_trim
+from core.upg.sections import SectionClock, return_stiffness
 
 TEMPO_RATE = 4.0  # 1/s: a tempo change settles to 2% in about one second
 # soft start counted as finished once 1 - h^4 < 1e-12 (4 (1 - h) < 1e-12)
