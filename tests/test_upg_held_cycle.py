@@ -8,7 +8,7 @@ import pytest
 from core.upg.model import DiscretePart, JointModel, LearnedMotion, RhythmicPart
 from core.upg.player import MotionPlayer
 from core.upg.rollout import rollout_motion
-from core.upg.held import held_cycle_trim, held_output
+from core.upg.held import held_cycle_trim, held_output, hold_point
 
 
 def play(player: MotionPlayer, seconds: float, dt: float = 0.01) -> np.ndarray:
@@ -56,11 +56,36 @@ def test_finishing_after_the_held_wave_ends_lowered_again():
     assert np.abs(np.diff(np.vstack([out, rest]), axis=0)).max() < 2.5       # no jump, either way (at 100 Hz)
 
 
+def test_an_open_loop_is_held_before_its_final_lowering():
+    # The loop runs to the motion's end, through the lowering at 5.5 s: held at the end, the arm
+    # came down (as demonstrated) and then went back up to wave (before: it waved lowered)
+    motion = wave_then_lowering()
+    point = hold_point(motion)
+    assert 5.4 <= point <= 5.6, point
+    wavy = cancelled_wave()     # goals that swing: the last time they pass their median, in the last period
+    assert wavy.duration - 1.0 <= hold_point(wavy) <= wavy.duration
+    closed = LearnedMotion(motion.joints, motion.omega, motion.duration, motion.dt, loop_start=1.0, loop_end=4.0)
+    assert hold_point(closed) == 4.0
+    assert hold_point(LearnedMotion(motion.joints, motion.omega, motion.duration, motion.dt)) is None
+    late = held(motion)
+    t = np.arange(0.0, motion.duration + 10.0, 0.01)
+    out = held_output(motion, t)
+    assert np.all(out[t > 1.5, 0] > 95.0)                                    # never lowered while held
+    assert np.all(late[:, 0] > 99.0)
+
+
+def test_the_learners_resolution_floor_is_the_held_posture_tolerance():
+    from core.optim.goals import RESOLUTION_DEG, RESOLUTION_SHARE
+    from core.upg.held import AT_POSTURE_DEG, AT_POSTURE_SHARE
+
+    assert (AT_POSTURE_DEG, AT_POSTURE_SHARE) == (RESOLUTION_DEG, RESOLUTION_SHARE)
+
+
 def test_held_output_is_the_rollout_until_the_hold_then_the_held_loop():
     motion = wave_then_lowering()
     t = np.arange(0.0, motion.duration + 6.0, 1 / 30)
     out = held_output(motion, t)
-    before = t <= motion.duration
+    before = t <= hold_point(motion)
     np.testing.assert_allclose(out[before], rollout_motion(motion, t[before]), atol=0.01)
     late = out[t > motion.duration + 3.0]
     assert np.all(np.abs(late[:, 0] - 100.0) < 2.0) and np.ptp(late[:, 1]) > 25.0

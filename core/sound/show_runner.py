@@ -57,9 +57,18 @@ class PreparedItem:
         return float(want)
 
     def outro_s(self) -> float:
-        """Length of the motion's outro (0 without one)."""
-        outro = self.model.section("outro") if hasattr(self.model, "section") else None
-        return float(outro.end - outro.start) if outro is not None else 0.0
+        """What plays after a held loop is let go: from the hold point to the motion's end (0 without a loop).
+
+        The outro, or for a loop that runs to the end, the rest after the point where the hold
+        waits (:func:`core.upg.held.hold_point`: an open loop is held before its final lowering).
+        """
+        from core.upg.held import hold_point
+        from core.upg.model import LearnedMotion
+
+        if not isinstance(self.model, LearnedMotion):
+            return 0.0
+        point = hold_point(self.model)
+        return 0.0 if point is None else max(0.0, float(self.model.duration) - point)
 
     @property
     def expected_s(self) -> float:

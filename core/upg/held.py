@@ -16,6 +16,68 @@ from core.upg.model import LearnedMotion
 _EPS = 1e-12
 
 
+#: Closer than this to the loop's posture is the same posture: the learners' resolution floor
+#: (``core.optim.goals.RESOLUTION_DEG`` and ``RESOLUTION_SHARE``; an AX-12A resolves 0.29 degrees).
+AT_POSTURE_DEG = 0.5
+AT_POSTURE_SHARE = 0.015
+
+
+def _discrete_paths(motion: LearnedMotion, times: np.ndarray) -> np.ndarray:
+    """Each joint's discrete part at ``times``, shape (n_joints, n)."""
+    from core.upg.rollout import discrete_batch
+
+    out = np.empty((len(motion.joints), times.size))
+    for j, joint in enumerate(motion.joints):
+        disc = joint.discrete
+        out[j] = discrete_batch(np.array([disc.y0]), disc.goal_times, disc.goals[None, :], np.array([disc.b]),
+                                np.array([disc.d]), times, motion.dt,
+                                ramps=disc.ramps if disc.has_ramps else None)[0]
+    return out
+
+
+def loop_postures(motion: LearnedMotion) -> np.ndarray:
+    """Each joint's posture in the loop: the discrete part's median over it, shape (n_joints,).
+
+    The posture the loop kept for most of its length: a raise at its start or a
+    lowering at its end (an open loop runs over the final lowering) moves it not.
+    """
+    if motion.loop_start is None:
+        raise ValueError("the motion has no loop")
+    end = float(motion.duration if motion.loop_end is None else motion.loop_end)
+    times = np.linspace(min(float(motion.loop_start), end), end, 257)
+    return np.median(_discrete_paths(motion, times), axis=1)
+
+
+def hold_point(motion: LearnedMotion) -> float | None:
+    """Motion time at which a held loop starts to wait (None without a loop).
+
+    A closed loop waits at its end. An open loop lasts to the motion's end, and
+    there the posture may be a lowering's (the loop ran over it): it waits at the
+    last time, after its first clock period, at which every joint was still at its
+    loop posture (:func:`loop_postures`, within :data:`AT_POSTURE_DEG` or
+    :data:`AT_POSTURE_SHARE` of the joint's travel), so that Hold waves on where
+    the performer waved and Finish plays the lowering as demonstrated. With no
+    such time, the time closest to it (the latest of equals), or the motion's end.
+    """
+    if motion.loop_start is None:
+        return None
+    end = float(motion.duration)
+    if motion.loop_end is not None:
+        return float(motion.loop_end)
+    first = min(float(motion.loop_start) + TWO_PI / float(motion.omega), end)
+    if end - first <= _EPS:
+        return end
+    times = np.linspace(first, end, max(129, int(np.ceil((end - first) / 0.01)) + 1))
+    paths = _discrete_paths(motion, times)
+    whole = _discrete_paths(motion, np.linspace(0.0, end, 257))
+    tol = np.maximum(AT_POSTURE_DEG, AT_POSTURE_SHARE * np.ptp(whole, axis=1))
+    away = (np.abs(paths - loop_postures(motion)[:, None]) / tol[:, None]).max(axis=0)   # (n,)
+    at = np.flatnonzero(away <= 1.0)
+    if at.size:
+        return float(times[at[-1]])
+    return float(times[np.flatnonzero(away <= away.min() + 1e-9)[-1]])
+
+
 def held_cycle_trim(motion: LearnedMotion, names) -> tuple[np.ndarray, np.ndarray]:
     """Per output joint: the posture a held loop swings about, and how much of its swing it keeps.
 
@@ -24,11 +86,11 @@ def held_cycle_trim(motion: LearnedMotion, names) -> tuple[np.ndarray, np.ndarra
     drawn once and a half, a goal that shapes the wave), goals held at the
     hold point and oscillators at the loop's amplitude are not that:
 
-    * the posture at the hold point may be a transition's: after a wave then
-      a lowering inside an open loop the arm was held lowered and waved
-      there (a Bandai wave: held 60 % of the joint's range below where it
-      waved). The held posture is the discrete part's median over the loop,
-      the posture it kept for most of it;
+    * the posture at the hold point (:func:`hold_point`) may be a
+      transition's: after a wave then a lowering inside an open loop the arm
+      was held lowered and waved there (a Bandai wave: held 60 % of the
+      joint's range below where it waved). The held posture is the loop's
+      (:func:`loop_postures`), the posture it kept for most of it;
     * the oscillators alone may swing wider than the motion did, the goals
       cancelling part of them (a shoulder held swinging 3..71 degrees after a
       demonstration within 17..61). The held amplitudes are scaled so the
@@ -48,28 +110,25 @@ def held_cycle_trim(motion: LearnedMotion, names) -> tuple[np.ndarray, np.ndarra
     gain : ndarray, shape (J,)
         Factor in (0, 1] on each joint's held amplitudes.
     """
-    from core.upg.rollout import discrete_batch, rhythmic_batch, rollout_motion
+    from core.upg.rollout import rhythmic_batch, rollout_motion
 
     names = list(names)
     shift, gain = np.zeros(len(names)), np.ones(len(names))
-    if motion.loop_start is None:
+    point = hold_point(motion)
+    if point is None:
         return shift, gain
-    point = float(motion.duration if motion.loop_end is None else motion.loop_end)
     period = TWO_PI / float(motion.omega)
-    loop_times = np.linspace(min(float(motion.loop_start), point), point, 257)
-    last_times = np.linspace(max(0.0, point - period), point, 129)
-    played = rollout_motion(motion, last_times)
+    at_point = _discrete_paths(motion, np.array([point]))[:, 0]
+    posture = loop_postures(motion)
+    played = rollout_motion(motion, np.linspace(max(0.0, point - period), point, 129))
     cycle = np.linspace(0.0, period, 256, endpoint=False)
     omega = np.array([float(motion.omega)])
     for j, joint in enumerate(motion.joints):
         if joint.name not in names:
             continue
         k = names.index(joint.name)
-        disc, rhy = joint.discrete, joint.rhythmic
-        path = discrete_batch(np.array([disc.y0]), disc.goal_times, disc.goals[None, :], np.array([disc.b]),
-                              np.array([disc.d]), loop_times, motion.dt,
-                              ramps=disc.ramps if disc.has_ramps else None)[0]
-        shift[k] = float(np.median(path)) - float(path[-1])
+        shift[k] = float(posture[j] - at_point[j])
+        rhy = joint.rhythmic
         if rhy.freq_ratio.size == 0:
             continue
         # the amplitudes a hold keeps: the knot in force just before the hold point

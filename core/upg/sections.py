@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.upg.held import hold_point
 from core.upg.hopf import TWO_PI
 from core.upg.model import LearnedMotion
 
@@ -55,11 +56,8 @@ class SectionClock:
         self.motion = motion
         self.hold: tuple[str, float] | None = None   # ("loop" | "return", motion time it ends)
         self.loop_passed = False                      # the loop was let go this pass
-        if motion is None or motion.loop_start is None:
-            self.loop_point = None
-        else:
-            # a held loop waits at its end (an open loop: at the motion's end)
-            self.loop_point = float(motion.duration if motion.loop_end is None else motion.loop_end)
+        # a held loop waits at its end (an open loop: where its posture was last the loop's)
+        self.loop_point = None if motion is None else hold_point(motion)
 
     # --- requests --------------------------------------------------------------
     def request_hold(self, on: bool) -> None:
