@@ -23,9 +23,11 @@ How each modulation is kept from making the output jump (rates in 1/s):
 Clock and sections: the clock phase is ``omega * tau``. A motion with a loop
 section (:attr:`LearnedMotion.loop_start`, ``loop_end``) plays its intro, then
 its loop; while the loop is *held* (:meth:`MotionPlayer.hold_loop`, and always
-for ``loop=True``) the schedule stops at the loop's end, the goals hold and the
-oscillators run on at the loop's amplitude, a limit cycle, for as long as it
-is held. On release (:meth:`MotionPlayer.finish`) the player waits for the clock
+for ``loop=True``) the schedule stops at the loop's end (an open loop: before
+its final lowering, :func:`core.upg.held.hold_point`), each joint holds the
+loop's posture and the oscillators run on at the loop's amplitude (no wider
+than its last cycle, :func:`core.upg.held.held_cycle_trim`), a limit cycle, for
+as long as it is held. On release (:meth:`MotionPlayer.finish`) the player waits for the clock
 to come round to the phase it had at the loop's end (at most one period), moves
 motion time back by those whole periods (every oscillator runs at an integer
 harmonic of the clock, so no phase moves) and plays the outro as demonstrated.
@@ -47,11 +49,11 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from core.upg.discrete import mean_h4, saturated_transition, transition
+from core.upg.held import held_cycle_trim
 from core.upg.hopf import TWO_PI, cascade_gain, wrap_angle
 from core.upg.model import LearnedMotion
 from core.upg.network import build_layout, rest_vector
 from core.upg.rollout import ramp_fixed_point
-from core.upg.held import held_cycle_trim
 from core.upg.sections import SectionClock, return_stiffness
 
 TEMPO_RATE = 4.0  # 1/s: a tempo change settles to 2% in about one second
@@ -128,7 +130,6 @@ class MotionPlayer:
         self._u = np.where(lay.modelled, 1.0, 0.0)  # 1 - h: soft start for modelled joints
         self._offset = np.zeros(n_joints)
         self._amp_scale = 1.0
-        self._amp_gain = np.ones((n_joints, 1))  # per joint, on the amplitudes while a loop is held
         self._tempo = self._tempo_target = 1.0
         self._cache: dict[float, tuple] = {}
         shape = lay.amp_table[0].shape
@@ -159,7 +160,7 @@ class MotionPlayer:
         self._b_motion = self._b
         self._sections.install(self._motion)
         self._hold_shift, self._hold_gain = held_cycle_trim(self._motion, self._names)
-        self._amp_gain = np.ones((len(self._names), 1))
+        self._amp_gain = np.ones((len(self._names), 1))  # per joint, on the amplitudes while a loop is held
         self._held_rate = self._held_sched = None
         self._apply_event(0)
         self._dr = radius - self._amp_target
