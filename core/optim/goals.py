@@ -157,7 +157,9 @@ class _Design:
         self.items = []
         for valid, y in search.groups:
             q, _ = np.linalg.qr(design[valid])
-            bas = np.ascontiguousarray(basis[valid])
+            # all samples valid (a BVH take, the demo): the basis itself, read only; a copy per design
+            # held a 2-minute take's 240 MB basis three and four times over
+            bas = basis if valid.all() and basis.flags.c_contiguous else np.ascontiguousarray(basis[valid])
             r = y - q @ (q.T @ y)
             qb = q.T @ bas
             norm = np.einsum("ij,ij->j", bas, bas) - np.einsum("ij,ij->j", qb, qb)

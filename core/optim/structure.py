@@ -123,6 +123,10 @@ class Structure:
 # --- linear bases ---------------------------------------------------------------------------------
 
 
+#: Columns of :func:`goal_step_basis` computed at a time (bounds its temporaries, not its result).
+_BASIS_BLOCK = 256
+
+
 def goal_step_basis(times: np.ndarray, step_times: np.ndarray, b: float, d: float, dt: float,
                     ramps: np.ndarray | None = None) -> np.ndarray:
     """Discrete-part responses to unit goal changes, shape (n, C).
@@ -150,17 +154,22 @@ def goal_step_basis(times: np.ndarray, step_times: np.ndarray, b: float, d: floa
     # length T the difference of its integral Psi at t and t - T, over T. Only earlier changes need a rollout.
     late = starts >= np.log(1e9) / d
     a = 0.5 * b
-    lag = times[:, None] - starts[None, late]
-    length = lengths[late]
-    step = 1.0 - (1.0 + a * np.maximum(lag, 0.0)) * np.exp(-a * np.maximum(lag, 0.0))
 
     def integral(x):
         x = np.maximum(x, 0.0)
         return x - 2.0 * (1.0 - np.exp(-a * x)) / a + x * np.exp(-a * x)
 
-    safe = np.where(length > 0, length, 1.0)
-    ramp = (integral(lag) - integral(lag - length)) / safe
-    out[:, late] = np.where(length > 0, ramp, step)
+    # in blocks of columns: the closed forms need about eight (n, columns) temporaries, which for a
+    # 2-minute take at 30 fps and every candidate were 1.4 GB (the basis itself is an eighth of that)
+    late_cols = np.flatnonzero(late)
+    for lo in range(0, late_cols.size, _BASIS_BLOCK):
+        cols = late_cols[lo:lo + _BASIS_BLOCK]
+        lag = times[:, None] - starts[None, cols]
+        length = lengths[cols]
+        step = 1.0 - (1.0 + a * np.maximum(lag, 0.0)) * np.exp(-a * np.maximum(lag, 0.0))
+        safe = np.where(length > 0, length, 1.0)
+        ramp = (integral(lag) - integral(lag - length)) / safe
+        out[:, cols] = np.where(length > 0, ramp, step)
     early = np.flatnonzero(~late)
     if early.size:
         t0, t1 = starts[early], starts[early] + lengths[early]
