@@ -78,7 +78,7 @@ def hold_point(motion: LearnedMotion) -> float | None:
     return float(times[np.flatnonzero(away <= away.min() + 1e-9)[-1]])
 
 
-def held_cycle_trim(motion: LearnedMotion, names) -> tuple[np.ndarray, np.ndarray]:
+def held_cycle_trim(motion: LearnedMotion, names, point: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per output joint: the posture a held loop swings about, and how much of its swing it keeps.
 
     A held loop goes on as the loop's steady part went. Where the goals still
@@ -102,6 +102,8 @@ def held_cycle_trim(motion: LearnedMotion, names) -> tuple[np.ndarray, np.ndarra
     motion : LearnedMotion
     names : sequence of str, length J
         Output joints; joints the motion does not model get (0, 1).
+    point : float, optional
+        The motion's :func:`hold_point`, where the caller has it.
 
     Returns
     -------
@@ -114,9 +116,9 @@ def held_cycle_trim(motion: LearnedMotion, names) -> tuple[np.ndarray, np.ndarra
 
     names = list(names)
     shift, gain = np.zeros(len(names)), np.ones(len(names))
-    point = hold_point(motion)
-    if point is None:
+    if motion.loop_start is None:
         return shift, gain
+    point = hold_point(motion) if point is None else float(point)
     period = TWO_PI / float(motion.omega)
     at_point = _discrete_paths(motion, np.array([point]))[:, 0]
     posture = loop_postures(motion)

@@ -159,7 +159,7 @@ class MotionPlayer:
         self._ended = False
         self._b_motion = self._b
         self._sections.install(self._motion)
-        self._hold_shift, self._hold_gain = held_cycle_trim(self._motion, self._names)
+        self._hold_shift, self._hold_gain = held_cycle_trim(self._motion, self._names, self._sections.loop_point)
         self._amp_gain = np.ones((len(self._names), 1))  # per joint, on the amplitudes while a loop is held
         self._held_rate = self._held_sched = None
         self._apply_event(0)
