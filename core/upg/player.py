@@ -28,7 +28,7 @@ its final lowering, :func:`core.upg.held.hold_point`), each joint holds the
 loop's posture and the oscillators run on at the loop's amplitude (no wider
 than its last cycle, :func:`core.upg.held.held_cycle_trim`), a limit cycle, for
 as long as it is held. On release (:meth:`MotionPlayer.finish`) the player waits for the clock
-to come round to the phase it had at the loop's end (at most one period), moves
+to come round to the phase it had at the hold point (at most one period), moves
 motion time back by those whole periods (every oscillator runs at an integer
 harmonic of the clock, so no phase moves) and plays the outro as demonstrated.
 
@@ -220,7 +220,7 @@ class MotionPlayer:
 
     @property
     def holding(self) -> bool:
-        """The loop is being held (the schedule waits at the loop's end, the oscillators run on)."""
+        """The loop is being held (the schedule waits at its hold point, the oscillators run on)."""
         return self._sections.holding
 
     @property
