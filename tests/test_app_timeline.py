@@ -217,7 +217,8 @@ def test_past_an_open_loop_the_timeline_draws_what_hold_plays(qtbot, window, dem
     qtbot.waitUntil(lambda: tl.shown_motion == "wave then lower", timeout=WAIT_MS)
     t, cols, _ = tl._rollout(opened)
     names = list(tl.joint_names)
-    held = held_output(opened.model, t)
+    profile = model.profile
+    held = held_output(opened.model, t, dict(zip(profile.joint_names, profile.max_speed_dps.tolist())))
     played = rollout_motion(opened.model, t)
     after = t > opened.model.duration + 2.0
     for j, name in enumerate(opened.model.joint_names):

@@ -179,7 +179,8 @@ class TimelinePanel(QWidget):
             # steady posture and swing, core.upg.held), not the end's goals waving on
             from core.upg.held import held_output
 
-            out = held_output(trimmed, t)
+            speeds = dict(zip(self._model.profile.joint_names, self._model.profile.max_speed_dps.tolist()))
+            out = held_output(trimmed, t, speeds)
         else:
             out = rollout_motion(trimmed, t)
         cols = np.full((t.size, len(self.joint_names)), np.nan)

@@ -145,7 +145,7 @@ def held_cycle_trim(motion: LearnedMotion, names, point: float | None = None) ->
     return shift, gain
 
 
-def held_output(motion: LearnedMotion, times: np.ndarray) -> np.ndarray:
+def held_output(motion: LearnedMotion, times: np.ndarray, max_speed_dps=None) -> np.ndarray:
     """The motion played by :class:`~core.upg.player.MotionPlayer` with its loop held, at ``times``.
 
     Parameters
@@ -154,6 +154,9 @@ def held_output(motion: LearnedMotion, times: np.ndarray) -> np.ndarray:
     times : ndarray, shape (n,)
         Evenly spaced motion times from 0 (the player steps by their spacing; its
         integration is exact per step, so the spacing changes no sample).
+    max_speed_dps : float, sequence or dict name -> deg/s, optional
+        The player's speed limits (the engine gives the robot's; a dict may name
+        joints the motion does not have): they bound the step to the held posture.
 
     Returns
     -------
@@ -172,7 +175,9 @@ def held_output(motion: LearnedMotion, times: np.ndarray) -> np.ndarray:
         dt = float(times[1] - times[0])
         if not (dt > 0 and np.allclose(np.diff(times), dt, rtol=1e-6, atol=1e-9) and abs(times[0]) < 1e-12):
             raise ValueError("held_output needs evenly spaced times from 0")
-        player = MotionPlayer(motion, loop=False)
+        if isinstance(max_speed_dps, dict):   # a robot's limits: those of the motion's joints
+            max_speed_dps = {n: v for n, v in max_speed_dps.items() if n in motion.joint_names}
+        player = MotionPlayer(motion, loop=False, max_speed_dps=max_speed_dps)
         player.hold_loop(True)
         for k in range(1, times.size):
             out[k] = player.step(dt)
