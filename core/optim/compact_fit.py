@@ -251,6 +251,17 @@ def own_goals_pay(shared: JointFit, own: JointFit, joint, times: np.ndarray, n_s
     return crit(own, own_params) < crit(shared, 1 + shared.goals.size)
 
 
+def oscillators_carry_posture(joint, times: np.ndarray, osc_deg: np.ndarray, inside: np.ndarray, omega: float) -> bool:
+    """A joint's found oscillators (their part ``osc_deg``, shape (n,), degrees) fit a posture change in the loop.
+
+    :func:`~core.optim.loop_placement.carries_posture` on a learner's joint target
+    (``values``, ``valid``, ``range_deg``); ``inside``: the loop's samples. eNAC and the
+    population learners ask it of what their searches found.
+    """
+    scale = joint.range_deg
+    return carries_posture(joint.values / scale, joint.valid, times, osc_deg / scale, inside, scale, 2 * np.pi / omega)
+
+
 def _rhythm_is_posture(values, valid, scale, times, envelope, all_cols, rhythm_coef, harmonics, omega) -> bool:
     """The joint's fitted oscillators carry a posture change (:func:`~core.optim.loop_placement.carries_posture`)."""
     sel = np.concatenate([[2 * (h - 1), 2 * (h - 1) + 1] for h in harmonics]).astype(int)

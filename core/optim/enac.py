@@ -40,9 +40,8 @@ import numpy as np
 from core.optim.base import Learner, LearnerSettings, register_learner
 from core.optim.compact import find_structure, structure_settings
 from core.optim.compact_fit import (bounded_least_squares, build_compact_motion, goal_bounds, goal_value_columns,
-                                   joints_out_of_loop)
+                                   joints_out_of_loop, oscillators_carry_posture)
 from core.optim.compact_layout import CompactLayout
-from core.optim.loop_placement import carries_posture
 from core.optim.structure import goal_step_basis, loop_envelope
 
 
@@ -173,9 +172,8 @@ class ENACLearner(Learner):
         for k, j in enumerate(moving):
             osc = sum((_unit_output(lay, times, h + 1, units[k][h][None])[0] for h in range(lay.n_osc)),
                       np.zeros_like(times))
-            if st.has_loop and np.any(units[k][:, 1] != 0) and carries_posture(
-                    j.values / j.range_deg, j.valid, times, osc / j.range_deg, env > 0.5, j.range_deg,
-                    2 * np.pi / st.omega):
+            if st.has_loop and np.any(units[k][:, 1] != 0) and oscillators_carry_posture(j, times, osc, env > 0.5,
+                                                                                         st.omega):
                 # units that fit a posture change would swing the joint for as long as the loop is held
                 units[k][:] = 0.0
                 osc = np.zeros_like(times)

@@ -26,9 +26,8 @@ import numpy as np
 
 from core.optim.base import Learner, LearnerSettings
 from core.optim.compact import find_structure
-from core.optim.compact_fit import build_compact_motion, joints_out_of_loop
+from core.optim.compact_fit import build_compact_motion, joints_out_of_loop, oscillators_carry_posture
 from core.optim.compact_layout import CompactLayout
-from core.optim.loop_placement import carries_posture
 from core.optim.metrics import oscillator_part
 from core.optim.structure import loop_envelope
 
@@ -110,9 +109,7 @@ class PopulationLearner(Learner):
             inside = loop_envelope(problem.times, st.loop_start, st.loop_end, s.a, s.c) > 0.5
             for k, (j, f) in enumerate(zip(moving, fits)):
                 col = motion.joint_names.index(j.name)
-                if f.harmonics.size and carries_posture(j.values / j.range_deg, j.valid, problem.times,
-                                                        osc[:, col] / j.range_deg, inside, j.range_deg,
-                                                        2 * np.pi / st.omega):
+                if f.harmonics.size and oscillators_carry_posture(j, problem.times, osc[:, col], inside, st.omega):
                     theta = thetas[k].copy()
                     theta[lay.s_amp] = 0.0
                     fits[k] = lay.joint_fit(j.name, theta, f.nrmse)
