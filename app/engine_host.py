@@ -134,11 +134,10 @@ class EngineHost:
         engine = PlaybackEngine(self.profile, sinks, rate_hz=100.0, estop_category=1)
         if self.listener is not None:
             engine.add_listener(self.listener)
-        engine.start()
-        reason = self.estop_reason_on_start()
-        if reason:
-            # The app's latch outlives any one engine: a rebuilt engine starts latched too.
-            engine.emergency_stop(reason)
+        # The app's latch outlives any one engine: a rebuilt engine starts latched too,
+        # with torque off before its first tick (latched after start, the servos were
+        # powered for the stop's ramp and hold, about 1.5 s).
+        engine.start(latched=self.estop_reason_on_start() or None)
         self.engine = engine
         self.port = port
 

@@ -144,3 +144,23 @@ def test_play_exits_nonzero_and_says_why_after_an_external_estop(tmp_path):
         assert proc.returncode == 1, out
         assert f"EMERGENCY STOP: dynamixel:{emu.device_path}: torque_lost: servo" in out
         assert not any(emu.torque_states().values())
+
+
+def test_an_engine_started_latched_never_powers_the_servos():
+    # The app's stop outlives one engine (Connect while latched rebuilds it): latched after
+    # start(), the first tick's goal write turned torque on for the category-1 ramp and hold.
+    with ServoEmulator(protocol=1, ids=PROFILE.servo_ids, return_delay_us=0, realtime=True) as emu:
+        servos = sink_for_port(emu.device_path, PROFILE, latency_ms=25.0, tick_budget_s=0.035)
+        eng = PlaybackEngine(PROFILE, [RecordingSink("preview", N), servos], estop_category=1)
+        eng.start(latched="operator pressed the Escape key")
+        try:
+            assert eng.state.estop_latched and eng.state.mode == Mode.ESTOP
+            assert eng.state.estop_reason == "operator pressed the Escape key"
+            assert eng.wait_until(lambda s: s.t > 1.0, 30)     # past the ramp and hold of a category-1 stop
+            assert not any(emu.torque_states().values())
+            assert not [p for p in emu.packets(instruction=SYNC_WRITE) if p.params[0] == 30]   # no goal at all
+            assert eng.play(SinePlayer(PROFILE.rest_deg, amp=10.0)).exception(10) is not None
+            eng.rearm().result(10)
+            assert eng.wait_until(lambda s: s.mode == Mode.HOLD and all(emu.torque_states().values()), 30)
+        finally:
+            eng.shutdown()

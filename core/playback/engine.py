@@ -149,6 +149,7 @@ class PlaybackEngine(EngineCommands, EngineEmergency):
         self.watchdog_config = None if engine_watchdog is None else engine_watchdog.resolved(1.0 / self.rate_hz)
         self._watchdog: EngineWatchdog | None = None
         self._manual = False
+        self._start_latch: str | None = None
         self.safety.beat = self._loop.beat
         self._init_emergency()
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
@@ -177,14 +178,20 @@ class PlaybackEngine(EngineCommands, EngineEmergency):
         self._state = self._snapshot(running=False)
 
     # --- lifecycle (caller's thread) ---------------------------------------------
-    def start(self, timeout: float = 30.0) -> "PlaybackEngine":
+    def start(self, timeout: float = 30.0, latched: str | None = None) -> "PlaybackEngine":
         """Open the sinks (in the engine thread) and start ticking.
+
+        ``latched``: start with the emergency stop latched for that reason, torque
+        off before the first tick (an app whose stop outlives one engine: a servo sink
+        turns torque on with its first write, so latching after ``start`` powered the
+        servos until the stop's ramp ended).
 
         Raises
         ------
         UPGError
             A sink failed to open (the sinks already opened are closed again).
         """
+        self._start_latch = latched
         _acquire_switch_interval()
         self._holds_switch = True
         self._loop.start()
@@ -308,6 +315,9 @@ class PlaybackEngine(EngineCommands, EngineEmergency):
             self.safety.begin(0.0)
             self._source = HoldTargets(self.safety.commanded)
             self._mode = Mode.HOLD
+            if self._start_latch:
+                self.safety.emergency_stop(self._start_latch, 0.0, torque_off_now=True)
+                self._enter_estop()
             self._publish()
         except BaseException as exc:
             self._close_sinks()
