@@ -103,9 +103,15 @@ class TrainingService(QObject):
 
         def finished(result: TrainResult):
             self.last_result = result
-            self.document.store_result(name, result, seed, settings_to_dict(settings), profile)
+            # The motion object, not its name: it may have been renamed while it trained.
+            lib = self.document.library
+            if motion.name not in lib or lib.get(motion.name) is not motion:
+                self.report_error(f"train: motion {name!r} was deleted while it trained; the "
+                                  f"{optimizer} result was not stored")
+                return
+            self.document.store_result(motion.name, result, seed, settings_to_dict(settings), profile)
             self.trainingFinished.emit(result)
-            self.statusMessage.emit(f"trained {name!r} with {optimizer} in {result.seconds:.1f} s")
+            self.statusMessage.emit(f"trained {motion.name!r} with {optimizer} in {result.seconds:.1f} s")
 
         self.training = self._run(job, f"train {name} ({optimizer})", finished)
         self.trainingStarted.emit(optimizer)

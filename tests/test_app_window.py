@@ -214,6 +214,27 @@ def test_training_can_be_cancelled(qtbot, window):
     qtbot.waitUntil(lambda: "cancelled" in window.statusBar().currentMessage(), timeout=WAIT_MS)
 
 
+@pytest.mark.timeout(900)
+def test_a_motion_renamed_while_it_trains_gets_the_result_and_a_deleted_one_is_said(qtbot, window):
+    # The result used to be stored by the name the motion had when training began: renamed in
+    # the meantime, the motion kept its old model while the status bar said it was trained.
+    model = window.model
+    model.add_motion(_demo_motion())
+    window.optimiser.set_method("fast")
+    with qtbot.waitSignal(model.trainingEnded, timeout=TRAIN_MS):
+        qtbot.mouseClick(window.optimiser.train_button, Qt.LeftButton)
+        assert model.rename_motion("wave", "wave 2")   # the result comes back on this thread, later
+    assert model.library.get("wave 2").model is not None
+    assert "'wave 2'" in window.statusBar().currentMessage()
+    model.add_motion(_demo_motion("gone"))
+    model.select("gone")
+    with qtbot.waitSignal(model.trainingEnded, timeout=TRAIN_MS):
+        qtbot.mouseClick(window.optimiser.train_button, Qt.LeftButton)
+        model.delete_motion("gone")
+    assert "gone" not in model.library
+    assert any("'gone' was deleted while it trained" in e.message for e in model.errors.entries)
+
+
 def test_import_a_real_recording_from_the_gui(qtbot, window, msr_files, monkeypatch):
     model = window.model
     monkeypatch.setattr(QFileDialog, "getOpenFileName", lambda *a, **k: (str(msr_files[0]), ""))
