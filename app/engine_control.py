@@ -17,7 +17,6 @@ from PySide6.QtCore import QObject, Signal
 from app.engine_host import EngineHost
 from app.telemetry import Telemetry
 from core.robot import RobotProfile
-from core.upg.trims import apply_trims
 
 
 class EngineControl(QObject):
@@ -170,7 +169,7 @@ class EngineControl(QObject):
             self.report_error("play: the engine is not running (connect the preview or servos)")
             return
         try:
-            model = apply_trims(motion.model, motion.trims)
+            model = motion.played_model()
         except ValueError as exc:
             self.report_error(f"play {motion.name}: {exc}")
             return
@@ -195,7 +194,7 @@ class EngineControl(QObject):
 
         loop = bool(engine.state.loop) if engine.state.mode == "play" else True
         try:
-            player = default_player_factory(apply_trims(motion.model, motion.trims), self.profile, loop)
+            player = default_player_factory(motion.played_model(), self.profile, loop)
             player.step(max(0.0, float(t)))
         except Exception as exc:
             self.report_error(f"seek {motion.name}: {exc}", repr(exc))

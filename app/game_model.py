@@ -62,6 +62,7 @@ class GameModel(QObject):
         self._last_time: float | None = None
         self._thread = threading.Thread(target=self._run, name="game", daemon=True)
         self._thread.start()
+        app_model.safetyChanged.connect(self._safety_changed)
 
     # --- vocabulary -------------------------------------------------------------------------
     @property
@@ -179,7 +180,11 @@ class GameModel(QObject):
         self.modeChanged.emit(mode)
 
     def start_round(self, motions: list[str], player: str = "player") -> None:
-        """Copy me: a round of ``motions``; the robot plays the first at once."""
+        """Copy me: a round of ``motions``; the robot plays the first at once (refused while the stop is latched)."""
+        if self.app.estop_latched:
+            self.app.report_error("copy me: the emergency stop is latched (re-arm first)")
+            self.modeChanged.emit(self.mode)
+            return
         self.round = CopyRound(list(motions))
         self._player = player
         self.mode = "copy"
@@ -199,12 +204,37 @@ class GameModel(QObject):
             self.app.report_error(str(exc))
             return
         if motion.model is not None:
-            self.app._watch(engine.play(motion.model, loop=False, name=motion.name), "copy me: play")
+            try:
+                model = motion.played_model()
+            except ValueError as exc:
+                self.app.report_error(f"copy me: {motion.name}: {exc}")
+                return
+            self.app._watch(engine.play(model, loop=False, name=motion.name), "copy me: play")
         with self._lock:
             self.copy = LiveCopyScorer(reference, self.app.profile)
             self._copy_deadline = time.monotonic() + float(reference.times[-1] - reference.times[0]) + 1.0
 
+    def _safety_changed(self) -> None:
+        if self.app.estop_latched and self.mode == "copy":
+            self._void_round()
+
+    def _void_round(self) -> None:
+        """The stop ended the robot's demonstration: the round ends, nothing is scored or kept."""
+        with self._lock:
+            self.copy = None
+        self.round = None
+        self.mode = "off"
+        self.modeChanged.emit("off")
+        self._set_status("copy me: round stopped by the emergency stop (not scored)")
+
+    def _end_round(self) -> None:
+        self.mode = "off"
+        self.modeChanged.emit("off")
+
     def _finish_copy(self) -> None:
+        if self.app.estop_latched:     # the deadline came before the latch's signal did
+            self._void_round()
+            return
         with self._lock:
             scorer, self.copy = self.copy, None
         rnd = self.round
@@ -221,6 +251,7 @@ class GameModel(QObject):
         if rnd.done:
             self.settings.setValue("game/high_scores", json.dumps(
                 add_high_score(self.high_scores(), self._player, rnd.total, len(rnd.motions))))
+            self._end_round()
         else:
             self._next_copy()
 

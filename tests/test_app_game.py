@@ -99,3 +99,43 @@ def test_the_high_score_table_kept_in_the_settings_is_shown(qtbot, tmp_path):
     finally:
         g.shutdown()
         model.shutdown()
+
+
+def _one_motion(g) -> None:
+    from core.io.library import Motion
+    from tests.test_playback_engine import wave
+
+    g.app.library.add(Motion(name="wave", model=wave()))
+
+
+def test_copy_from_the_mode_box_starts_a_round_and_the_stop_ends_it_unscored(game):
+    # The box used to show "copy" while nothing started, and a stop during the robot's
+    # demonstration went on to score the round and keep it in the high scores.
+    g, panel = game
+    _one_motion(g)
+    panel.mode_box.setCurrentText("copy")
+    assert g.mode == "copy" and g.round is not None and g.round.motions == ["wave"]
+    g.app.emergency_stop("test")
+    assert g.mode == "off" and g.round is None and g.copy is None
+    assert panel.mode_box.currentText() == "off" and "not scored" in panel.status.text()
+    g._finish_copy()                      # a deadline that comes after the stop scores nothing
+    assert g.high_scores() == []
+    panel.mode_box.setCurrentText("copy")  # refused while latched: the box shows the mode in force
+    assert g.mode == "off" and g.round is None and panel.mode_box.currentText() == "off"
+    assert any("latched" in e.message for e in g.app.errors.entries)
+
+
+def test_a_finished_round_is_kept_and_the_mode_goes_back_to_off(game):
+    from core.game.copy_me import motion_reference
+    from core.game.modes import LiveCopyScorer
+
+    g, panel = game
+    _one_motion(g)
+    g.start_round(["wave"])
+    g.copy = LiveCopyScorer(motion_reference(g.app.library.get("wave"), g.app.profile), g.app.profile)
+    clip = GesturePerformer([("wave", 2.0)], seed=1).clip()
+    for i in range(clip.n_frames):
+        g.copy.push(clip.frame(i))
+    g._finish_copy()
+    assert g.round.done and g.mode == "off" and panel.mode_box.currentText() == "off"
+    assert len(g.high_scores()) == 1

@@ -181,8 +181,13 @@ class GamePanel(QWidget):
 
     # --- controls -------------------------------------------------------------------------------
     def _mode_picked(self, mode: str) -> None:
-        if mode != self.game.mode and mode != "copy":
+        if mode == self.game.mode:
+            return
+        if mode == "copy":      # Copy me is a round: the same as its button
+            self._start_round()
+        else:
             self.game.set_mode(mode)
+        self._mode_shown(self.game.mode)   # a refused choice shows the mode in force
 
     def _mode_shown(self, mode: str) -> None:
         if self.mode_box.currentText() != mode:

@@ -241,7 +241,7 @@ def _start_voice(args, engine, lib):
                           on_event=said,
                           # A motion called by voice plays without its sound (the show's output stays the
                           # show's): said once below, not warned about at each call.
-                          play=lambda n, m: play_with_sound(engine, m.model, None, None, loop=False, name=n,
+                          play=lambda n, m: play_with_sound(engine, m.played_model(), None, None, loop=False, name=n,
                                                             warn_silent=False))
     for name, why in voice.skipped.items():
         print(f"  note: motion {name!r} is not a voice command: {why}; rename it to call it by voice", flush=True)

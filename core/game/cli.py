@@ -178,6 +178,13 @@ def _run_copy(args, lib) -> int:
     if not names:
         raise GameError("copy mode needs motions with a learned model in the library (or --motions)")
     motions = [lib.get(n) for n in names]
+    for m in motions:
+        if m.model is None:
+            raise GameError(f"copy mode: motion {m.name!r} has no learned model (train it first)")
+        try:
+            m.played_model()
+        except ValueError as exc:
+            raise GameError(f"copy mode: motion {m.name!r}: {exc}") from None
     profile, engine = _engine(args)
     refs = [motion_reference(m, profile) for m in motions]
     engine.start()
@@ -191,12 +198,15 @@ def _run_copy(args, lib) -> int:
             runner = GameRunner(source, scorer, on_result=lambda s: print(f"  live score {s.total:.0f}", flush=True))
             source.drain()
             runner.start()
-            await_engine(engine, engine.play(motion.model, loop=False, name=motion.name), "play")
+            await_engine(engine, engine.play(motion.played_model(), loop=False, name=motion.name), "play")
             print(f"copy me: {motion.name!r} ({motion.model.duration:.1f} s)", flush=True)
             deadline = time.monotonic() + motion.model.duration + 1.0
             while time.monotonic() < deadline and not engine.state.estop_latched:
                 time.sleep(0.05)
             runner.stop()
+            if engine.state.estop_latched:      # the stop cut the demonstration short: no score
+                print(f"  {motion.name!r} stopped by the emergency stop: not scored", flush=True)
+                break
             try:
                 score = scorer.final()
             except CopyError as exc:

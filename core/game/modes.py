@@ -86,7 +86,7 @@ class CommandMode:
         if motion.model is None:
             return CommandOutcome(event, "refused", response, f"motion {response!r} has no learned model")
         try:
-            self.engine.play(motion.model, loop=False, name=response).result(COMMAND_TIMEOUT_S)
+            self.engine.play(motion.played_model(), loop=False, name=response).result(COMMAND_TIMEOUT_S)
         except Exception as exc:  # noqa: BLE001 - EStopLatched (a race with the check above), faults
             return CommandOutcome(event, "refused", response, str(exc) or type(exc).__name__)
         return CommandOutcome(event, "play", response)

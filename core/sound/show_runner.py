@@ -131,7 +131,11 @@ def prepare_show(lib, show, workdir: Path) -> list[PreparedItem]:
                 sound = mix_speech(sound, item.say, workdir, f"item{i + 1}")
             except UPGError as exc:
                 raise ShowError(f"show {show.name!r}, item {i + 1} ({item.motion!r}): {exc}") from None
-        items.append(PreparedItem(item.motion, motion.model, sound, item.seconds, warning))
+        try:
+            model = motion.played_model()       # with the operator's trims, as the transport plays it
+        except ValueError as exc:
+            raise ShowError(f"show {show.name!r}, item {i + 1} ({item.motion!r}): {exc}") from None
+        items.append(PreparedItem(item.motion, model, sound, item.seconds, warning))
     return items
 
 

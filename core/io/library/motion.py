@@ -121,6 +121,24 @@ class Motion:
             return traj.duration
         return float(self.model.duration) if self.model is not None else 0.0
 
+    def played_model(self) -> LearnedMotion | None:
+        """The model as it is played: with the motion's trims applied (None if untrained).
+
+        Every path that plays a library motion (the transport, a gesture command, Copy me, a
+        show, a voice command, ``play`` and ``render`` of ``LIB::NAME``) takes this, so a joint
+        the operator muted or offset is muted or offset wherever the motion plays.
+
+        Raises
+        ------
+        ValueError
+            The trims mute every joint (nothing would be left to play).
+        """
+        if self.model is None:
+            return None
+        from core.upg.trims import apply_trims
+
+        return apply_trims(self.model, self.trims)
+
     def touch(self) -> None:
         """Set ``modified`` to now."""
         self.modified = now_iso()

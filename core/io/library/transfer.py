@@ -277,11 +277,15 @@ def load_library_motion(spec: str) -> tuple[Library, str]:
 
 
 def library_model(library: Library, name: str, spec: str) -> LearnedMotion:
-    """The learned model of motion ``name`` (``spec`` names it in the message), or LibraryError if untrained."""
-    model = library.get(name).model
-    if model is None:
+    """The learned model of motion ``name`` as it plays (its trims applied; ``spec`` names it in
+    the message), or LibraryError if untrained or every joint is muted."""
+    motion = library.get(name)
+    if motion.model is None:
         raise LibraryError(f"{spec}: the motion has no learned model yet (train it first)")
-    return model
+    try:
+        return motion.played_model()
+    except ValueError as exc:
+        raise LibraryError(f"{spec}: {exc}") from None
 
 
 def save_motion_to_library(spec: str, motion: LearnedMotion,
