@@ -48,7 +48,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         from core.cli import estop
 
         args = argparse.Namespace(func=lambda _a: estop.main(argv[1:]))
-        return _run(args)
+        return _run(args, stop_signals=False)   # nothing to stop: it sends one packet and reads back
     parser = build_parser()
     if argv and argv[0] == "bench":
         # argparse cannot pass "--help" through a sub-parser's REMAINDER; bench parses its own topics.
@@ -60,9 +60,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     return _run(args)
 
 
-def _run(args: argparse.Namespace) -> int:
+def _run(args: argparse.Namespace, stop_signals: bool = True) -> int:
+    from contextlib import nullcontext
+
+    from core.cli._engine_run import stop_signals_as_interrupt
+
+    # SIGTERM and SIGHUP end any command as Ctrl-C does (an e-stop where an engine runs), from
+    # its first line: their default kills the process with the servos under torque.
+    guard = stop_signals_as_interrupt() if stop_signals else nullcontext()
     try:
-        return int(args.func(args) or 0)
+        with guard:
+            return int(args.func(args) or 0)
     except UPGError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -71,6 +79,9 @@ def _run(args: argparse.Namespace) -> int:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        try:      # after SIGHUP the terminal may be gone: writing to it fails
+            print(f"interrupted: {exc.reason}" if hasattr(exc, "reason") else "interrupted", file=sys.stderr)
+        except OSError:
+            pass
         return 130

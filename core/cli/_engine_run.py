@@ -1,7 +1,7 @@
 """Running a started playback engine from a command (``play``, ``mirror``) until it ends, always safely.
 
 Whatever happens (the time is up, an e-stop latches, Ctrl-C, a second Ctrl-C
-during the category-1 hold, SIGTERM, or an engine thread that no longer
+during the category-1 hold, SIGTERM or SIGHUP, or an engine thread that no longer
 answers), the run ends with torque off on the servos: through the engine when
 it answers, else through the emergency path
 (:meth:`~core.playback.emergency.EngineEmergency.force_torque_off`), and with
@@ -15,7 +15,8 @@ import sys
 import threading
 import time
 from concurrent.futures import TimeoutError as FutureTimeout
-from typing import Callable
+from contextlib import contextmanager
+from typing import Callable, Iterator
 
 #: How long a command waits for the engine thread before taking the emergency path (s).
 ANSWER_S = 5.0
@@ -69,15 +70,14 @@ def drive_engine(engine, seconds: float | None, status_every: float, status_line
     Prints ``status_line(state)`` every ``status_every`` s (0: never); ``poll(state)``
     (optional) is called each time round and ends the run when it returns True. At the end
     ``before_rest()`` runs (e.g. stop feeding live targets), then the robot eases
-    to rest; Ctrl-C (or SIGTERM) is an emergency stop. A latched category-1 stop
+    to rest; Ctrl-C (or SIGTERM, SIGHUP) is an emergency stop. A latched category-1 stop
     is given time to finish its hold before the sinks close; the engine is shut
     down (waiting ``shutdown_timeout`` for its thread); a second Ctrl-C cuts the
     hold short with torque off at once.
     """
     interrupted = False
     messages: list[str] = []
-    old_term = _term_as_interrupt()
-    try:
+    with stop_signals_as_interrupt():
         try:
             start = time.monotonic()
             next_status = start + status_every if status_every > 0 else float("inf")
@@ -99,15 +99,12 @@ def drive_engine(engine, seconds: float | None, status_every: float, status_line
                 except FutureTimeout:
                     engine.force_torque_off(f"end of run: the engine thread did not answer within {ANSWER_S:g} s")
                 engine.wait_until(lambda s: s.mode == "hold" or s.estop_latched, 10.0)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             interrupted = True
-            if engine.emergency_stop_sync("Ctrl-C") != "engine":
+            if engine.emergency_stop_sync(getattr(exc, "reason", "Ctrl-C")) != "engine":
                 messages.append("the engine thread did not answer the emergency stop: torque off was sent "
                                 "through the emergency path")
         _finish(engine, before_rest, messages, shutdown_timeout)
-    finally:
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
     stuck = engine.stuck_on_shutdown
     if stuck:
         messages.append("the engine thread did not stop; the servos were torqued off through the emergency path:")
@@ -135,15 +132,43 @@ def _finish(engine, before_rest: Callable[[], None], messages: list[str], shutdo
                 engine.force_torque_off("Ctrl-C while shutting down")
 
 
-def _term_as_interrupt():
-    """SIGTERM ends the run like Ctrl-C (an e-stop), not by killing the process with torque on."""
+class StopSignal(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, handled as Ctrl-C; ``reason`` names it for the e-stop."""
+
+    def __init__(self, signum: int) -> None:
+        name = signal.Signals(signum).name
+        why = {"SIGHUP": "the terminal or session closed", "SIGTERM": "the process was asked to end"}.get(name, "")
+        self.reason = f"{name} ({why})" if why else name
+        super().__init__(self.reason)
+
+
+def _raise_interrupt(signum, frame):
+    raise StopSignal(signum)
+
+
+@contextmanager
+def stop_signals_as_interrupt() -> Iterator[None]:
+    """SIGTERM and SIGHUP end what runs like Ctrl-C (an e-stop where an engine runs).
+
+    Their default action kills the process at once, with the servos holding their last
+    goals under torque: SIGTERM is how ``kill`` and service managers stop a program, and
+    SIGHUP is what a closed terminal or a dropped SSH session sends. A SIGHUP that is
+    ignored when the command starts (``nohup``: the user asked to survive a hangup) stays
+    ignored. Only the main thread can set handlers; elsewhere this does nothing.
+    """
     if threading.current_thread() is not threading.main_thread():
-        return None
-
-    def on_term(signum, frame):
-        raise KeyboardInterrupt
-
-    return signal.signal(signal.SIGTERM, on_term)
+        yield
+        return
+    old = {}
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        if sig == signal.SIGHUP and signal.getsignal(sig) is signal.SIG_IGN:
+            continue
+        old[sig] = signal.signal(sig, _raise_interrupt)
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 def print_summary(engine, state) -> None:
