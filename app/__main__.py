@@ -167,7 +167,13 @@ def main(argv: list[str] | None = None) -> int:
             window.shutdown()
             app.quit()
         QTimer.singleShot(int(args.after * 1000), shoot)
-    rc = app.exec()
+    from app import stop_signals
+
+    signals = stop_signals.install(window)   # Ctrl-C, kill, a closed terminal: e-stop, then close
+    try:
+        rc = app.exec()
+    finally:
+        signals.uninstall()
     window.shutdown()
     return rc
 
