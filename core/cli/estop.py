@@ -6,44 +6,73 @@ and ``dynamixel_sdk`` are imported (they cost most of a second); the command
 dispatcher (:func:`core.cli.main`) starts this command without importing the
 others. Only then is every servo read back through the SDK.
 
+Nothing that can still be sent waits for a check: the bus settings come from
+``--protocol``/``--baudrate``, else the robot profile, else the Bioloid's
+(protocol 1 at 1,000,000 baud; where the protocol is not known, the broadcast
+goes out on protocols 1 and 2, which is harmless: a servo ignores the other
+protocol's packet). A profile or read-back option that is unusable is reported
+only after the broadcast, with exit 2 and no read-back. The one problem that
+stops the command before anything is sent is a ``--baudrate`` the port cannot
+be set to (0, negative, not a number): no packet can be sent at that speed,
+and a guessed speed is not what was asked for.
+
 The read-back is honest: a servo counts as off only when it *read back* 0, in
 two passes at least :data:`SETTLE_S` apart (a program still playing on the
 port may send one more goal, which some firmware takes as "torque on", before
 its own torque check latches its stop). A servo still on is told directly and
-the broadcast repeated, until ``--verify-s``. Exit 0 only when every servo read
-back off; 1 when one is still on or never answered (not verified); 2 when the
-port cannot be opened.
+the broadcast repeated, until ``--verify-s``. Exit 0 when every servo read
+back off, or with ``--no-verify`` when the broadcast was written (nothing was
+read back); 1 when one is still on or never answered (not verified); 2 when
+the port cannot be opened, or an option or the profile is unusable.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 
 #: Time between the two read-back passes that must both find every servo off (s).
 SETTLE_S = 0.05
 
+#: Bus settings when neither a flag nor the profile gives a usable one: the Bioloid's (AX-12A factory speed).
+DEFAULT_BAUDRATE = 1_000_000
+#: The protocols broadcast on when the protocol is not known: a servo ignores the other protocol's packet.
+UNKNOWN_PROTOCOLS = (1, 2)
+
+#: Largest profile read before the broadcast (core.io.input_limits.MAX_PROFILE_BYTES, which imports numpy).
+MAX_PROFILE_BYTES = 1 << 20
+
 
 def add_args(p: argparse.ArgumentParser) -> None:
+    """Add estop's options to ``p`` (numbers as text: :func:`run` checks them)."""
+    # Numbers are taken as text and checked by run(): argparse's own refusal would exit before the broadcast.
     p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyUSB0 or an emulator pty")
-    p.add_argument("--protocol", type=int, choices=(1, 2), default=None,
-                   help="Dynamixel protocol (default: the robot profile's)")
+    p.add_argument("--protocol", default=None, metavar="{1,2}",
+                   help="Dynamixel protocol (default: the robot profile's; when neither is usable, "
+                        "the broadcast goes out on both)")
     p.add_argument("--robot", default="bioloid", help="robot profile name or TOML path (servo IDs to verify)")
-    p.add_argument("--baudrate", type=int, default=None, help="default: the profile's")
-    p.add_argument("--timeout-ms", type=float, default=20.0,
-                   help="slack on each read-back's timeout (default 20 ms: enough for an FTDI "
+    p.add_argument("--baudrate", default=None,
+                   help=f"default: the profile's, else {DEFAULT_BAUDRATE}; a speed the port cannot be "
+                        "set to stops the command before anything is sent")
+    p.add_argument("--timeout-ms", default="20",
+                   help="slack on each read-back's timeout, >= 0 (default 20 ms: enough for an FTDI "
                         "adapter with its default 16 ms latency timer)")
-    p.add_argument("--verify-s", type=float, default=2.0,
-                   help="keep reading back and forcing off for up to this long (default 2 s)")
-    p.add_argument("--no-verify", action="store_true", help="only send the broadcast (reported as not verified)")
+    p.add_argument("--verify-s", default="2",
+                   help="keep reading back and forcing off for up to this long, >= 0 (default 2 s)")
+    p.add_argument("--no-verify", action="store_true",
+                   help="only send the broadcast (reported as not verified); exit 0 then means "
+                        "the broadcast was written to the port, not that a servo read back off")
 
 
 DESCRIPTION = ("Broadcast torque off on the servo port (one packet, every servo, sent before anything else "
                "is loaded), then read back each profile servo's torque, force it off where it is still on, "
                "and report what was read back. Works while another process plays on the same port (Linux "
                "lets two processes open it); that process's engine notices the torque went off and latches "
-               "its own emergency stop.")
+               "its own emergency stop. Exit 0: every servo read back off (with --no-verify: the broadcast "
+               "was written); 1: not verified; 2: the port cannot be opened, or an option or the profile is "
+               "unusable (the broadcast is still sent where it can be).")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -54,59 +83,260 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(argv: list[str]) -> int:
-    """The fast entry: parse and run with nothing else of the command line loaded."""
+    """The fast entry: parse and run with nothing else of the command line loaded.
+
+    Parameters
+    ----------
+    argv : list of str
+        The arguments after ``estop``.
+
+    Returns
+    -------
+    int
+        The exit code (see the module docstring).
+    """
     p = argparse.ArgumentParser(prog="python -m core estop", description=DESCRIPTION)
     add_args(p)
-    return run(p.parse_args(argv))
+    # A mistyped option must not cost the broadcast: it is reported after it (run()).
+    args, unrecognized = p.parse_known_args(argv)
+    args.unrecognized = unrecognized
+    return run(args)
 
 
-def bus_settings(robot: str, protocol: int | None, baudrate: int | None) -> tuple[int, int, str, int, tuple[int, ...]]:
-    """(protocol, baud rate, servo model, torque-enable address, servo IDs) from the profile, without numpy.
+def parse_protocol(value: object) -> int | None:
+    """``value`` as Dynamixel protocol 1 or 2.
 
-    Reads the profile TOML the way :func:`core.robot.load_profile` finds it;
-    the full validation runs later, with the read-back.
+    Parameters
+    ----------
+    value : object
+        A flag's text (``"1"``, ``"2.0"``) or a profile's number (``1.0``).
+
+    Returns
+    -------
+    int or None
+        1 or 2; None when ``value`` is neither.
     """
+    if isinstance(value, bool):         # TOML true is no protocol, though float(True) == 1.0
+        return None
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    return int(number) if number in (1.0, 2.0) else None
+
+
+def parse_baudrate(value: object) -> int | None:
+    """``value`` as a baud rate the port can be set to.
+
+    Parameters
+    ----------
+    value : object
+        A flag's text (``"1000000"``) or a profile's number.
+
+    Returns
+    -------
+    int or None
+        The rate; None when it is not a whole number with a termios speed
+        (0, negative, ``"x"``, 1234).
+    """
+    from core.io.dynamixel.raw_stop import has_termios_speed
+
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, float):        # 1000000.0 in a profile still names a speed
+        value = int(value) if value.is_integer() else None
+    try:
+        baud = int(value)
+    except (TypeError, ValueError):
+        return None
+    return baud if has_termios_speed(baud) else None
+
+
+def check_readback_options(args: argparse.Namespace) -> list[str]:
+    """Turn ``--timeout-ms``/``--verify-s`` into numbers; one line per unusable one or unrecognized argument.
+
+    None of these blocks the broadcast: :func:`run` reports them after it.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line (``timeout_ms`` and ``verify_s`` as given).
+
+    Returns
+    -------
+    list of str
+        Empty when the read-back can run as asked (``args`` then holds floats).
+    """
+    problems = []
+    for flag, value in (("--timeout-ms", args.timeout_ms), ("--verify-s", args.verify_s)):
+        number = _non_negative(value)
+        if number is None:
+            problems.append(f"{flag} must be a number >= 0, got {value!r}")
+        else:
+            setattr(args, flag[2:].replace("-", "_"), number)
+    extra = getattr(args, "unrecognized", None)
+    if extra:
+        problems.append(f"unrecognized arguments: {' '.join(extra)}")
+    return problems
+
+
+def _non_negative(value: object) -> float | None:
+    """``value`` as a finite number >= 0 (NaN and infinity are no duration), or None."""
+    import math
+
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    return number if math.isfinite(number) and number >= 0 else None
+
+
+def bus_settings(robot: str, protocol: object, baudrate: int | None) -> tuple[tuple[int, ...], int, str, list[str]]:
+    """The broadcast's protocols and baud rate, said in words, and the problems found; never raises.
+
+    Reads the profile TOML the way :func:`core.robot.load_profile` finds it,
+    without numpy; the full validation runs later, with the read-back.
+
+    Parameters
+    ----------
+    robot : str
+        Profile name or TOML path.
+    protocol : object
+        ``--protocol`` as given (None: the profile's).
+    baudrate : int or None
+        ``--baudrate``, already checked by :func:`parse_baudrate` (None: the profile's).
+
+    Returns
+    -------
+    tuple
+        (protocols to broadcast on, baud rate, "protocol 1 at 1000000 baud (AX-12A)"
+        or what was assumed, one line per problem with the flags or the profile).
+    """
+    problems: list[str] = []
+    head, where = _profile_head(robot, problems)
+    protocols, proto_text = _choose_protocol(protocol, head, where, problems)
+    baud, baud_text = _choose_baudrate(baudrate, head, where, problems)
+    model = str(head.get("servo_model", "")) if head is not None and protocol is None else ""
+    words = f"{proto_text} at {baud_text}" + (f" ({model})" if model and len(protocols) == 1 else "")
+    return protocols, baud, words, problems
+
+
+def _profile_head(robot: str, problems: list[str]) -> tuple[dict | None, str]:
+    """The profile's ``[robot]`` table (None when unreadable, with the reason added to ``problems``)."""
     import tomllib
     from pathlib import Path
-
-    from core.errors import ProfileError
-    from core.io.dynamixel.raw_stop import TORQUE_ENABLE_ADDRESS
 
     path = Path(robot)
     if not path.suffix and not path.exists():
         path = Path(__file__).resolve().parents[2] / "resources" / "robots" / f"{robot}.toml"
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ProfileError(f"{path}: cannot read robot profile ({exc})") from None
-    head = data.get("robot", {})
-    proto = int(float(protocol if protocol is not None else head.get("protocol", 1)))
-    baud = int(baudrate if baudrate is not None else head.get("baudrate", 1_000_000))
-    if proto not in TORQUE_ENABLE_ADDRESS:
-        raise ProfileError(f"{path}: protocol must be 1 or 2, got {proto}")
-    # The servo model's control table is checked with the read-back; the broadcast needs only
-    # the protocol's Torque Enable address (the same for every model we drive, see raw_stop).
-    model = str(head.get("servo_model", "")) if protocol is None else f"protocol {proto} servos"
-    ids = tuple(int(j["servo_id"]) for j in data.get("joints", []) if "servo_id" in j)
-    return proto, baud, model, TORQUE_ENABLE_ADDRESS[proto], ids
+        if not path.is_file():          # a FIFO or a device would block or never end
+            raise OSError("no such file" if not path.exists() else "not a regular file")
+        with open(path, "rb") as f:
+            raw = f.read(MAX_PROFILE_BYTES + 1)
+        if len(raw) > MAX_PROFILE_BYTES:
+            raise ValueError(f"larger than {MAX_PROFILE_BYTES} bytes")
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (OSError, ValueError, RecursionError) as exc:   # ValueError: bad UTF-8, bad TOML
+        problems.append(f"{path}: cannot read robot profile ({exc})")
+        return None, str(path)
+    head = data.get("robot")
+    if not isinstance(head, dict):
+        problems.append(f"{path}: missing [robot] table")
+        return None, str(path)
+    return head, str(path)
+
+
+def _choose_protocol(flag: object, head: dict | None, where: str,
+                     problems: list[str]) -> tuple[tuple[int, ...], str]:
+    """The protocols to broadcast on: the flag's, else the profile's, else both (unknown)."""
+    if flag is not None:
+        proto = parse_protocol(flag)
+        if proto is not None:
+            return (proto,), f"protocol {proto}"
+        problems.append(f"--protocol must be 1 or 2, got {flag!r}")
+        return UNKNOWN_PROTOCOLS, "protocols 1 and 2 (protocol unknown)"
+    if head is None:
+        return UNKNOWN_PROTOCOLS, "protocols 1 and 2 (protocol unknown)"
+    proto = parse_protocol(head.get("protocol"))
+    if proto is not None:
+        return (proto,), f"protocol {proto}"
+    problems.append(f"{where}: [robot] field 'protocol' must be 1.0 or 2.0, got {_given(head, 'protocol')}")
+    return UNKNOWN_PROTOCOLS, "protocols 1 and 2 (protocol unknown)"
+
+
+def _choose_baudrate(flag: int | None, head: dict | None, where: str, problems: list[str]) -> tuple[int, str]:
+    """The baud rate: the (checked) flag's, else the profile's, else :data:`DEFAULT_BAUDRATE`."""
+    if flag is not None:
+        return flag, f"{flag} baud"
+    if head is not None:
+        baud = parse_baudrate(head.get("baudrate"))
+        if baud is not None:
+            return baud, f"{baud} baud"
+        problems.append(f"{where}: [robot] field 'baudrate' must be a serial port speed, "
+                        f"got {_given(head, 'baudrate')}")
+    return DEFAULT_BAUDRATE, f"{DEFAULT_BAUDRATE} baud (the Bioloid default)"
+
+
+def _given(table: dict, key: str) -> str:
+    """How a profile field was given, for an error line."""
+    return repr(table[key]) if key in table else "nothing (missing)"
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.errors import ServoBusError
-    from core.io.dynamixel import raw_stop
+    """Broadcast torque off first, then report what is wrong or read every servo back.
 
-    proto, baud, model, address, _ids = bus_settings(args.robot, args.protocol, args.baudrate)
-    try:
-        sent = raw_stop.broadcast_torque_off(args.port, baud, proto, address)
-    except OSError as exc:
-        raise ServoBusError(f"cannot open servo port {args.port}: {exc.strerror or exc}") from None
+    Parameters
+    ----------
+    args : argparse.Namespace
+        As :func:`add_args` defines them (``unrecognized``: arguments
+        :func:`main` did not know, reported after the broadcast).
+
+    Returns
+    -------
+    int
+        0 verified (or, with ``--no-verify``, the broadcast written), 1 not
+        verified, 2 an option or the profile unusable (after the broadcast).
+
+    Raises
+    ------
+    ServoBusError
+        The port cannot be opened (exit 2), or the read-back's SDK failed.
+    """
+    baud_flag = parse_baudrate(args.baudrate) if args.baudrate is not None else None
+    if args.baudrate is not None and baud_flag is None:
+        # The only refusal before the broadcast: nothing can be sent at that speed.
+        print(f"error: --baudrate must be a serial port speed such as {DEFAULT_BAUDRATE}, got {args.baudrate!r}; "
+              "nothing was sent", file=sys.stderr)
+        return 2
+    protocols, baud, words, problems = bus_settings(args.robot, args.protocol, baud_flag)
+    problems += check_readback_options(args)
+    sent = _broadcast(args.port, baud, protocols, problems)
     since = _since_process_start_ms(sent)
-    print(f"torque off broadcast sent on {args.port} (protocol {proto}, {model or 'servos'})"
+    print(f"torque off broadcast sent on {args.port} with {words}"
           + (f", {since:.0f} ms after the command started" if since is not None else ""), flush=True)
+    if problems:
+        print("  NOT VERIFIED: no servo was read back (see the errors)", flush=True)
+        for problem in problems:
+            print(f"error: {problem}", file=sys.stderr)
+        return 2
     if args.no_verify:
         print("  NOT VERIFIED (--no-verify): no servo was read back")
         return 0
-    return verify(args, proto, baud)
+    return verify(args, protocols[0], baud)
+
+
+def _broadcast(port: str, baud: int, protocols: tuple[int, ...], problems: list[str]) -> float:
+    """Write the torque-off broadcast for each protocol; returns the time the first went out."""
+    from core.errors import ServoBusError
+    from core.io.dynamixel import raw_stop
+
+    try:
+        return raw_stop.send_packets(port, baud, [raw_stop.torque_off_packet(p) for p in protocols])
+    except OSError as exc:
+        for problem in problems:        # said too, so one run shows everything to fix
+            print(f"error: {problem}", file=sys.stderr)
+        raise ServoBusError(f"cannot open servo port {port}: {exc.strerror or exc}") from None
 
 
 def verify(args: argparse.Namespace, protocol: int, baudrate: int) -> int:

@@ -56,6 +56,14 @@ def _crc16(data: bytes) -> int:
     return crc
 
 
+def has_termios_speed(baudrate: int) -> bool:
+    """Whether the port can be set to ``baudrate``: a positive rate with a termios constant.
+
+    ``B0`` exists but is no speed: it hangs the line up (drops DTR).
+    """
+    return baudrate > 0 and hasattr(termios, f"B{baudrate}")
+
+
 def open_port(path: str, baudrate: int) -> int:
     """Open ``path`` for writing, raw at ``baudrate``; returns the file descriptor.
 
@@ -65,28 +73,38 @@ def open_port(path: str, baudrate: int) -> int:
     Raises
     ------
     OSError
-        The port cannot be opened or configured.
+        The port cannot be opened or configured (also not a tty, such as
+        ``/dev/null`` or a regular file: nothing is written to it then).
     """
+    if not has_termios_speed(int(baudrate)):
+        raise OSError(f"baud rate {baudrate} has no termios speed on this system")
     fd = os.open(path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
     try:
-        speed = getattr(termios, f"B{int(baudrate)}", None)
-        if speed is None:
-            raise OSError(f"baud rate {baudrate} has no termios constant on this system")
-        attrs = termios.tcgetattr(fd)
-        if attrs[4] != speed or attrs[5] != speed or attrs[3] & termios.ICANON:
-            # cfmakeraw: no echo, no line discipline, 8N1, then the speed.
-            attrs[0] &= ~(termios.IGNBRK | termios.BRKINT | termios.PARMRK | termios.ISTRIP | termios.INLCR
-                          | termios.IGNCR | termios.ICRNL | termios.IXON)
-            attrs[1] &= ~termios.OPOST
-            attrs[2] = (attrs[2] & ~(termios.CSIZE | termios.PARENB | termios.CSTOPB)) | termios.CS8 \
-                | termios.CLOCAL | termios.CREAD
-            attrs[3] &= ~(termios.ECHO | termios.ECHONL | termios.ICANON | termios.ISIG | termios.IEXTEN)
-            attrs[4] = attrs[5] = speed
-            termios.tcsetattr(fd, termios.TCSANOW, attrs)
+        _make_raw(fd, getattr(termios, f"B{int(baudrate)}"))
+    except termios.error as exc:
+        os.close(fd)
+        # termios.error is no OSError: re-raised as one, so callers catch one type.
+        errno, text = exc.args if len(exc.args) == 2 else (None, str(exc))
+        raise OSError(errno, f"{text} (not a serial port?)", path) from None
     except BaseException:
         os.close(fd)
         raise
     return fd
+
+
+def _make_raw(fd: int, speed: int) -> None:
+    """Set ``fd`` raw (cfmakeraw) at ``speed`` unless it already is; raises termios.error on a non-tty."""
+    attrs = termios.tcgetattr(fd)
+    if attrs[4] != speed or attrs[5] != speed or attrs[3] & termios.ICANON:
+        # cfmakeraw: no echo, no line discipline, 8N1, then the speed.
+        attrs[0] &= ~(termios.IGNBRK | termios.BRKINT | termios.PARMRK | termios.ISTRIP | termios.INLCR
+                      | termios.IGNCR | termios.ICRNL | termios.IXON)
+        attrs[1] &= ~termios.OPOST
+        attrs[2] = (attrs[2] & ~(termios.CSIZE | termios.PARENB | termios.CSTOPB)) | termios.CS8 \
+            | termios.CLOCAL | termios.CREAD
+        attrs[3] &= ~(termios.ECHO | termios.ECHONL | termios.ICANON | termios.ISIG | termios.IEXTEN)
+        attrs[4] = attrs[5] = speed
+        termios.tcsetattr(fd, termios.TCSANOW, attrs)
 
 
 def write_packet(fd: int, packet: bytes, timeout_s: float = 0.05) -> None:
@@ -124,13 +142,38 @@ def broadcast_torque_off(path: str, baudrate: int, protocol: int, address: int |
     float
         ``time.monotonic()`` just after the first packet was written.
     """
-    packet = torque_off_packet(protocol, address)
+    return send_packets(path, baudrate, [torque_off_packet(protocol, address)] * max(1, repeats))
+
+
+def send_packets(path: str, baudrate: int, packets: list[bytes]) -> float:
+    """Open ``path``, write each packet (1 ms apart, one ``write()`` each), close.
+
+    Parameters
+    ----------
+    path : str
+        The serial device.
+    baudrate : int
+        Its speed (a port already at that speed is left as it is).
+    packets : list of bytes
+        At least one; e.g. the torque-off broadcast of each protocol when the
+        bus's protocol is not known.
+
+    Returns
+    -------
+    float
+        ``time.monotonic()`` just after the first packet was written.
+
+    Raises
+    ------
+    OSError
+        The port cannot be opened, configured or written.
+    """
     fd = open_port(path, baudrate)
     try:
-        write_packet(fd, packet)
+        write_packet(fd, packets[0])
         sent = time.monotonic()
-        for _ in range(repeats - 1):
-            time.sleep(0.001)
+        for packet in packets[1:]:
+            time.sleep(0.001)       # a gap, as between repeats: one packet ends before the next starts
             write_packet(fd, packet)
     finally:
         os.close(fd)
