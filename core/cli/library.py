@@ -23,6 +23,7 @@ from core.io.library import (CLASH_POLICIES, Library, export_angles_csv, export_
 from core.io.library.codec import encode_joint_set
 from core.io.library.lock import library_lock
 from core.io.library.motion import Motion
+from core.io.library.validate import check_model
 from core.io.trajectory_csv import is_joint_angle_csv
 from core.joint_roles import load_joint_map
 
@@ -188,6 +189,7 @@ def _add(args) -> int:
         raise LibraryError(f"{args.file}: --joint-map and --up apply to BVH recordings")
     if args.file.suffix.lower() == ".json":
         motion = import_model_json(scratch, args.file, name=args.name)
+        check_model(motion.model, str(args.file))    # refused before LIB is touched, as a load would refuse it
     elif angles_csv:
         from core.robot import load_profile
 
@@ -233,8 +235,17 @@ def _tag(args) -> int:
 
 def _untag(args) -> int:
     with _editing(args) as lib:
+        _require_tags(lib.get(args.name), args.tags)
         lib.untag(args.name, *args.tags)
         return _save(lib, f"{args.name!r} tags: {', '.join(lib.get(args.name).tags) or '-'}")
+
+
+def _require_tags(motion: Motion, tags: list[str]) -> None:
+    """Refuse an untag naming a tag the motion lacks (a typo): nothing is saved, LIB and LIB.bak stay as they are."""
+    absent = [t for t in dict.fromkeys(tags) if t not in motion.tags]
+    if absent:
+        raise LibraryError(f"motion {motion.name!r} has no tag {', '.join(map(repr, absent))} (its tags: "
+                           f"{', '.join(motion.tags) or 'none'}); nothing removed")
 
 
 def _notes(args) -> int:
@@ -257,7 +268,21 @@ def _export(args) -> int:
     return 0
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether two paths name one file (the same resolved path, or a hard or symbolic link to it)."""
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return a.samefile(b)
+    except OSError:           # either is missing: not the same existing file
+        return False
+
+
 def _merge(args) -> int:
+    if _same_file(Path(args.library), args.other):
+        # Merging a library into itself would copy every motion as 'NAME (2)'.
+        raise LibraryError(f"{args.other}: cannot merge a library into itself ({args.library} is the same file); "
+                           "use 'duplicate NAME' to copy one motion")
     other = Library.load(args.other)
     with _editing(args, create=True) as lib:
         shows_before = dict(lib.shows)
@@ -270,7 +295,16 @@ def _merge(args) -> int:
                      + f" from {args.other}")
 
 
+def _check_folder(folder: Path) -> None:
+    """Refuse a missing or non-folder AUTOSAVE_DIR: recover() reads either as 'nothing to recover' (a typo)."""
+    if not folder.exists():
+        raise LibraryError(f"{folder}: no such folder (recover reads an autosave folder)")
+    if not folder.is_dir():
+        raise LibraryError(f"{folder}: not a folder (recover reads an autosave folder, not a file)")
+
+
 def _recover(args) -> int:
+    _check_folder(args.folder)
     found = recover(args.folder)
     if not found:
         print(f"{args.folder}: no unsaved recordings")

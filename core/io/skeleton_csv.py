@@ -20,25 +20,31 @@ Example (Kinect v1, first joints only)::
   ``# canonical=role:joint;...`` (written by :func:`write_skeleton_csv`) or,
   failing that, from name matching (:func:`core.joint_sets.bvh_joint_set`);
   ``# parents=i j k ...`` keeps the drawing hierarchy.
+* The version: a ``# upg-puppetry skeleton csv vN`` comment (optional) must
+  say ``v1``; a later version is refused rather than misread.
 * Errors: a column that is not ``<joint>_x|_y|_z``, a joint missing one of its
-  three columns, a joint not in the declared set, partly empty joints, and
-  every table error raise :class:`~core.errors.InputFormatError` with file and
-  line.
+  three columns, a joint not in the declared set, partly empty joints, an
+  unknown version, a ``# joint_set=`` naming no known set without the
+  ``# canonical=`` roles a custom set is written with, and every table error
+  raise :class:`~core.errors.InputFormatError` with file and line.
 """
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
 
 from core.errors import InputFormatError
 from core.io.atomic import atomic_write_text
+from core.io.input_limits import MAX_CSV_BYTES, decode_text, read_bytes_limited
 from core.io.trajectory_csv import _NAME, read_csv_table, write_csv_text
 from core.joint_sets import JOINT_SETS, bvh_joint_set
 from core.skeleton import JointSet, SkeletonClip
 
 MAGIC = "upg-puppetry skeleton csv v1"
+_MAGIC_PREFIX, _VERSION = MAGIC.rsplit(" ", 1)
 _AXES = ("x", "y", "z")
 
 
@@ -57,6 +63,46 @@ def _split_columns(columns: list[str], path: Path, line: int) -> list[str]:
                                    f"{', '.join(triple)}", path, line)
         joints.append(joint)
     return joints
+
+
+def _leading_comments(text: str) -> list[tuple[int, str]]:
+    """(line number, text after '#') of the comment lines before the header, numbered as the CSV reader does."""
+    found = []
+    for number, raw in enumerate(io.StringIO(text.removeprefix("\ufeff"), newline=""), start=1):
+        line = raw.strip()
+        if not line:
+            continue
+        if not line.startswith("#"):
+            break
+        found.append((number, line.lstrip("#").strip()))
+    return found
+
+
+def _check_version(comments: list[tuple[int, str]], path: Path) -> None:
+    """Refuse a skeleton CSV of another version: its columns or rules may mean something else."""
+    for number, body in comments:
+        if not body.lower().startswith(_MAGIC_PREFIX):
+            continue
+        version = body[len(_MAGIC_PREFIX):].strip()
+        if version.lower() != _VERSION:
+            raise InputFormatError(f"unknown skeleton CSV version {version or '(none)'!r} in {body!r}; this "
+                                   f"program reads {MAGIC!r} only", path, number)
+
+
+def _check_declared_set(comments: list[tuple[int, str]], table_comments: dict[str, str], path: Path) -> None:
+    """Refuse ``# joint_set=NAME`` naming no known set unless the file gives a custom set's roles.
+
+    ``write_skeleton_csv`` writes a custom set's name with its ``# canonical=`` roles; a name alone
+    (a typo: ``kinect_v3``) would silently become a custom set guessed from the column names.
+    """
+    declared = table_comments.get("joint_set")
+    if declared is None or declared in JOINT_SETS or "canonical" in table_comments:
+        return
+    # The reader keeps the last joint_set= comment: report that one's line.
+    line = next((n for n, body in reversed(comments) if body.partition("=")[0].strip() == "joint_set"), 1)
+    raise InputFormatError(f"unknown joint_set {declared!r}: known sets are {', '.join(JOINT_SETS)} (a custom "
+                           "set also needs its '# canonical=role:joint;...' comment, as write_skeleton_csv "
+                           "writes)", path, line)
 
 
 def _custom_joint_set(joints: list[str], comments: dict[str, str], path: Path, line: int) -> JointSet:
@@ -102,7 +148,11 @@ def read_skeleton_csv(path: str | Path) -> SkeletonClip:
         Malformed file; the message names the file and line.
     """
     path = Path(path)
-    table = read_csv_table(path)
+    text = decode_text(read_bytes_limited(path, MAX_CSV_BYTES, "CSV file"), path, "CSV file")
+    comments = _leading_comments(text)
+    _check_version(comments, path)
+    table = read_csv_table(path, text=text)
+    _check_declared_set(comments, table.comments, path)
     if len(table.columns) % 3:
         raise InputFormatError(f"{len(table.columns)} columns after 'time' is not a multiple of 3 (x, y, z per "
                                "joint)", path, table.header_line)

@@ -11,23 +11,24 @@ Format (UTF-8 JSON, one object per datagram)::
   Joints not listed are invalid in the frame. Names must belong to the joint set.
 * ``joint_set`` (optional, default ``kinect_v1``): ``kinect_v1``, ``kinect_v2`` or ``openni``
   (:mod:`core.joint_sets`).
-* ``seq`` (optional, integer): sender's frame counter. A datagram whose
-  ``seq`` is not above the last accepted one is dropped as out of order,
-  unless it is more than 1000 below it (the sender restarted: accepted).
-* ``t`` (optional, seconds): sender's clock, kept as ``frame.time``; without
-  ``seq``, a ``t`` not above the last accepted one is out of order.
+* ``seq`` (optional, integer from 0 to 2**63 - 1): sender's frame counter. A
+  datagram whose ``seq`` is not above the last accepted one is dropped as out
+  of order, unless it is more than 1000 below it (the sender restarted: accepted).
+* ``t`` (optional, seconds, at most 1e10 in magnitude): sender's clock, kept as
+  ``frame.time``; without ``seq``, a ``t`` not above the last accepted one is
+  out of order.
 * ``valid`` (optional): ``false`` marks the whole frame lost (tracking lost);
   an object ``{"joint": false, ...}`` invalidates single joints.
 
 Anything else (not JSON, not an object, unknown joint set or joint, a
-coordinate that is not three finite numbers, ``seq`` not an integer) drops the
-datagram, counted as malformed.
+coordinate that is not three finite numbers of at most 1e6 in magnitude,
+``seq`` not an integer in range, ``t`` not a number in range; a JSON ``true``
+is not a number) drops the datagram, counted as malformed.
 """
 
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 
@@ -40,6 +41,17 @@ from core.sources.urls import SourceAddress
 DEFAULT_JOINT_SET = "kinect_v1"
 #: A sequence number this far below the last one means the sender restarted.
 SEQ_RESTART = 1000
+#: Largest ``seq``: a 64-bit counter, the widest a sender keeps. Python's JSON reads integers of any
+#: size, so 10**30 would be taken as a counter (and fit no int64 log of ``ReceivedFrame.seq``);
+#: a counter is never negative.
+MAX_SEQ = 2**63 - 1
+#: Largest ``|t|`` in seconds: Unix-epoch seconds fit (until 2286) with a sub-microsecond float
+#: resolution. A finite but absurd clock (1e308) would overflow time differences, and would
+#: make every later frame "out of order" (without ``seq`` there is no restart rule).
+MAX_ABS_T = 1e10
+#: Largest ``|coordinate|``: a kilometre in millimetres, so any unit a tracker uses fits (the
+#: angle layer is scale-free). The angle maths squares coordinates: 1e308 would become inf.
+MAX_ABS_COORD = 1e6
 
 
 class MalformedFrame(ValueError):
@@ -70,22 +82,17 @@ def parse_json_frame(data: bytes, arrival: float) -> tuple[SkeletonFrame, int | 
     """
     try:
         doc = json.loads(data.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise MalformedFrame(f"not UTF-8 JSON: {exc}") from None
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        # ValueError also covers an integer of over 4300 digits; RecursionError, deep nesting.
+        raise MalformedFrame(f"not UTF-8 JSON: {type(exc).__name__}: {exc}") from None
     if not isinstance(doc, dict):
         raise MalformedFrame("a frame must be a JSON object")
     js_name = doc.get("joint_set", DEFAULT_JOINT_SET)
     js: JointSet | None = JOINT_SETS.get(js_name) if isinstance(js_name, str) else None
     if js is None:
         raise MalformedFrame(f"unknown joint_set {js_name!r}; known: {', '.join(JOINT_SETS)}")
-    seq = doc.get("seq")
-    if seq is not None and (isinstance(seq, bool) or not isinstance(seq, int)):
-        raise MalformedFrame(f"seq must be an integer, got {seq!r}")
-    t = doc.get("t")
-    if t is not None:
-        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
-            raise MalformedFrame(f"t must be a finite number, got {t!r}")
-        t = float(t)
+    seq = _check_seq(doc.get("seq"))
+    t = _check_t(doc.get("t"))
     valid_field = doc.get("valid", True)
     positions = np.full((js.n_joints, 3), np.nan)
     valid = np.zeros(js.n_joints, dtype=bool)
@@ -103,9 +110,9 @@ def parse_json_frame(data: bytes, arrival: float) -> tuple[SkeletonFrame, int | 
             raise MalformedFrame(f"joint {name!r} is not in joint set {js.name!r}")
         if xyz is None:
             continue
-        if not isinstance(xyz, list) or len(xyz) != 3 or not all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in xyz):
-            raise MalformedFrame(f"joint {name!r} must be [x, y, z] finite numbers or null, got {xyz!r}")
+        if not isinstance(xyz, list) or len(xyz) != 3 or not all(_in_range(v, MAX_ABS_COORD) for v in xyz):
+            raise MalformedFrame(f"joint {name!r} must be [x, y, z] finite numbers of at most {MAX_ABS_COORD:g} "
+                                 f"in magnitude, or null, got {xyz!r}")
         positions[i] = xyz
         valid[i] = True
     if isinstance(valid_field, dict):
@@ -117,6 +124,34 @@ def parse_json_frame(data: bytes, arrival: float) -> tuple[SkeletonFrame, int | 
                 valid[i] = False
                 positions[i] = np.nan
     return SkeletonFrame(js, arrival if t is None else t, positions, valid), seq, t
+
+
+def _in_range(v: object, limit: float) -> bool:
+    """Whether ``v`` is a JSON number (not a bool) with ``|v| <= limit`` (NaN and inf are not)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    try:
+        return abs(float(v)) <= limit       # False for NaN
+    except OverflowError:                   # an integer beyond any float
+        return False
+
+
+def _check_seq(seq: object) -> int | None:
+    """The datagram's ``seq``: None, or an int in 0..MAX_SEQ (a bool is not an integer)."""
+    if seq is None:
+        return None
+    if isinstance(seq, bool) or not isinstance(seq, int) or not 0 <= seq <= MAX_SEQ:
+        raise MalformedFrame(f"seq must be an integer from 0 to {MAX_SEQ}, got {seq!r}")
+    return seq
+
+
+def _check_t(t: object) -> float | None:
+    """The datagram's ``t`` as a float: None, or a finite number of at most MAX_ABS_T in magnitude."""
+    if t is None:
+        return None
+    if not _in_range(t, MAX_ABS_T):
+        raise MalformedFrame(f"t must be a finite number of at most {MAX_ABS_T:g} s in magnitude, got {t!r}")
+    return float(t)
 
 
 class JsonUdpSource(UdpSource):

@@ -281,9 +281,31 @@ def _decode_model(ctx: _Ctx, where: str, raw: object) -> LearnedMotion:
     where = f"{where}, model"
     _check_model_types(ctx, where, raw)
     try:
-        return LearnedMotion.from_dict(raw)
+        model = LearnedMotion.from_dict(raw)
     except (ValueError, TypeError) as exc:
         raise ctx.fail(where, str(exc)) from None
+    problem = model_problem(model)
+    if problem:
+        raise ctx.fail(where, problem)
+    return model
+
+
+def model_problem(model: LearnedMotion) -> str | None:
+    """Why a learned motion that ``from_dict`` accepted cannot be stored or played, or None.
+
+    A model with no joints moves nothing: ``play`` would "play" it for its whole
+    duration and exit 0, so the user would never learn the file is useless.
+    """
+    if not model.joints:
+        return "field 'joints' is empty: a learned motion must drive at least one joint"
+    return None
+
+
+def check_model(model: LearnedMotion, label: str) -> None:
+    """Raise :class:`LibraryError` ``"LABEL: PROBLEM"`` if :func:`model_problem` finds one (``library add``)."""
+    problem = model_problem(model)
+    if problem:
+        raise LibraryError(f"{label}: {problem}")
 
 
 def _check_model_types(ctx: _Ctx, where: str, node: object, key: str = "") -> None:
