@@ -273,7 +273,7 @@ class EngineControl(QObject):
         st = engine.state if engine is not None else None
         demo = None
         if st is not None and st.mode == "play" and st.motion_time is not None:
-            demo = self.document.demonstration_at(st.motion, st.motion_time)
+            demo = self.document.demonstration_at(st.motion, st.motion_time, st.section)
         if demo is None:
             s = self.feed.latest()
             demo = s.robot_deg if s is not None else None

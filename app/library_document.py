@@ -69,24 +69,33 @@ class LibraryDocument(QObject):
             self.selected = name
             self.selectionChanged.emit(name or "")
 
-    def demonstration_at(self, name: str | None, t: float) -> np.ndarray | None:
-        """The motion's robot trajectory (n_joints,) degrees at motion time ``t`` (looped), or None."""
+    def demonstration_at(self, name: str | None, t: float, section: str | None = None) -> np.ndarray | None:
+        """The motion's robot trajectory (n_joints,) degrees at motion time ``t`` (looped), or None.
+
+        ``section`` is the player's (:attr:`EngineState.section`): in a held loop the player's
+        motion time runs on past the hold point while its clock turns, so the demonstration
+        shown is the loop's at the same clock phase, whole periods back.
+        """
         if name is None or name not in self.library:
             return None
         motion = self.library.get(name)
         traj = motion.trajectories.get("robot")
         if traj is None or traj.n_frames < 2:
             return None
-        key = (name, id(traj))
+        key = (name, id(traj), id(motion.model))
         cols = self._demo_cache.get(key)
         if cols is None:
             names = list(traj.joints)
             idx = [names.index(j) if j in names else -1 for j in self.profile.joint_names]
             angles = np.where(traj.valid, traj.angles, np.nan) if traj.valid is not None else traj.angles
-            cols = (traj.times - traj.times[0], angles, idx)
+            cols = (traj.times - traj.times[0], angles, idx, _held_fold(motion.model))
             self._demo_cache = {key: cols}
-        times, angles, idx = cols
-        tt = float(t) % max(float(times[-1]), 1e-6)
+        times, angles, idx, fold = cols
+        tt = float(t)
+        if fold is not None and section == "loop" and tt > fold[0]:
+            hold, period = fold
+            tt -= np.ceil((tt - hold) / period) * period     # into (hold - period, hold]: inside the loop
+        tt = tt % max(float(times[-1]), 1e-6)
         k = int(np.clip(np.searchsorted(times, tt), 0, len(times) - 1))
         row = angles[k]
         return np.array([row[i] if i >= 0 else np.nan for i in idx])
@@ -208,3 +217,12 @@ class LibraryDocument(QObject):
         self.library.mark_dirty()
         self.libraryChanged.emit()
         return True
+
+
+def _held_fold(model) -> tuple[float, float] | None:
+    """(hold point, clock period) of a model with a loop, else None (:func:`core.upg.held.hold_point`)."""
+    if model is None or model.loop_start is None:
+        return None
+    from core.upg.held import hold_point
+
+    return float(hold_point(model)), float(2.0 * np.pi / model.omega)
