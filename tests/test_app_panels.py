@@ -83,6 +83,33 @@ def test_training_panel_draws_all_series_with_few_items_and_steady_ranges(qtbot)
     assert panel.progress_bar.value() == 30 * 33
 
 
+def test_the_loss_plot_ends_at_the_scored_result_and_empty_oscillator_plots_say_why(qtbot):
+    # The fast learner reports its fit's own loss (4.38 % on the demo take) while the title gave the
+    # scored 3.50 %; a motion without oscillators left both oscillator plots empty, unexplained.
+    from app.training import TrainResult
+    from core.optim.synthetic import synthetic_motion
+    from core.upg.model import DiscretePart, JointModel, LearnedMotion, RhythmicPart
+
+    model = _TrainingModel()
+    panel = TrainingPanel(model)
+    qtbot.addWidget(panel)
+    model.trainingStarted.emit("fast")
+    model.trainingProgress.emit(_info(0, ["r_elbow"]))
+    scores = [SimpleNamespace(joint="r_elbow", nrmse=3.0, converged=True),
+              SimpleNamespace(joint="l_elbow", nrmse=4.0, converged=True)]
+    still = LearnedMotion((JointModel("r_elbow", DiscretePart(0.0, [0.0, 1.0], [0.0, 40.0]), RhythmicPart.empty()),),
+                          omega=2 * np.pi, duration=2.0)
+    model.trainingFinished.emit(TrainResult("fast", still, scores, 0.01))
+    assert list(panel.result_point.yData) == [3.5] and "3.50 %" in panel.title_label.text()
+    lo, hi = panel.loss_plot.getViewBox().viewRange()[1]
+    assert lo <= 3.5 <= hi
+    assert "no oscillators" in panel.no_oscillators["f"].toPlainText()
+    model.trainingStarted.emit("fast")                  # a new run clears both
+    assert panel.result_point.xData is None or len(panel.result_point.xData) == 0
+    model.trainingFinished.emit(TrainResult("fast", synthetic_motion(), scores, 0.01))
+    assert panel.no_oscillators["a"].toPlainText() == ""
+
+
 def test_training_panel_thins_long_runs(qtbot):
     model = _TrainingModel()
     panel = TrainingPanel(model)

@@ -107,13 +107,22 @@ class TrainingPanel(QWidget):
         self.progress_bar.setValue(0)
         self.cancel_button = QPushButton("Cancel")
         self.cancel_button.setEnabled(False)
-        self.loss_plot = _plot("loss (mean NRMSE %)", "%")
+        # The learners report their fit's own loss; the result is scored afterwards on the joints that
+        # move >= 10 degrees (core.optim.metrics.score_motion), so the two may differ: both are shown.
+        self.loss_plot = _plot("loss (mean NRMSE %; star: the scored result)", "%")
         self.freq_plot = _plot("oscillator frequencies", "Hz")
         self.amp_plot = _plot("oscillator amplitudes", "deg")
         self.error_plot = pg.PlotWidget(title="per-joint error (NRMSE %)")
         self.error_plot.setMouseEnabled(False, False)
         self.error_plot.setMinimumHeight(PLOT_MIN_HEIGHT)
         self.loss_curve = self.loss_plot.plot([], [], pen=pg.mkPen("#c62828", width=2))
+        self.result_point = self.loss_plot.plot([], [], pen=None, symbol="star", symbolSize=16,
+                                                symbolBrush="#2e7d32", symbolPen="#1b5e20")
+        # Said in the oscillator plots when the learned motion has none (no steady rhythm found).
+        self.no_oscillators = {kind: pg.TextItem("", color="#c8c8c8", anchor=(0.5, 0.5))
+                               for kind in ("f", "a")}
+        for kind, plot in (("f", self.freq_plot), ("a", self.amp_plot)):
+            plot.addItem(self.no_oscillators[kind], ignoreBounds=True)
         # One item per colour and plot; each draws many series separated by NaN.
         self._colour_curves = {
             kind: [plot.plot([], [], pen=pg.mkPen(c, width=1), connect="finite") for c in _COLOURS]
@@ -153,6 +162,9 @@ class TrainingPanel(QWidget):
         self._to_draw: list[str] = []   # plots still to redraw, one per refresh()
         for r in self._ranges.values():
             r.reset()
+        self.result_point.setData([], [])
+        for item in self.no_oscillators.values():
+            item.setText("")
 
     def _started(self, what: str) -> None:
         self._reset()
@@ -196,6 +208,11 @@ class TrainingPanel(QWidget):
         self._to_draw = []
         for part in ("loss", "f", "a"):
             self._draw(part)
+        if scores:
+            x, y = float(self._k + 1), float(np.mean([s.nrmse for s in scores]))
+            self.result_point.setData([x], [y])
+            self._ranges["loss"].fit(x, np.append(np.asarray(self.losses, dtype=float), y))
+        self._say_no_oscillators(getattr(result, "motion", None))
         self.error_plot.clear()
         if scores:
             x = np.arange(len(scores))
@@ -205,6 +222,17 @@ class TrainingPanel(QWidget):
             self.error_plot.addItem(self._bars)
             ax = self.error_plot.getAxis("bottom")
             ax.setTicks([[(i, s.joint.replace("_shoulder", "_sh")) for i, s in enumerate(scores)]])
+
+    def _say_no_oscillators(self, motion) -> None:
+        """An empty oscillator plot says why: the motion holds no oscillator (no steady rhythm was found)."""
+        joints = getattr(motion, "joints", None)
+        if joints is None or any(j.rhythmic.n_oscillators for j in joints):
+            return
+        for kind, plot in (("f", self.freq_plot), ("a", self.amp_plot)):
+            item = self.no_oscillators[kind]
+            item.setText("no oscillators: no steady rhythm was found,\nthe goals carry the motion")
+            (x0, x1), (y0, y1) = plot.viewRange()
+            item.setPos(0.5 * (x0 + x1), 0.5 * (y0 + y1))
 
     def _ended(self) -> None:
         # The run is over: no pending progress text may come back after this.
