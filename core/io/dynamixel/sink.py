@@ -125,7 +125,7 @@ class DynamixelSink:
         self.bus.open()
         try:
             if self.require_all:
-                missing = [sid for sid in self.profile.servo_ids if not self._patient(lambda s=sid: self.bus.ping(s))]
+                missing = self._silent_servos()
                 if missing:
                     raise DynamixelError(f"servo(s) {', '.join(map(str, missing))} of robot "
                                          f"{self.profile.name!r} do not answer on {self.bus.port_name}",
@@ -307,6 +307,29 @@ class DynamixelSink:
             self._connected = self._torque_on = False
 
     # --- helpers -----------------------------------------------------------------------
+    def _silent_servos(self) -> list[int]:
+        """The profile's servos that answer no ping, even patiently.
+
+        Raises
+        ------
+        DynamixelError
+            No servo answers at all: the bus is silent (wrong protocol or baud rate, no
+            power, no cable). Found with one servo's patient waits rather than every
+            servo's (18 x 4.25 s on a Bioloid: past the engine's start timeout, which
+            then blamed a hanging sink).
+        """
+        ids = list(self.profile.servo_ids)
+        quiet = [sid for sid in ids if self.bus.ping(sid) is None]      # at the tick's timeout first
+        if ids and len(quiet) == len(ids):
+            if self._patient(lambda: self.bus.ping(ids[0])) is None:
+                raise DynamixelError(
+                    f"no servo of robot {self.profile.name!r} answers on {self.bus.port_name} (protocol "
+                    f"{self.bus.protocol:g}, {self.bus.baudrate} baud): check the protocol and baud rate "
+                    "(the profile's, or the sink's protocol=/baudrate= options), the servos' power and the cable",
+                    kind="silent", servo_id=ids[0])
+            quiet = quiet[1:]
+        return [sid for sid in quiet if not self._patient(lambda s=sid: self.bus.ping(s))]
+
     def _patient(self, attempt):
         """``attempt()`` with each timeout of :attr:`open_waits_ms` until it returns non-None."""
         tick_latency = self.bus.latency_ms
