@@ -15,6 +15,11 @@ import sys
 from core.errors import UPGError
 from core.sources.base import SourceError
 
+#: Longest ``--watchdog`` (s). A lost performer must be noticed within a couple of seconds: the robot holds
+#: after S and eases to rest 1 s later, so at most 2 s of a frozen pose (10x the 0.2 s default, room for a
+#: slow or bursty source) and 3 s to rest. A larger S would in effect switch off the lost-source safety.
+MAX_WATCHDOG_S = 2.0
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("mirror", help="real-time imitation of a live skeleton source",
@@ -29,8 +34,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--rate", type=float, default=100.0, help="engine tick rate, Hz (default 100)")
     p.add_argument("--engage-speed", type=float, default=45.0, metavar="DPS",
                    help="clutch ramp speed when mirroring starts, degrees/s (default 45)")
+    from core.cli.play import add_realtime_arg, in_range
+
+    # above 0: with S = 0 every tick finds the pose stale and the robot never follows
     p.add_argument("--watchdog", type=float, default=0.2, metavar="S",
-                   help="hold when no fresh pose for S seconds (default 0.2); rest after 1 s more")
+                   action=in_range(0.0, MAX_WATCHDOG_S, above=True),
+                   help=f"hold when no fresh pose for S seconds, 0 < S <= {MAX_WATCHDOG_S:g} (default 0.2); "
+                        "rest after 1 s more")
     # Arrival-synced ticking is the default: it cuts the pose-to-servo latency from
     # up to one tick (10 ms) to about 1 ms (bench mirror), with the same speed limits.
     p.add_argument("--arrival-sync", action=argparse.BooleanOptionalAction, default=True,
@@ -38,8 +48,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "grid: lower latency (default on; see docs/sources.md)")
     p.add_argument("--estop-category", type=int, choices=(0, 1), default=1)
     p.add_argument("--status-every", type=float, default=1.0, metavar="S", help="status line period (0: never)")
-    from core.cli.play import add_realtime_arg
-
     add_realtime_arg(p)
     p.set_defaults(func=run)
 
@@ -52,7 +60,8 @@ def run(args: argparse.Namespace) -> int:
     from core.sources.mirror import Mirror
     from core.sources.registry import open_source
 
-    if args.rate <= 0 or (args.seconds is not None and args.seconds < 0) or args.engage_speed <= 0:
+    # written as "not x > 0" so that NaN is refused too
+    if not args.rate > 0 or (args.seconds is not None and not args.seconds >= 0) or not args.engage_speed > 0:
         raise SourceError("--rate and --engage-speed must be positive, --seconds >= 0")
     profile = load_profile(args.robot)
     sinks = [build_sink(spec, profile) for spec in args.sink]

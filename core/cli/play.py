@@ -24,6 +24,39 @@ class SinkSpecError(UPGError):
     """A ``--sink`` value is malformed or names an output that is not available."""
 
 
+# Live modulation ranges: those of the control room's Transport sliders (app/widgets/transport.py SLIDERS),
+# so the command line plays nothing the GUI could not. Outside them the safety layer only clamps: the
+# robot thrashes at its speed limits (tempo) or sits on its joint limits (amplitude, offset).
+AMPLITUDE_RANGE = (0.0, 2.0)
+TEMPO_RANGE = (0.25, 2.0)
+OFFSET_RANGE_DEG = (-30.0, 30.0)
+#: Largest ``latency_ms`` of a servo sink: the FTDI latency timer's own maximum (255 ms). More slack than any
+#: adapter buffers only delays noticing a silent servo (an infinite one would never notice it).
+MAX_SINK_LATENCY_MS = 255.0
+
+
+def in_range(low: float, high: float, *, above: bool = False) -> type[argparse.Action]:
+    """An argparse action that refuses a value outside ``[low, high]`` (``(low, high]`` with ``above``).
+
+    NaN and infinities are refused too. The refusal is argparse's own (one line naming the option and
+    the range, exit code 2), before any file, port or engine is opened. Use with ``type=float`` or
+    ``type=int``; ``high=math.inf`` leaves the top open.
+    """
+    lowest = f"above {low:g}" if above else f">= {low:g}"
+    wanted = lowest if math.isinf(high) else (f"above {low:g} and at most {high:g}" if above
+                                              else f"between {low:g} and {high:g}")
+
+    class InRange(argparse.Action):
+        def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, value: float,
+                     option_string: str | None = None) -> None:
+            fits = math.isfinite(value) and (value > low if above else value >= low) and value <= high
+            if not fits:
+                parser.error(f"{option_string} must be {wanted}, got {value:g}")
+            setattr(namespace, self.dest, value)
+
+    return InRange
+
+
 def parse_sink_spec(spec: str) -> tuple[str, str | None, dict[str, str]]:
     """``mujoco`` or ``dynamixel:PORT[,protocol=1][,baudrate=N][,latency_ms=X]`` -> (kind, port, options).
 
@@ -55,11 +88,12 @@ def parse_sink_spec(spec: str) -> tuple[str, str | None, dict[str, str]]:
         raise SinkSpecError(f"--sink {spec!r}: baudrate must be an integer, got {options['baudrate']!r}")
     if "latency_ms" in options:
         try:
-            ok = float(options["latency_ms"]) >= 0
+            ok = 0 <= float(options["latency_ms"]) <= MAX_SINK_LATENCY_MS     # also refuses NaN and inf
         except ValueError:
             ok = False
         if not ok:
-            raise SinkSpecError(f"--sink {spec!r}: latency_ms must be a number >= 0, got {options['latency_ms']!r}")
+            raise SinkSpecError(f"--sink {spec!r}: latency_ms must be a number between 0 and "
+                                f"{MAX_SINK_LATENCY_MS:g}, got {options['latency_ms']!r}")
     return kind, port, options
 
 
@@ -129,9 +163,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--sustain", type=float, default=None, metavar="SECONDS",
                    help="play the intro, hold the loop as a limit cycle for SECONDS (inf: until Ctrl-C or an "
                         "emergency stop), then finish into the outro and ease to rest")
-    p.add_argument("--amplitude", type=float, default=1.0, help="amplitude scale (default 1)")
-    p.add_argument("--tempo", type=float, default=1.0, help="tempo scale (default 1)")
-    p.add_argument("--offset", type=float, default=0.0, help="offset added to every goal, degrees (default 0)")
+    p.add_argument("--amplitude", type=float, default=1.0, action=in_range(*AMPLITUDE_RANGE),
+                   help="amplitude scale, %g-%g (default 1)" % AMPLITUDE_RANGE)
+    p.add_argument("--tempo", type=float, default=1.0, action=in_range(*TEMPO_RANGE),
+                   help="tempo scale, %g-%g (default 1)" % TEMPO_RANGE)
+    p.add_argument("--offset", type=float, default=0.0, action=in_range(*OFFSET_RANGE_DEG),
+                   help="offset added to every goal of every joint (legs included), degrees, %g..%g "
+                        "(default 0)" % OFFSET_RANGE_DEG)
     p.add_argument("--rate", type=float, default=100.0, help="engine tick rate, Hz (default 100)")
     p.add_argument("--estop-category", type=int, choices=(0, 1), default=1,
                    help="0: torque off at once; 1: controlled stop, hold, then torque off (default)")

@@ -27,6 +27,27 @@ from core.upg.model import LearnedMotion
 
 DEMO_SECONDS = 4.0
 
+# Frame side bounds (pixels). MuJoCo's offscreen buffer is a GL renderbuffer: at most GL_MAX_RENDERBUFFER_SIZE
+# a side (16384 on Mesa llvmpipe, 32768 on NVIDIA), and a larger --width fails as "framebuffer is not complete".
+# Memory bounds it sooner: with 4x anti-aliasing 4096x4096 took 1.3 GB and 2.4 s a frame on llvmpipe,
+# 8192x8192 4.5 GB and 18 s, 16384x16384 would need about 18 GB. 4096 holds 4K video (3840x2160, 4096x2160).
+# The lower bound is the preview's own (core/io/mujoco_preview.py).
+MIN_FRAME_SIDE = 16
+MAX_FRAME_SIDE = 4096
+
+
+class FrameSide(argparse.Action):
+    """``--width``/``--height``: refused by argparse (exit 2) outside MIN_FRAME_SIDE..MAX_FRAME_SIDE pixels."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, value: int,
+                 option_string: str | None = None) -> None:
+        if not MIN_FRAME_SIDE <= value <= MAX_FRAME_SIDE:
+            size = "too large" if value > MAX_FRAME_SIDE else "too small"
+            parser.error(f"{option_string} {value}: the frame size is {size}; width and height must be "
+                         f"{MIN_FRAME_SIDE}-{MAX_FRAME_SIDE} pixels (MuJoCo's offscreen buffer; a larger one "
+                         "takes gigabytes)")
+        setattr(namespace, self.dest, value)
+
 
 class DemoTargets:
     """The built-in arm wave as a target stepper: ``step(dt) -> (n_joints,)`` degrees."""
@@ -163,8 +184,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("motion", metavar="MOTION", help="learned-motion .json, trajectory .csv, LIB::NAME, or 'demo'")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="OUT.png (last frame or --sheet) or OUT.mp4")
     p.add_argument("--seconds", type=float, default=None, help="playback length (default: the motion's length)")
-    p.add_argument("--width", type=int, default=320)
-    p.add_argument("--height", type=int, default=240)
+    p.add_argument("--width", type=int, default=320, action=FrameSide,
+                   help=f"frame width, {MIN_FRAME_SIDE}-{MAX_FRAME_SIDE} pixels (default 320)")
+    p.add_argument("--height", type=int, default=240, action=FrameSide,
+                   help=f"frame height, {MIN_FRAME_SIDE}-{MAX_FRAME_SIDE} pixels (default 240)")
     p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
     p.add_argument("--rate", type=float, default=100.0, help="engine tick rate in Hz (default 100)")
     p.add_argument("--camera", default="front_side", help="front_side (default), front or side")

@@ -17,6 +17,23 @@ from pathlib import Path
 
 from core.errors import UPGError
 
+# --envelope bounds an operator would use. The level is the RMS of full scale (0..1; loud speech about 0.1):
+# a gain of 1000 deg per unit already moves a joint 10 deg on quiet speech (0.01, -40 dBFS); beyond that the
+# channel is a switch flipping between min and max on every syllable and on noise, the joint thrashing at its
+# speed limit. Angles beyond +-180 deg are no joint's; a follower slower than 10 s follows no speech.
+ENVELOPE_MAX_GAIN_DEG = 1000.0
+ENVELOPE_MAX_ANGLE_DEG = 180.0
+ENVELOPE_MAX_TIME_S = 10.0
+#: --envelope option -> (EnvelopeMapping field, lowest, highest)
+ENVELOPE_OPTIONS = {
+    "gain": ("gain_deg", -ENVELOPE_MAX_GAIN_DEG, ENVELOPE_MAX_GAIN_DEG),
+    "offset": ("offset_deg", -ENVELOPE_MAX_ANGLE_DEG, ENVELOPE_MAX_ANGLE_DEG),
+    "min": ("min_deg", -ENVELOPE_MAX_ANGLE_DEG, ENVELOPE_MAX_ANGLE_DEG),
+    "max": ("max_deg", -ENVELOPE_MAX_ANGLE_DEG, ENVELOPE_MAX_ANGLE_DEG),
+    "attack": ("attack_s", 0.0, ENVELOPE_MAX_TIME_S),
+    "release": ("release_s", 0.0, ENVELOPE_MAX_TIME_S),
+}
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("show", help="play a show or a motion with its soundtrack; manage sounds and shows",
@@ -42,8 +59,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--stop-threshold", type=float, metavar="T",
                    help="keyword threshold of the stop phrase, between 0 and 1 (smaller spots more and misfires "
                         "more; default by the phrase's length, e.g. 1e-20 for 'stop', 1e-30 for 'robot stop')")
-    p.add_argument("--envelope", metavar="JOINT[,gain=G][,offset=O][,min=A][,max=B]",
-                   help="drive JOINT from the soundtrack's envelope (degrees: offset + gain x RMS)")
+    p.add_argument("--envelope", metavar="JOINT[,gain=G][,offset=O][,min=A][,max=B]", action=EnvelopeSpec,
+                   help="drive JOINT from the soundtrack's envelope (degrees: offset + gain x RMS, clipped to "
+                        f"min..max); |G| <= {ENVELOPE_MAX_GAIN_DEG:g}, O, A, B within "
+                        f"+-{ENVELOPE_MAX_ANGLE_DEG:g}, attack= and release= 0-{ENVELOPE_MAX_TIME_S:g} s")
     p.add_argument("--robot", default="bioloid", help="robot profile name or TOML path (default bioloid)")
     p.add_argument("--estop-category", type=int, choices=(0, 1), default=1)
     p.add_argument("--rate", type=float, default=100.0, help="engine tick rate, Hz (default 100)")
@@ -54,12 +73,44 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def envelope_problem(spec: str) -> str | None:
+    """Why an ``--envelope`` value is unusable (one line naming the option and its range), or None.
+
+    Checked when the command line is parsed: no library, sink or sound is opened for a show that would fail.
+    """
+    joint, *opts = spec.split(",")
+    if not joint.strip():
+        return f"--envelope {spec!r}: give a JOINT first"
+    for opt in opts:
+        key, eq, text = (part.strip() for part in opt.partition("="))
+        if not eq or key not in ENVELOPE_OPTIONS:
+            return f"--envelope {spec!r}: option {opt!r} is not one of {', '.join(ENVELOPE_OPTIONS)}=NUMBER"
+        try:
+            value = float(text)
+        except ValueError:
+            return f"--envelope {spec!r}: {key} must be a number, got {text!r}"
+        _, low, high = ENVELOPE_OPTIONS[key]
+        if not low <= value <= high:         # also refuses NaN and inf
+            return f"--envelope {spec!r}: {key} must be between {low:g} and {high:g}, got {value:g}"
+    return None      # min <= max is checked by EnvelopeMapping (it knows the defaults), before the show starts
+
+
+class EnvelopeSpec(argparse.Action):
+    """``--envelope``: refused by argparse (exit 2) when :func:`envelope_problem` finds a problem."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, value: str,
+                 option_string: str | None = None) -> None:
+        problem = envelope_problem(value)
+        if problem:
+            parser.error(problem)
+        setattr(namespace, self.dest, value)
+
+
 def parse_envelope(spec: str):
     from core.sound.envelope import EnvelopeError, EnvelopeMapping
 
     joint, *opts = spec.split(",")
-    keys = {"gain": "gain_deg", "offset": "offset_deg", "min": "min_deg", "max": "max_deg",
-            "attack": "attack_s", "release": "release_s"}
+    keys = {k: field for k, (field, _, _) in ENVELOPE_OPTIONS.items()}
     kw = {}
     for opt in opts:
         k, eq, v = opt.partition("=")

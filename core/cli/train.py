@@ -18,6 +18,7 @@ library instead (created if missing).
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 
@@ -38,7 +39,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="BVH: the file's up axis (default: detected from the pose; z for Blender exports)")
     p.add_argument("--optimizer", default="fast", choices=sorted(learners()), help="learner (default: fast)")
     p.add_argument("--robot", default="bioloid", metavar="bioloid|PATH", help="robot profile (default: bioloid)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    from core.cli.play import in_range
+
+    # numpy's default_rng refuses a negative seed only once the learner runs: refused here, before the work
+    p.add_argument("--seed", type=int, default=0, action=in_range(0, math.inf), help="random seed, >= 0 (default: 0)")
     p.add_argument("-o", "--output", required=True, metavar="MOTION.json|LIB::NAME",
                    help="motion JSON file to write, or LIB::NAME to store in a motion library")
     p.set_defaults(func=run)
@@ -61,7 +65,10 @@ def run(args: argparse.Namespace) -> int:
     from core.upg.sections import describe_sections
 
     limit_blas_threads(1)
-    if "::" not in args.output:      # checked before the work: a learner may take minutes
+    # checked before the work: a learner may take minutes
+    if "::" in args.output:
+        check_library_output(args.output)
+    else:
         if Path(args.output).suffix.lower() != ".json":
             raise UPGError(f"{args.output}: a motion is written as JSON (OUT.json) or into a library (LIB::NAME)")
         problem = output_folder_problem(args.output)
@@ -114,6 +121,33 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_text(args.output, motion.to_json())
     print(f"wrote {args.output}")
     return 0
+
+
+def check_library_output(spec: str) -> None:
+    """Refuse an ``-o LIB::NAME`` the trained motion could not be stored in, before the training.
+
+    A malformed spec or motion name, a missing or read-only folder, or an existing LIB that is not a
+    readable library would otherwise fail only after the learner's seconds or minutes. Reads only:
+    nothing on disk changes. (The save loads LIB again under its lock: another program may change it
+    meanwhile, and that load still decides.)
+    """
+    from core.errors import LibraryError
+    from core.io.atomic import output_folder_problem
+    from core.io.library.library import Library
+    from core.io.library.motion import name_problem
+    from core.io.library.transfer import parse_spec
+
+    path, name = parse_spec(spec)
+    problem = name_problem(name)
+    if problem:
+        raise LibraryError(f"{spec}: the motion name {problem}")
+    problem = output_folder_problem(path)
+    if problem:
+        raise LibraryError(f"{spec}: cannot store the motion: {problem}")
+    if path.exists():
+        if not path.is_file():
+            raise LibraryError(f"{spec}: {str(path)!r} is not a library file")
+        Library.load(path)      # a damaged library raises LibraryError naming it
 
 
 def _library_input(spec: str, profile):
