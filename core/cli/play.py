@@ -57,6 +57,59 @@ def in_range(low: float, high: float, *, above: bool = False) -> type[argparse.A
     return InRange
 
 
+def offset_spec(text: str) -> float | dict[str, float]:
+    """``--offset``: ``DEG`` (a number) or ``JOINT=DEG[,JOINT=DEG ...]``, each in :data:`OFFSET_RANGE_DEG`.
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        Malformed, not finite, or outside the range (argparse says it with the option's name).
+    """
+    low, high = OFFSET_RANGE_DEG
+
+    def degrees(value: str, what: str) -> float:
+        try:
+            deg = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what} must be a number of degrees, got {value!r}") from None
+        if not (math.isfinite(deg) and low <= deg <= high):
+            raise argparse.ArgumentTypeError(f"--offset must be between {low:g} and {high:g}, got {deg:g}")
+        return deg
+
+    if "=" not in text:
+        return degrees(text, "--offset")
+    out: dict[str, float] = {}
+    for part in text.split(","):
+        name, sep, value = part.partition("=")
+        if not sep or not name.strip():
+            raise argparse.ArgumentTypeError(f"--offset {text!r}: expected JOINT=DEG[,JOINT=DEG ...]")
+        out[name.strip()] = degrees(value.strip(), f"--offset {name.strip()}")
+    return out
+
+
+def offset_vector(spec: float | dict[str, float], motion, profile: RobotProfile) -> np.ndarray:
+    """One offset per profile joint, shape (n_joints,): a scalar on the motion's moving joints only.
+
+    Raises
+    ------
+    UPGError
+        A named joint is not one of the robot's.
+    """
+    import numpy as np
+
+    names = profile.joint_names
+    out = np.zeros(len(names))
+    if isinstance(spec, dict):
+        for joint, deg in spec.items():
+            if joint not in names:
+                raise UPGError(f"--offset: {joint!r} is not a joint of robot {profile.name!r} "
+                               f"(joints: {', '.join(names)})")
+            out[names.index(joint)] = deg
+        return out
+    moving = set(motion.moving_joint_names())
+    return np.array([spec if n in moving else 0.0 for n in names])
+
+
 def parse_sink_spec(spec: str) -> tuple[str, str | None, dict[str, str]]:
     """``mujoco`` or ``dynamixel:PORT[,protocol=1][,baudrate=N][,latency_ms=X]`` -> (kind, port, options).
 
@@ -167,9 +220,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="amplitude scale, %g-%g (default 1)" % AMPLITUDE_RANGE)
     p.add_argument("--tempo", type=float, default=1.0, action=in_range(*TEMPO_RANGE),
                    help="tempo scale, %g-%g (default 1)" % TEMPO_RANGE)
-    p.add_argument("--offset", type=float, default=0.0, action=in_range(*OFFSET_RANGE_DEG),
-                   help="offset added to every goal of every joint (legs included), degrees, %g..%g "
-                        "(default 0)" % OFFSET_RANGE_DEG)
+    p.add_argument("--offset", type=offset_spec, default=0.0, metavar="DEG|JOINT=DEG[,...]",
+                   help="degrees added to every goal, %g..%g: DEG for every joint the motion moves (joints "
+                        "it holds still, such as a standing robot's legs, keep their pose), or JOINT=DEG,... "
+                        "for named joints only (default 0)" % OFFSET_RANGE_DEG)
     p.add_argument("--rate", type=float, default=100.0, help="engine tick rate, Hz (default 100)")
     p.add_argument("--estop-category", type=int, choices=(0, 1), default=1,
                    help="0: torque off at once; 1: controlled stop, hold, then torque off (default)")
@@ -192,6 +246,7 @@ def run(args: argparse.Namespace) -> int:
         raise SinkSpecError("--sustain takes SECONDS >= 0 (or inf) and cannot be combined with --once")
     if args.sustain is not None and not motion.has_loop:
         print(f"note: {args.motion} has no loop section to sustain; it plays once", flush=True)
+    offsets = offset_vector(args.offset, motion, profile)    # a bad joint name is said before any port opens
     sinks = [build_sink(spec, profile) for spec in args.sink]
     engine = PlaybackEngine(profile, sinks, rate_hz=args.rate, estop_category=args.estop_category,
                             realtime=args.realtime)
@@ -201,7 +256,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         for what, setter, value in (("set amplitude", engine.set_amplitude, args.amplitude),
                                     ("set tempo", engine.set_tempo, args.tempo),
-                                    ("set offset", engine.set_offset, args.offset)):
+                                    ("set offset", engine.set_offset, offsets)):
             await_engine(engine, setter(value), what)
         if args.sustain is not None:
             await_engine(engine, engine.hold_loop(True), "hold the loop")

@@ -297,6 +297,19 @@ class LearnedMotion:
         """The section called ``name``, or None."""
         return next((s for s in self.sections if s.name == name), None)
 
+    def moving_joint_names(self, tol_deg: float = 0.5) -> tuple[str, ...]:
+        """Joints the motion moves: an oscillator with an amplitude, or goals spanning over ``tol_deg``.
+
+        A learner models every joint of the robot; the ones the performer did not move (a Bioloid's
+        legs, standing) are constant goals at their pose, and a whole-motion offset must leave them.
+        """
+        out = []
+        for j in self.joints:
+            values = np.append(j.discrete.goals, j.discrete.y0)
+            if np.ptp(values) > tol_deg or np.any(j.rhythmic.amplitudes > 0):
+                out.append(j.name)
+        return tuple(out)
+
     @property
     def joint_names(self) -> tuple[str, ...]:
         return tuple(j.name for j in self.joints)

@@ -225,10 +225,14 @@ class MotionPlayer(SectionEvents):
         self._set_amp_target(self._amp_scale * self._amp_gain * self._amp_sched)
 
     def set_offset(self, offset: float | Sequence[float]) -> None:
-        """Add ``offset`` degrees (scalar or one per joint) to every goal (smoothed by the discrete part)."""
+        """Add ``offset`` degrees to every goal (smoothed by the discrete part).
+
+        One per joint, or a scalar for every joint the motion models: a joint it does not model
+        holds its rest pose, offset or not (a scalar moved a Bioloid's legs under an arms-only motion).
+        """
         arr = np.asarray(offset, dtype=np.float64)
         if arr.ndim == 0:
-            arr = np.full(len(self._names), float(arr))
+            arr = np.where(self._lay.modelled, float(arr), 0.0)
         if arr.shape != (len(self._names),) or not np.all(np.isfinite(arr)):
             raise ValueError(f"offset must be a finite scalar or one value per joint ({len(self._names)})")
         self._offset = arr.copy()
