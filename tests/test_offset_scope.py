@@ -53,9 +53,11 @@ def test_named_offsets_and_a_bad_name():
             offset_spec(bad)
 
 
-def test_the_players_scalar_offset_leaves_unmodelled_joints_at_rest():
-    player = MotionPlayer(wave(), joint_names=("r_shoulder_roll", "r_elbow", "r_knee"), rest=0.0)
+@pytest.mark.parametrize("modelled_knee", [False, True])
+def test_the_players_scalar_offset_leaves_still_and_unmodelled_joints_alone(modelled_knee):
+    motion = _with_still_legs() if modelled_knee else wave()
+    player = MotionPlayer(motion, joint_names=("r_shoulder_roll", "r_elbow", "r_knee"), rest=0.0)
     player.set_offset(15.0)
     out = np.array([player.step(0.01) for _ in range(300)])
-    assert np.abs(out[:, 2]).max() == 0.0                    # r_knee: not in the motion, holds rest
+    assert np.abs(out[:, 2]).max() < 1e-9                    # r_knee: held still, or not in the motion
     assert out[-1, 1] == pytest.approx(45.0, abs=0.5)         # r_elbow: 30 + 15

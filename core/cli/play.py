@@ -88,7 +88,8 @@ def offset_spec(text: str) -> float | dict[str, float]:
 
 
 def offset_vector(spec: float | dict[str, float], motion, profile: RobotProfile) -> np.ndarray:
-    """One offset per profile joint, shape (n_joints,): a scalar on the motion's moving joints only.
+    """One offset per profile joint, shape (n_joints,): a scalar on the motion's moving joints only
+    (what the player does with a scalar; resolved here so the engine holds what was asked).
 
     Raises
     ------

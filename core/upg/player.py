@@ -227,12 +227,15 @@ class MotionPlayer(SectionEvents):
     def set_offset(self, offset: float | Sequence[float]) -> None:
         """Add ``offset`` degrees to every goal (smoothed by the discrete part).
 
-        One per joint, or a scalar for every joint the motion models: a joint it does not model
-        holds its rest pose, offset or not (a scalar moved a Bioloid's legs under an arms-only motion).
+        One per joint, or a scalar for every joint the motion moves
+        (:meth:`LearnedMotion.moving_joint_names`): a joint it does not model holds its rest pose,
+        and one it holds still (a standing robot's legs, which a learner models as constant goals)
+        keeps its pose; a scalar moved both (a Bioloid's knees to 30 degrees under an arms-only wave).
         """
         arr = np.asarray(offset, dtype=np.float64)
         if arr.ndim == 0:
-            arr = np.where(self._lay.modelled, float(arr), 0.0)
+            moving = set(self._motion.moving_joint_names())
+            arr = np.array([float(arr) if n in moving else 0.0 for n in self._names])
         if arr.shape != (len(self._names),) or not np.all(np.isfinite(arr)):
             raise ValueError(f"offset must be a finite scalar or one value per joint ({len(self._names)})")
         self._offset = arr.copy()
