@@ -96,7 +96,8 @@ def test_add_of_a_model_without_joints_is_refused_naming_file_and_field(tmp_path
 
 def test_a_library_holding_a_model_without_joints_is_never_written(tmp_path):
     # Library.save decodes what it writes with the loader's checks: the same refusal, naming LIB and the field.
-    model = LearnedMotion.from_dict(json.loads(_no_joint_model_json(tmp_path / "m.json").read_text()))
+    # (a motion file of no joints no longer loads either: built directly, as a program could)
+    model = LearnedMotion((), omega=2 * np.pi, duration=1.0)
     lib = Library()
     lib.add(Motion.from_model("empty", model))
     path = tmp_path / "a.upglib"

@@ -61,3 +61,21 @@ def test_the_players_scalar_offset_leaves_still_and_unmodelled_joints_alone(mode
     out = np.array([player.step(0.01) for _ in range(300)])
     assert np.abs(out[:, 2]).max() < 1e-9                    # r_knee: held still, or not in the motion
     assert out[-1, 1] == pytest.approx(45.0, abs=0.5)         # r_elbow: 30 + 15
+
+
+def test_a_motion_file_with_no_joints_is_refused(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    doc = json.loads(wave().to_json())
+    doc["joints"] = []
+    path = tmp_path / "empty.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match="field 'joints' is empty"):
+        LearnedMotion.from_dict(doc)
+    repo = Path(__file__).resolve().parent.parent
+    proc = subprocess.run([sys.executable, "-m", "core", "play", str(path), "--sink", "mujoco", "--seconds", "1"],
+                          cwd=repo, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "empty.json" in proc.stderr and "'joints' is empty" in proc.stderr

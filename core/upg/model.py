@@ -366,6 +366,8 @@ class LearnedMotion:
         joints_raw = data.get("joints")
         if not isinstance(joints_raw, list):
             raise ValueError("field 'joints' must be a list")
+        if not joints_raw:      # it would "play" for its whole duration, move nothing, and exit 0
+            raise ValueError("field 'joints' is empty: a learned motion must drive at least one joint")
         joints = []
         for i, jd in enumerate(joints_raw):
             where = f"joints[{i}]"
