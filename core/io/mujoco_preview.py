@@ -256,9 +256,7 @@ class MujocoPreview:
                 r = mujoco.Renderer(self.model, height=self.height, width=self.width)
                 _release_gl_context()
             except Exception as exc:  # the GL backend's own exception types vary
-                raise PreviewError(
-                    f"cannot create a MuJoCo offscreen renderer with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} "
-                    f"({exc}); use MUJOCO_GL=egl (Mesa libegl1) or MUJOCO_GL=osmesa (libosmesa6)") from None
+                raise PreviewError(_renderer_problem(exc, self.width, self.height)) from None
             self._renderers[key] = r
         return r
 
@@ -374,3 +372,14 @@ def measure_preview_fps(width: int = 320, height: int = 240, seconds: float = 2.
         "backend": os.environ.get("MUJOCO_GL", ""),
         "substeps_per_frame": substeps,
     }
+
+
+def _renderer_problem(exc: Exception, width: int, height: int) -> str:
+    """Why no renderer could be made, with the fix that fits: the frame's size, or the GL backend."""
+    text = str(exc)
+    if "framebuffer" in text.lower() or "offwidth" in text.lower() or "offheight" in text.lower():
+        # The GL backend works; the size does not fit its offscreen buffer (or the model's limit).
+        return (f"cannot render {width}x{height} pixels offscreen ({text}): the frame size is too large "
+                "for the GL backend; use a smaller width and height")
+    return (f"cannot create a MuJoCo offscreen renderer with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} "
+            f"({text}); use MUJOCO_GL=egl (Mesa libegl1) or MUJOCO_GL=osmesa (libosmesa6)")
