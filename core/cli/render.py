@@ -203,6 +203,33 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+#: Longest render (s), highest frame rate, and most pixels a contact sheet holds (its tiles are kept in
+#: memory at 3 bytes a pixel: 64 Mpx is 192 MB). Past them a typo costs hours, disk or memory, not a video.
+MAX_RENDER_SECONDS = 3600.0
+MAX_FPS = 240.0
+MAX_SHEET_PIXELS = 64 * 1024 * 1024
+
+
+def check_render_size(args: argparse.Namespace) -> None:
+    """Refuse a render that would run for hours or fill memory: ``--seconds``, ``--fps``, ``--sheet``.
+
+    Raises
+    ------
+    UPGError
+        Naming the option, its limit and why.
+    """
+    if args.seconds is not None and args.seconds > MAX_RENDER_SECONDS:
+        raise UPGError(f"--seconds must be at most {MAX_RENDER_SECONDS:g} (an hour), got {args.seconds:g}")
+    if args.fps > MAX_FPS:
+        raise UPGError(f"--fps must be at most {MAX_FPS:g}, got {args.fps:g}")
+    if args.sheet < 0:
+        raise UPGError(f"--sheet must be >= 0, got {args.sheet}")
+    pixels = args.sheet * args.width * args.height
+    if pixels > MAX_SHEET_PIXELS:
+        raise UPGError(f"--sheet {args.sheet} of {args.width}x{args.height} frames holds {pixels / 2**20:.0f} Mpx "
+                       f"in memory; at most {MAX_SHEET_PIXELS / 2**20:.0f} Mpx: fewer or smaller frames")
+
+
 def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if out.suffix.lower() not in (".png", ".mp4"):
@@ -211,6 +238,7 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0):
             raise UPGError(f"--{name} must be a positive number, got {value}")
+    check_render_size(args)
     profile = load_profile(args.robot)
     from core.io.library.transfer import is_library_spec, load_library_motion
 
