@@ -54,6 +54,16 @@ def test_untag_of_an_absent_tag_fails_and_leaves_lib_and_bak_alone(tmp_path, cap
     assert Library.load(lib).get("wave").tags == ["arm"]
 
 
+def test_tag_with_tags_it_already_has_writes_nothing(tmp_path, capsys):
+    lib = _library(tmp_path / "a.upglib", tags=("arm", "slow"))
+    before = _bytes(lib)
+    assert library_main([str(lib), "tag", "wave", "slow", "arm"]) == 0
+    assert "already has" in capsys.readouterr().out
+    assert _bytes(lib) == before
+    assert library_main([str(lib), "tag", "wave", "slow", "new"]) == 0     # one new tag: saved
+    assert Library.load(lib).get("wave").tags == ["arm", "slow", "new"]
+
+
 def test_merge_of_a_library_into_itself_is_refused(tmp_path, capsys):
     lib = _library(tmp_path / "a.upglib")
     link = tmp_path / "link.upglib"

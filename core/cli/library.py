@@ -229,8 +229,13 @@ def _duplicate(args) -> int:
 
 def _tag(args) -> int:
     with _editing(args) as lib:
+        before = list(lib.get(args.name).tags)
         lib.tag(args.name, *args.tags)
-        return _save(lib, f"{args.name!r} tags: {', '.join(lib.get(args.name).tags)}")
+        tags = lib.get(args.name).tags
+        if tags == before:      # nothing to write: LIB and its .bak stay as they are
+            print(f"{args.name!r} already has tag(s) {', '.join(dict.fromkeys(args.tags))}; tags: {', '.join(tags)}")
+            return 0
+        return _save(lib, f"{args.name!r} tags: {', '.join(tags)}")
 
 
 def _untag(args) -> int:
