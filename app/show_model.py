@@ -96,6 +96,10 @@ class ShowModel(QObject):
         if engine is None:
             self.app.report_error("show: the engine is not running (connect the preview or servos)")
             return False
+        if self.app.estop_latched or engine.state.estop_latched:
+            # refused like every other play (it used to start and end at once: "show ended")
+            self.app.report_error("show: the emergency stop is latched (re-arm first)")
+            return False
         if self.playing is not None:
             self.app.report_error("show: a show is playing; stop it first")
             return False
@@ -121,7 +125,8 @@ class ShowModel(QObject):
             finally:
                 if output is not None:
                     output.close()
-            return "ended"
+            # run_show returns quietly at a latch: the panel must say why the show ended
+            return "stopped by the emergency stop" if engine.state.estop_latched else "ended"
 
         self._worker = Worker(work, name=f"show {name}", max_rate_hz=1000.0)
         self._worker.progressed.connect(lambda info: info and self.itemStarted.emit(*info))

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (QComboBox, QHBoxLayout, QHeaderView, QLabel, QListWidget, QListWidgetItem, QPushButton,
-                               QScrollArea, QSpinBox, QStackedWidget, QTableWidget, QTableWidgetItem,
+                               QScrollArea, QSizePolicy, QSpinBox, QStackedWidget, QTableWidget, QTableWidgetItem,
                                QVBoxLayout, QWidget)
 
 from app.learner_presets import PRESETS, apply_preset
@@ -18,7 +18,11 @@ from app.widgets.settings_form import SettingsForm
 #: Human names of the registered learners (the paper's methods).
 LEARNER_TITLES = {"fast": "fast (least squares)", "enac": "natural gradient (eNAC)", "pso": "PSO",
                   "ica": "ICA (imperialist)", "abc": "ABC (bee colony)", "cmaes": "CMA-ES"}
-TABLE_COLUMNS = ("method", "convergence %", "mean error %", "median %", "time s")
+#: The comparison table's headers: the numbers' in two short lines, so the learners' full names fit beside
+#: them in the left dock (one-line headers left the names "fast ..." and cut the time column).
+TABLE_COLUMNS = ("method", "conv.\n%", "mean\n%", "median\n%", "time\ns")
+COLUMN_TIPS = ("the learner", "convergence: joints with an error (NRMSE) of at most 5 %", "mean error (NRMSE) %",
+               "median error (NRMSE) %", "training time, seconds")
 
 
 class OptimiserPanel(QWidget):
@@ -51,12 +55,12 @@ class OptimiserPanel(QWidget):
                           "paper": "the seed paper's integration step (1 ms); about 10x slower"}[preset])
             b.clicked.connect(lambda _=False, p=preset: self.apply_preset(p))
             self.preset_buttons[preset] = b
-            presets.addWidget(b)
         defaults = QPushButton("defaults")
         defaults.setToolTip("the learner's default settings")
         defaults.clicked.connect(lambda: self.apply_preset(None))
         self.preset_buttons["defaults"] = defaults
-        presets.addWidget(defaults)
+        for b in self.preset_buttons.values():
+            presets.addWidget(_compact(b))
         presets.addStretch(1)
         scroll = QScrollArea()
         scroll.setWidget(self.stack)
@@ -64,6 +68,7 @@ class OptimiserPanel(QWidget):
         scroll.setMinimumHeight(160)
         self.seed_spin = QSpinBox()
         self.seed_spin.setRange(0, 2**31 - 1)
+        self.seed_spin.setToolTip("the random seed of training and comparison runs (same seed, same result)")
         self.train_button = QPushButton("Train selected motion")
         self.compare_list = QListWidget()
         for name in self.names:
@@ -76,6 +81,8 @@ class OptimiserPanel(QWidget):
         self.compare_button = QPushButton("Compare checked methods")
         self.table = QTableWidget(0, len(TABLE_COLUMNS))
         self.table.setHorizontalHeaderLabels(TABLE_COLUMNS)
+        for c, tip in enumerate(COLUMN_TIPS):
+            self.table.horizontalHeaderItem(c).setToolTip(tip)
         self.table.verticalHeader().setVisible(False)
         self.table.setEditTriggers(QTableWidget.NoEditTriggers)
         # Sized to its content: the header and one row per learner.
@@ -87,14 +94,19 @@ class OptimiserPanel(QWidget):
         row = QHBoxLayout()
         row.addWidget(QLabel("Method:"))
         row.addWidget(self.method_combo, 1)
-        row.addWidget(QLabel("seed"))
-        row.addWidget(self.seed_spin)
+        # The seed beside Train (the method row with it was wider than the dock: the seed was cut).
+        train_row = QHBoxLayout()
+        train_row.addWidget(self.train_button, 1)
+        train_row.addWidget(QLabel("seed"))
+        train_row.addWidget(self.seed_spin)
+        compare_label = QLabel("Comparison (same motion, each method's settings above):")
+        compare_label.setWordWrap(True)
         layout = QVBoxLayout(self)
         layout.addLayout(row)
         layout.addLayout(presets)
         layout.addWidget(scroll, 2)
-        layout.addWidget(self.train_button)
-        layout.addWidget(QLabel("Comparison (same motion, each method's settings above):"))
+        layout.addLayout(train_row)
+        layout.addWidget(compare_label)
         layout.addWidget(self.compare_list)
         layout.addWidget(self.compare_button)
         layout.addWidget(self.table, 1)
@@ -188,8 +200,15 @@ class OptimiserPanel(QWidget):
         if not names:
             self._model.report_error("compare: check at least one method")
             return
+        settings = {}
+        for name in names:
+            try:
+                settings[name] = self.settings_for(name)
+            except Exception as exc:   # a bad field: said like train says it, not a traceback
+                self._model.report_error(f"compare: {name} settings: {exc}", repr(exc))
+                return
         self.table.setRowCount(0)
-        self._model.compare({n: self.settings_for(n) for n in names}, seed=self.seed_spin.value())
+        self._model.compare(settings, seed=self.seed_spin.value())
 
     def _add_row(self, row) -> None:
         r = self.table.rowCount()
@@ -198,3 +217,10 @@ class OptimiserPanel(QWidget):
                   f"{row.mean_nrmse:.2f}", f"{row.median_nrmse:.2f}", f"{row.seconds:.2f}")
         for c, text in enumerate(values):
             self.table.setItem(r, c, QTableWidgetItem(text))
+
+
+def _compact(button: QPushButton) -> QPushButton:
+    """A button as narrow as its text: the style's 80 px minimum per button clipped the preset row."""
+    button.setMinimumWidth(button.fontMetrics().horizontalAdvance(button.text()) + 16)
+    button.setSizePolicy(QSizePolicy.Preferred, button.sizePolicy().verticalPolicy())
+    return button

@@ -39,8 +39,7 @@ class ShowPanel(QWidget):
         self.picker.currentTextChanged.connect(self._fill_timeline)
         self.output.currentIndexChanged.connect(lambda _i: setattr(show_model, "output_spec",
                                                                    self.output.currentData() or "none"))
-        self.play_button.clicked.connect(lambda: self.shows.play(self.picker.currentText())
-                                         and self.status.setText(f"playing {self.picker.currentText()}"))
+        self.play_button.clicked.connect(self._play)
         self.stop_button.clicked.connect(show_model.stop)
         self.sound_button.clicked.connect(self._choose_sound)
         self.devices_button.clicked.connect(self.find_devices)
@@ -78,6 +77,11 @@ class ShowPanel(QWidget):
         if name:
             self.timeline.addItems(self.shows.describe(name))
 
+    def _play(self) -> None:
+        name = self.picker.currentText()
+        # a refusal is reported by the model (banner, Errors); the line must not keep an old "show ended"
+        self.status.setText(f"playing {name}" if self.shows.play(name) else f"{name}: not played (see the error)")
+
     def _item_started(self, index: int, name: str) -> None:
         self.timeline.setCurrentRow(index)
         self.status.setText(f"item {index + 1}: {name}")
@@ -87,7 +91,10 @@ class ShowPanel(QWidget):
         if name not in self.shows.library:
             self.status.setText("pick a motion to give it a soundtrack")
             return
-        path, _ = QFileDialog.getOpenFileName(self, f"Soundtrack for {name}", "",
+        from app.widgets.library_panel import start_dir
+
+        # the library's folder, else home, like every other dialog (not the folder the app started in)
+        path, _ = QFileDialog.getOpenFileName(self, f"Soundtrack for {name}", start_dir(self.shows.app),
                                               "Sound files (*.wav *.flac *.ogg *.mp3)")
         if path and self.shows.set_sound(name, path):
             self.status.setText(f"{name}: soundtrack set (save the library to keep it)")

@@ -59,7 +59,9 @@ class SkeletonPanel(QWidget):
         self.source_combo = QComboBox()
         self.source_combo.addItems(SOURCE_KINDS)
         self.argument_edit = QLineEdit()
-        self.argument_edit.setPlaceholderText("file path, host:port or camera index (demo: optional demo:// URL)")
+        self.argument_edit.setPlaceholderText("file path, host:port or camera index")
+        self.argument_edit.setToolTip("file: a path; osc, udp: host:port; camera: its index; "
+                                      "demo: an optional demo:// URL")
         self.browse_button = QPushButton("Browse...")
         self.use_button = QPushButton("Use source")
         self.state_label = QLabel()
@@ -69,10 +71,11 @@ class SkeletonPanel(QWidget):
         self.state_label.setFixedHeight(self.state_label.fontMetrics().height() + 6)
         self.front = _View("front", "left-right")
         self.side = _View("side", "depth")
+        # The text field on its own row: beside the selector and two buttons, the left dock left it
+        # about 50 px ("file pa...").
         top = QHBoxLayout()
         top.addWidget(QLabel("Source:"))
-        top.addWidget(self.source_combo)
-        top.addWidget(self.argument_edit, 1)
+        top.addWidget(self.source_combo, 1)
         top.addWidget(self.browse_button)
         top.addWidget(self.use_button)
         views = QHBoxLayout()
@@ -80,6 +83,7 @@ class SkeletonPanel(QWidget):
         views.addWidget(self.side.widget)
         layout = QVBoxLayout(self)
         layout.addLayout(top)
+        layout.addWidget(self.argument_edit)
         layout.addWidget(self.state_label)
         layout.addLayout(views, 1)
         self.use_button.clicked.connect(self._use)

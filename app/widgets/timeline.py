@@ -72,8 +72,10 @@ class TimelinePanel(QWidget):
         self.end_line.hide()
         self._regions: list = []
         self.info_label = QLabel("Select a trained motion to see it here.")
-        # A long line never widens the window: it is cut at the dock's edge (the full text is the tooltip).
+        # A long line never widens the window: it wraps at the dock's edge (cut there, it lost the
+        # end of the sentence, "...Hold keeps"); the full text is the tooltip too.
         self.info_label.setSizePolicy(QSizePolicy.Ignored, QSizePolicy.Preferred)
+        self.info_label.setWordWrap(True)
 
         self.trim_joint = QComboBox()
         self.trim_joint.addItems(self.joint_names)

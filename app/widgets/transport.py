@@ -8,6 +8,8 @@ slider has a reset button; the values are remembered (QSettings,
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (QComboBox, QGridLayout, QHBoxLayout, QLabel, QPushButton, QSlider, QToolButton,
@@ -23,6 +25,13 @@ SLIDERS = {
 
 #: The sound selector's "record no sound" entry.
 NO_SOUND = "no sound"
+
+#: Buttons per row: three fit the bottom-left dock at 1600x1000 (four needed a horizontal scrollbar).
+BUTTON_COLUMNS = 3
+
+#: Seconds after a click on Hold before the button follows the engine again: the command is queued,
+#: and the engine's state must not undo the click before the engine has had it.
+HOLD_SETTLE_S = 1.0
 
 
 class TransportBar(QWidget):
@@ -50,12 +59,13 @@ class TransportBar(QWidget):
         self.finish_button = QPushButton("Finish")
         self.finish_button.setToolTip("leave the loop at its phase and play the outro, then hold the last pose")
         self.section_label = QLabel("section: -")
+        self._hold_clicked_at = float("-inf")
         self.buttons = QGridLayout()
         for k, b in enumerate((self.record_button, self.train_button, self.mirror_button, self.play_once_button,
                                self.loop_button, self.blend_button, self.stop_button, self.hold_button,
                                self.finish_button)):
             b.setMinimumHeight(30)
-            self.buttons.addWidget(b, k // 4, k % 4)
+            self.buttons.addWidget(b, k // BUTTON_COLUMNS, k % BUTTON_COLUMNS)
         grid = QGridLayout()
         self.sliders: dict[str, QSlider] = {}
         self.value_labels: dict[str, QLabel] = {}
@@ -82,11 +92,16 @@ class TransportBar(QWidget):
             self._show(name, default)
         self.reset_offsets_button = QPushButton("Reset all offsets")
         row = len(SLIDERS)
+        # The joint selector spans the slider's row to the right edge, and Reset all offsets sits
+        # beside the list of offsets: beside the selector, the two set the Transport's width
+        # (a horizontal scrollbar that hid the reset buttons).
         grid.addWidget(QLabel("joint"), row, 0)
-        grid.addWidget(self.offset_joint, row, 1)
-        grid.addWidget(self.reset_offsets_button, row, 2, 1, 2)
+        grid.addWidget(self.offset_joint, row, 1, 1, 3)
         self.offsets_label = QLabel()
         self.offsets_label.setWordWrap(True)
+        offsets_row = QHBoxLayout()
+        offsets_row.addWidget(self.offsets_label, 1)
+        offsets_row.addWidget(self.reset_offsets_button, 0, Qt.AlignTop)
         # Sound recorded with each take (the microphone, a file, a phone's WAV stream).
         self.sound_input = QComboBox()
         self.sound_input.setEditable(True)
@@ -101,7 +116,7 @@ class TransportBar(QWidget):
         layout.addLayout(sound_row)
         layout.addWidget(self.section_label)
         layout.addLayout(grid)
-        layout.addWidget(self.offsets_label)
+        layout.addLayout(offsets_row)
         layout.addStretch(1)
         self.record_button.toggled.connect(self._record)
         self.sound_input.currentTextChanged.connect(self._sound_chosen)
@@ -117,24 +132,39 @@ class TransportBar(QWidget):
         self.reset_offsets_button.clicked.connect(self.reset_offsets)
         model.recordingChanged.connect(self._recording_changed)
         model.engineChanged.connect(self._resend)
+        # One training at a time: the Optimiser's buttons are disabled the same way.
+        model.trainingStarted.connect(self._training_started)
+        model.trainingEnded.connect(self._training_ended)
         self._show_offsets()
+
+    # --- training (bound methods: a closed panel is disconnected from the model) ----------
+    def _training_started(self, _what: str) -> None:
+        self.train_button.setEnabled(False)
+
+    def _training_ended(self) -> None:
+        self.train_button.setEnabled(True)
 
     # --- sustain ------------------------------------------------------------------------
     def _hold(self, on: bool) -> None:
+        self._hold_clicked_at = time.monotonic()
         if not self._model.hold_loop(on) and on:
             # nothing to hold: the button must not claim a hold (the status bar says why)
-            self.hold_button.blockSignals(True)
-            self.hold_button.setChecked(False)
-            self.hold_button.blockSignals(False)
+            self._show_hold(False)
 
     def _finish(self) -> None:
-        self.hold_button.blockSignals(True)
-        self.hold_button.setChecked(False)
-        self.hold_button.blockSignals(False)
+        self._hold_clicked_at = time.monotonic()
+        self._show_hold(False)
         self._model.finish()
 
+    def _show_hold(self, held: bool) -> None:
+        """Set the Hold toggle without sending a command (the engine already is in that state)."""
+        if self.hold_button.isChecked() != held:
+            self.hold_button.blockSignals(True)
+            self.hold_button.setChecked(held)
+            self.hold_button.blockSignals(False)
+
     def refresh(self, frame: int = 0) -> None:
-        """From the window's frame timer: the playing section (3 times a second)."""
+        """From the window's frame timer: the playing section and the hold (3 times a second)."""
         if frame % 10 or not self.isVisible():
             return
         engine = self._model.engine
@@ -144,6 +174,9 @@ class TransportBar(QWidget):
         text = f"section: {section}{' (held)' if held else ''}" if section else f"section: - ({st.mode if st else 'no engine'})"
         if self.section_label.text() != text:
             self.section_label.setText(text)
+        # The toggle shows the engine's hold (a Loop play, a show), not only the last click.
+        if time.monotonic() - self._hold_clicked_at >= HOLD_SETTLE_S:
+            self._show_hold(held and st.mode == "play")
 
     # --- sliders -------------------------------------------------------------------------
     def _show(self, name: str, v: int) -> None:
