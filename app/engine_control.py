@@ -54,6 +54,15 @@ class EngineControl(QObject):
         self.host.estop_reason_on_start = lambda: self.estop_reason if self.estop_latched else None
         self.telemetry = Telemetry(len(self.profile.joints))
         self._pending_play = None
+        document.motionRenamed.connect(self._motion_renamed)
+
+    def _motion_renamed(self, old: str, new: str) -> None:
+        # The engine's label, Hold, Blend, the playhead and the demonstration trace find it by name.
+        if self.playing_name == old:
+            self.playing_name = new
+        engine = self.host.engine
+        if engine is not None:
+            self._watch(engine.rename_playing(old, new), "rename")
 
     def _on_engine_event(self, state) -> None:
         # Engine thread: keep it cheap, hand over to the GUI thread.

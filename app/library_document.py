@@ -37,10 +37,13 @@ class LibraryDocument(QObject):
         Motions were added, removed, renamed, trained, trimmed, or another library opened.
     selectionChanged(str)
         The selected motion ("" for none).
+    motionRenamed(str, str)
+        A motion was renamed (old, new): what shows it by name follows.
     """
 
     libraryChanged = Signal()
     selectionChanged = Signal(str)
+    motionRenamed = Signal(str, str)
 
     def __init__(self, hub, profile: RobotProfile, parent: QObject | None = None) -> None:
         super().__init__(parent)
@@ -151,6 +154,7 @@ class LibraryDocument(QObject):
             return False
         if self.selected == old:
             self.selected = new
+        self.motionRenamed.emit(old, new)
         self.libraryChanged.emit()
         self.selectionChanged.emit(self.selected or "")
         return True

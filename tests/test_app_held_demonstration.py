@@ -37,3 +37,25 @@ def test_the_demonstration_in_a_held_loop_is_the_loops_at_the_same_phase(qtbot):
         assert np.mean(gaps) < 2.0 and np.max(gaps) < 6.0     # the amplitude is 15 degrees, the raise 80
     finally:
         model.shutdown()
+
+
+def test_a_motion_renamed_while_it_plays_keeps_its_name_everywhere(qtbot):
+    # The engine kept the old name: the status line, Hold ("nothing is playing"), Blend, the
+    # playhead and the demonstration trace all lost the motion after a rename.
+    from app.model import AppModel
+
+    model = AppModel("bioloid", preview=False)
+    try:
+        model.host.configure(None).result(60)            # an engine with no sink: nothing to connect
+        motion = synthetic_motion(freq_hz=1.0, duration=4.0)
+        model.library.add(Motion(name="wave", model=motion, trajectories={"robot": synthetic_trajectory(motion, 50.0)}))
+        model.select("wave")
+        model.play_selected(True)
+        qtbot.waitUntil(lambda: model.host.engine.state.motion == "wave", timeout=30000)
+        assert model.rename_motion("wave", "big wave")
+        qtbot.waitUntil(lambda: model.host.engine.state.motion == "big wave", timeout=30000)
+        assert model.playing_name == "big wave"
+        st = model.host.engine.state
+        assert model.demonstration_at(st.motion, st.motion_time, st.section) is not None
+    finally:
+        model.shutdown()

@@ -101,6 +101,17 @@ class EngineCommands:
         """Let the playing motion finish: end the loop at its demonstrated phase, play the outro, then hold."""
         return self._submit(self._do_finish)
 
+    def rename_playing(self, old: str, new: str) -> Future:
+        """The motion playing as ``old`` is called ``new`` from now on (a library rename); nothing moves.
+
+        Allowed while the stop is latched: it is a label, not a command to the robot.
+        """
+        return self._submit(lambda: self._do_rename(str(old), str(new)))
+
+    def _do_rename(self, old: str, new: str) -> None:
+        if isinstance(self._source, PlayerTargets) and self._source.name == old:
+            self._source.name = new
+
     def set_amplitude(self, k: float) -> Future:
         return self._submit(lambda: self._modulate("amplitude", float(k)))
 
