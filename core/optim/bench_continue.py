@@ -92,7 +92,8 @@ def run_clip(path: str, optimizers: list[str], seed: int, robot: str, train_frac
     from core.optim.base import fit
     from core.optim.data import clip_trajectory
     from core.optim.metrics import oscillator_part, rhythm_share
-    from core.upg.rollout import rollout_motion
+    from core.playback.offline import commanded_path
+    from core.robot import load_profile
 
     rows: list[dict] = []
     failures: list[dict] = []
@@ -101,24 +102,33 @@ def run_clip(path: str, optimizers: list[str], seed: int, robot: str, train_frac
         split = split_clip(traj, train_fraction, window_end)
     except Exception as exc:  # noqa: BLE001 - one unreadable clip is reported, the run goes on
         return [], [{"clip": path, "method": None, "error": f"{type(exc).__name__}: {exc}"}]
-    if not split.scored:
-        return [], []
+    if not split.scored:      # the same for every method: counted and said by run()
+        return [], [{"clip": path, "method": None, "error": "no scored joint (nothing moves >= 10 degrees)",
+                     "unscored": True}]
+    profile = load_profile(robot)
     times = split.times
     fine = fine_grid(split)
     train = split.training()
     n_valid = {traj.joints[k]: int(train.valid[:, k].sum()) for k in split.scored}
     for name in optimizers:
+        t0 = time.perf_counter()
         try:
-            t0 = time.perf_counter()
             motion = fit(train, name, seed=seed)
             elapsed = time.perf_counter() - t0
-            fine_pred = rollout_motion(motion, fine, motion.dt)
+            # What the robot is commanded with the loop held (play --sustain, the GUI's Hold): the
+            # engine's player through the safety layer, at the engine's rate (core.playback.offline).
+            fine_pred = commanded_path(motion, profile, fine, hold=True)
             cols = [motion.joint_names.index(j) if j in motion.joint_names else -1 for j in traj.joints]
             full = np.column_stack([fine_pred[:, c] if c >= 0 else np.full(fine.size, np.nan) for c in cols])
             osc = oscillator_part(motion, times[:split.n_train])
         except Exception as exc:  # noqa: BLE001
             failures.append({"clip": path, "method": name, "error": f"{type(exc).__name__}: {exc}",
                              "trace": traceback.format_exc(limit=3)})
+            # Every trial counts: a failed clip scores its joints as lost (NRMSE inf, rhythm not kept).
+            lost = np.full((times.size, len(traj.joints)), np.nan)
+            for jc in score_prediction(split, lost):
+                jc.samples = n_valid[jc.joint]
+                rows.append(_row(name, path, jc, time.perf_counter() - t0))
             continue
         for jc in score_prediction(split, full[:times.size], fine, full):
             k = traj.joints.index(jc.joint)
@@ -149,7 +159,8 @@ def summarize_rows(results: list[dict], methods: list[str]) -> list[dict]:
     """One row per method with the figures ``--json`` promises (medians over scored joints)."""
 
     def med(values):
-        v = np.asarray([x for x in values if x is not None and np.isfinite(x)], dtype=np.float64)
+        # None and NaN: the figure does not apply; inf (a lost prediction) counts, as the worst
+        v = np.asarray([x for x in values if x is not None and not np.isnan(x)], dtype=np.float64)
         return float(np.median(v)) if v.size else float("nan")
 
     out = []
@@ -243,14 +254,19 @@ def run_continue_bench(args: argparse.Namespace) -> int:
                 _progress(i + 1, len(clips), t0)
     rows = summarize_rows(results, names + list(BASELINES))
     print(format_table(rows))
+    unscored = [f for f in failures if f.get("unscored")]
+    failures = [f for f in failures if not f.get("unscored")]
     for fail in failures:
-        print(f"FAILED {fail['method'] or 'load'} on {fail['clip']}: {fail['error']}")
-    print(f"{len(clips)} clips, {len(failures)} failures, wall time {time.perf_counter() - t0:.1f} s "
-          f"on {platform.machine()} ({args.jobs} jobs)")
+        print(f"FAILED {fail['method'] or 'load'} on {fail['clip']}: {fail['error']}"
+              + (" (its joints count as lost)" if fail["method"] else ""))
+    print(f"{len(clips)} clips ({len(unscored)} with no scored joint, left out for every method), "
+          f"{len(failures)} failures, wall time {time.perf_counter() - t0:.1f} s on {platform.machine()} "
+          f"({args.jobs} jobs)")
     if args.json:
         from core.io.atomic import atomic_write_text
 
-        doc = {"rows": rows, "clips": len(clips), "failures": failures, "settings": settings,
+        doc = {"rows": rows, "clips": len(clips), "clips_unscored": [f["clip"] for f in unscored],
+               "failures": failures, "settings": settings,
                "train_fraction": args.train_fraction, "window_end": args.window_end, "seed": args.seed,
                "robot": args.robot, "trajectories": results}
         atomic_write_text(args.json, json.dumps(_finite(doc), indent=1, default=_json_default, allow_nan=False))

@@ -180,7 +180,10 @@ def score_prediction(split: Split, prediction: np.ndarray, fine_times: np.ndarra
         ok = ok_all[w]
         pred = prediction[w, k]
         if not ok.any() or not np.all(np.isfinite(pred[ok])):
-            out.append(JointContinuation(name, float("inf"), float("inf"), float("inf"), rng, False))
+            # A lost prediction scores as the worst: whether the joint moves is the demonstration's
+            # to say (said by the prediction, a lost joint left the rhythm-kept count, which rose)
+            moving = bool(ok.any() and np.std(demo[ok]) >= MOVING_STD_DEG)
+            out.append(JointContinuation(name, float("inf"), float("inf"), float("inf"), rng, moving))
             continue
         d, p = demo[ok], pred[ok]
         nrmse = 100.0 * float(np.sqrt(np.mean((p - d) ** 2))) / rng
