@@ -58,7 +58,7 @@ def test_bench_learn_prints_table_and_writes_json(msr_dir, tmp_path):
     proc = _run("bench", "learn", str(msr_dir), "--optimizers", "fast", "--subjects", "5", "--actions", "1",
                 "--jobs", "2", "--json", str(out))
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "conv. rate %" in proc.stdout and "held-out subjects" in proc.stdout
+    assert "conv. rate %" in proc.stdout and "not held out" in proc.stdout
     doc = json.loads(out.read_text())
     (row,) = doc["rows"]
     assert set(row) >= {"method", "convergence_rate", "mean_nrmse", "median_nrmse", "train_time_median_s",

@@ -9,9 +9,11 @@ settings (fixed before the run) and the given seed; the motion is rolled out
 of the same fit is reported beside it (``cpu median``), since on a shared
 machine the wall time also counts other programs' turns on the cores.
 
-The learners' settings were chosen on subjects 1-3 (:data:`TUNED_SUBJECTS`);
-the table is printed for all clips and, separately, for the held-out subjects
-(the paper's "average test error").
+The learners' first settings were chosen on subjects 1-3 (:data:`TUNED_SUBJECTS`);
+the table is printed for all clips and, separately, for subjects 4 and 5. Since
+23 Dec the structure's changes were judged on all five subjects' figures too, so
+subjects 4-5 are no longer a held-out test (the table says so): the test of
+generalisation is the same command on recordings the project does not have.
 
 Each trajectory also gets its rhythm share (:func:`core.optim.metrics.rhythm_share`:
 how much of the band-passed waving the oscillators carry); each row gives its
@@ -33,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-#: Subjects the default settings were tuned on; the others are held out.
+#: Subjects the first default settings were tuned on (later changes looked at all five: see the module docstring).
 TUNED_SUBJECTS = (1, 2, 3)
 _NAME = re.compile(r"a(\d+)_s(\d+)_e(\d+)_skeleton3D\.txt$")
 PAPER = {"enac": ("NLUPGNN (paper)", 93.0, 4.4, 13.3 * 60), "ica": ("UPGNN + ICA (paper)", 89.0, 10.31, 5 * 60),
@@ -274,7 +276,8 @@ def run_learn_bench(args: argparse.Namespace) -> int:
     held = [r for r in results if r["subject"] is not None and r["subject"] not in TUNED_SUBJECTS]
     rows_held = table_rows(held, names) if held else []
     if held:
-        print(format_table(rows_held, f"\nheld-out subjects (settings tuned on {TUNED_SUBJECTS}):"))
+        print(format_table(rows_held, f"\nsubjects other than {TUNED_SUBJECTS} (not held out: later setting changes "
+                                      "were judged on every subject's figures too):"))
     paper = [{"method": PAPER[n][0], "convergence_rate": PAPER[n][1], "mean_nrmse": PAPER[n][2],
               "train_time_total_s": PAPER[n][3]} for n in names if n in PAPER]
     if paper:
