@@ -74,3 +74,13 @@ def test_the_offline_path_is_the_players_with_the_loop_held_after_the_engines_bl
     after_blend = t > 1.5                                       # the engine blends in from rest over 1 s
     assert np.abs(engine[after_blend] - player[after_blend]).max() < 1e-6
     assert np.abs(engine[t < 0.5] - player[t < 0.5]).max() > 1.0   # ... and it did blend: from rest
+
+
+def test_a_stiffness_the_learner_picked_is_counted_as_a_fitted_number():
+    from core.optim.base import fit
+    from core.optim.synthetic import synthetic_trajectory
+
+    picked = fit(synthetic_trajectory(), "fast")                   # default settings: b = 0, picked per joint
+    n = bench_continue.count_parameters(picked, "r_elbow")
+    picked.meta["settings"]["b"] = 20.0                             # as if the settings had given it
+    assert bench_continue.count_parameters(picked, "r_elbow") == n - 1

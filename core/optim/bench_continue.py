@@ -63,13 +63,17 @@ def count_parameters(motion, name: str) -> int:
     learner chose them (``meta["structure"]["learned_times"]``), not when they
     are a fixed grid; per oscillator its phase and its amplitude at each knot
     inside a rhythmic section (or at every knot, without sections), plus one
-    frequency per joint with oscillators. The rate constants (b, d, a, c) are
-    settings, not fitted, and are not counted.
+    frequency per joint with oscillators. The stiffness b counts when the learner
+    picked it for the joint (settings ``b = 0``: chosen from a grid by the
+    criterion, a fitted number); given in the settings, it and the other rate
+    constants (d, a, c) are settings and are not counted.
     """
     joint = motion.joint(name)
     disc, rhy = joint.discrete, joint.rhythmic
     learned_times = bool((motion.meta.get("structure") or {}).get("learned_times", False))
+    picked_b = (motion.meta.get("settings") or {}).get("b") == 0.0
     count = 1 + disc.goals.size + int(np.count_nonzero(disc.ramps))   # initial value, goals, ramp lengths
+    count += int(picked_b)
     times = set(disc.goal_times[1:].tolist())
     m = rhy.n_oscillators
     if m:
