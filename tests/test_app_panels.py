@@ -101,6 +101,8 @@ def test_the_loss_plot_ends_at_the_scored_result_and_empty_oscillator_plots_say_
                           omega=2 * np.pi, duration=2.0)
     model.trainingFinished.emit(TrainResult("fast", still, scores, 0.01))
     assert list(panel.result_point.yData) == [3.5] and "3.50 %" in panel.title_label.text()
+    model.trainingEnded.emit()          # the end redraws every plot: the star stays in view
+    _redraw(panel)
     lo, hi = panel.loss_plot.getViewBox().viewRange()[1]
     assert lo <= 3.5 <= hi
     assert "no oscillators" in panel.no_oscillators["f"].toPlainText()

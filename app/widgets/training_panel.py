@@ -102,6 +102,7 @@ class TrainingPanel(QWidget):
         super().__init__(parent)
         self._model = model
         self.title_label = QLabel("No training yet: record or select a motion, then Train.")
+        self.title_label.setWordWrap(True)   # a comparison's title is long: wrapped, it does not widen the dock
         self.progress_bar = QProgressBar()
         self.progress_bar.setRange(0, 1)
         self.progress_bar.setValue(0)
@@ -109,7 +110,7 @@ class TrainingPanel(QWidget):
         self.cancel_button.setEnabled(False)
         # The learners report their fit's own loss; the result is scored afterwards on the joints that
         # move >= 10 degrees (core.optim.metrics.score_motion), so the two may differ: both are shown.
-        self.loss_plot = _plot("loss (mean NRMSE %; star: the scored result)", "%")
+        self.loss_plot = _plot("loss, mean NRMSE % (star: result)", "%")
         self.freq_plot = _plot("oscillator frequencies", "Hz")
         self.amp_plot = _plot("oscillator amplitudes", "deg")
         self.error_plot = pg.PlotWidget(title="per-joint error (NRMSE %)")
@@ -209,9 +210,8 @@ class TrainingPanel(QWidget):
         for part in ("loss", "f", "a"):
             self._draw(part)
         if scores:
-            x, y = float(self._k + 1), float(np.mean([s.nrmse for s in scores]))
-            self.result_point.setData([x], [y])
-            self._ranges["loss"].fit(x, np.append(np.asarray(self.losses, dtype=float), y))
+            self.result_point.setData([float(self._k + 1)], [float(np.mean([s.nrmse for s in scores]))])
+            self._draw("loss")
         self._say_no_oscillators(getattr(result, "motion", None))
         self.error_plot.clear()
         if scores:
@@ -279,6 +279,9 @@ class TrainingPanel(QWidget):
             x = np.asarray(self.iterations, dtype=float)
             y = np.asarray(self.losses, dtype=float)
             self.loss_curve.setData(x, y, **_markers(x.size, "#c62828"))
+            star = self.result_point.yData
+            if star is not None and len(star):       # the scored result stays in view
+                x, y = np.append(x, self.result_point.xData), np.append(y, star)
             if x.size:
                 self._ranges["loss"].fit(x[-1], y)
             return
