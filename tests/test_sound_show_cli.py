@@ -131,3 +131,20 @@ def test_edit_flags_that_would_be_ignored_are_refused_and_nothing_changes(tmp_pa
         r = core("show", f"{lib_path}::wave", *args)
         assert r.returncode == 2 and message in r.stderr, (args, r.stderr)
         assert lib_path.read_bytes() == before and r.stdout == "", (args, r.stdout)
+
+
+def test_remove_sound_on_a_motion_without_one_writes_nothing(tmp_path):
+    # It rewrote the library and rotated its .bak: the backup of the version with the sound was lost.
+    lib_path = tmp_path / "l.upglib"
+    lib = Library(path=lib_path)
+    lib.add(Motion.from_model("wave", wave()))
+    lib.save()
+    lib.set_notes("wave", "again")
+    lib.save()
+    bak = lib_path.with_name(lib_path.name + ".bak")
+    before = lib_path.read_bytes(), bak.read_bytes()
+    r = core("show", f"{lib_path}::wave", "--remove-sound")
+    assert r.returncode == 0 and "has no soundtrack: nothing to remove" in r.stdout, r.stdout + r.stderr
+    assert (lib_path.read_bytes(), bak.read_bytes()) == before
+    r = core("show", f"{lib_path}::nosuch", "--remove-sound")
+    assert r.returncode == 2 and "nosuch" in r.stderr

@@ -46,9 +46,9 @@ def engine():
     e.shutdown()
 
 
-def listen(engine, path, motions=None):
+def listen(engine, path, motions=None, busy=None):
     src = FileInput(path, realtime=False)
-    vc = VoiceCommands(engine, motions or {}, src.samplerate, thresholds={"dance": 1e-40})
+    vc = VoiceCommands(engine, motions or {}, src.samplerate, thresholds={"dance": 1e-40}, busy=busy)
     src.add_listener(vc.listener)
     src.run()
     assert vc.wait_ack(vc._seq, timeout=120) is not None    # every block recognised
@@ -100,6 +100,18 @@ def test_a_motion_name_starts_it_only_when_armed(tmp_path, engine):
     events = listen(engine, path, {"dance": wave(name="dance")})
     assert [e.action for e in events] == ["play"]
     assert engine.wait_until(lambda s: s.mode == Mode.PLAY and s.motion == "dance", 10)
+
+
+def test_a_motion_name_is_refused_while_a_show_plays_and_the_stop_word_still_acts(tmp_path, engine):
+    # Started by voice during a show, a motion cut the show's item and its soundtrack.
+    busy = lambda: "a show is playing"                              # noqa: E731
+    events = listen(engine, utterance(tmp_path, "dance", "please dance", "en-us", 150),
+                    {"dance": wave(name="dance")}, busy=busy)
+    assert [(e.action, e.why) for e in events] == [("refused", "a show is playing")]
+    assert engine.state.mode != Mode.PLAY
+    events = listen(engine, utterance(tmp_path, "stop", "stop", "en-us", 150), {"dance": wave(name="dance")},
+                    busy=busy)
+    assert events and events[0].action == "estop" and "play" not in [e.action for e in events]
 
 
 def test_recognition_runs_in_its_own_process_and_a_bad_keyword_fails_there_clearly(engine):

@@ -13,6 +13,7 @@ import argparse
 import sys
 import tempfile
 import threading
+import time
 from pathlib import Path
 
 from core.errors import UPGError
@@ -149,6 +150,10 @@ def run(args: argparse.Namespace) -> int:
                 from core.sound.soundtrack import Soundtrack
 
                 sound = Soundtrack.from_file(args.set_sound) if args.set_sound else None   # checked first
+                if sound is None and name not in lib.sounds:
+                    lib.get(name)           # an unknown motion is still said as such
+                    print(f"{name!r} has no soundtrack: nothing to remove ({path} unchanged)")
+                    return 0
                 lib.set_sound(name, sound)
                 what = f"soundtrack {sound!r}" if sound else "no soundtrack"
             else:
@@ -232,8 +237,12 @@ def _play(args, lib, name: str) -> int:
                 done.set()
 
         try:
+            watch = None
             if args.voice_input:
-                voice = _start_voice(args, engine, lib)
+                # A motion started by voice would cut the show's item and its sound: only 'stop' acts meanwhile.
+                voice = _start_voice(args, engine, lib, busy=lambda: None if done.is_set() else
+                                     "a show is playing (a voice command would cut it; the stop word stops it)")
+                watch = VoiceWatch(voice.input)
             print(f"show {name!r}: {len(items)} item(s), about {sum(i.expected_s for i in items):.1f} s, on "
                   f"{', '.join(s.name for s in sinks)}, sound on {output.name if output else 'none'} "
                   f"(Ctrl-C: emergency stop)", flush=True)
@@ -242,7 +251,7 @@ def _play(args, lib, name: str) -> int:
             runner.start()
             total = sum(i.expected_s for i in items) + 2.0
             result = drive_engine(engine, total, args.status_every, lambda st: st.summary(),
-                                  before_rest=done.set)
+                                  before_rest=done.set, poll=watch)
         except BaseException:
             done.set()
             engine.shutdown()
@@ -269,7 +278,41 @@ def _report_written(output) -> None:
         print(f"warning: sound output: {output.error}", file=sys.stderr, flush=True)
 
 
-def _start_voice(args, engine, lib):
+class VoiceWatch:
+    """Says once when the voice input stops being heard: it ended, failed, or sent no audio for ``stall_s``.
+
+    The voice is an extra stop, never the only one; but an operator who counts on it must know
+    at once that it no longer listens (a phone's stream that dropped left the show playing on,
+    with no word). Used as ``drive_engine``'s ``poll`` (it never ends the run).
+    """
+
+    def __init__(self, source, stall_s: float = 2.0, clock=time.monotonic) -> None:
+        self.source, self.stall_s, self.clock = source, float(stall_s), clock
+        self.blocks, self.last = source.blocks, clock()
+        self.said = False
+
+    def __call__(self, _state=None) -> bool:
+        now = self.clock()
+        if self.source.blocks != self.blocks:
+            self.blocks, self.last = self.source.blocks, now
+        if self.said:
+            return False
+        why = None
+        if self.source.error:
+            why = self.source.error
+        elif not self.source.running:
+            why = "it ended"
+        elif now - self.last > self.stall_s:
+            why = f"no audio for {self.stall_s:g} s"
+        if why:
+            self.said = True
+            print(f"warning: the voice input {self.source.name} is no longer heard ({why}): the voice stop "
+                  "does not listen any more; Ctrl-C and `python -m core estop` still stop", file=sys.stderr,
+                  flush=True)
+        return False
+
+
+def _start_voice(args, engine, lib, busy=None):
     from core.sound.inputs import open_audio_input
     from core.sound.sync import play_with_sound
     from core.sound.voice import VoiceCommands
@@ -293,12 +336,13 @@ def _start_voice(args, engine, lib):
                           # A motion called by voice plays without its sound (the show's output stays the
                           # show's): said once below, not warned about at each call.
                           play=lambda n, m: play_with_sound(engine, m.played_model(), None, None, loop=False, name=n,
-                                                            warn_silent=False))
+                                                            warn_silent=False), busy=busy)
     for name, why in voice.skipped.items():
         print(f"  note: motion {name!r} is not a voice command: {why}; rename it to call it by voice", flush=True)
         motions.pop(name, None)
     src.add_listener(voice.listener)
     src.start()
+    voice.input = src
     print(f"  voice commands on {src.name}: '{args.stop_word}' latches the emergency stop; "
           f"{', '.join(repr(n) for n in motions) or 'no motion names'} start motions while armed "
           f"(without their soundtracks)", flush=True)

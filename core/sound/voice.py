@@ -57,13 +57,17 @@ class VoiceCommands:
         How a motion is started (default ``engine.play(motion, name=name)``; a show passes its soundtrack player).
     on_event : callable ``(VoiceEvent) -> None``, optional
         Told of every keyword heard (log, GUI).
+    busy : callable ``() -> str or None``, optional
+        Why a motion name may not start its motion now (None: it may); the stop word always acts.
+        A show passes one: a motion started by voice cut the show's item and its soundtrack.
     """
 
     def __init__(self, engine: Any, motions: Mapping[str, Any], samplerate: int,
                  stop_words: tuple[str, ...] = (STOP_WORD,), play: Callable[[str, Any], Any] | None = None,
                  on_event: Callable[[VoiceEvent], None] | None = None,
-                 thresholds: Mapping[str, float] | None = None):
+                 thresholds: Mapping[str, float] | None = None, busy: Callable[[], str | None] | None = None):
         self.engine = engine
+        self._busy = busy or (lambda: None)
         # Phrases are compared with what the spotter reports: lower case, words joined by one space.
         self.motions = {_phrase(k): v for k, v in motions.items()}
         self.stop_words = tuple(_phrase(w) for w in stop_words)
@@ -155,6 +159,9 @@ class VoiceCommands:
         if self.engine.state.estop_latched:
             return self._record(VoiceEvent(keyword, "refused", now, "emergency stop latched: re-arm first "
                                            "(a voice command never re-arms)"))
+        busy = self._busy()
+        if busy:
+            return self._record(VoiceEvent(keyword, "refused", now, busy))
         self._play(keyword, motion)
         return self._record(VoiceEvent(keyword, "play", now))
 
