@@ -29,6 +29,65 @@ from core.sound.soundtrack import SoundError, Soundtrack
 #: Frames per block (about 23 ms at 44.1 kHz, 21 ms at 48 kHz).
 BLOCK_FRAMES = 1024
 
+#: The software string (RIFF INFO ``ISFT``) of every WAV this output writes: only a file carrying it is
+#: replaced or removed, so a recording, a soundtrack or a library named by mistake is never overwritten.
+WAV_MARK = "UPG Puppetry sound output"
+
+
+def numbered_path(path: Path, k: int) -> Path:
+    """The file of the ``k``-th sound (k >= 2) started on an output to ``path``: ``NAME.k.wav``."""
+    return path.with_name(f"{path.stem}.{k}{path.suffix}")
+
+
+def numbered_siblings(path: Path) -> list[Path]:
+    """The existing ``NAME.K.wav`` (K >= 2) beside ``path``, by K: an earlier run's later items."""
+    head, tail = f"{path.stem}.", path.suffix
+    found = []
+    try:
+        entries = list(path.parent.iterdir())   # not glob: a name may hold glob's [ ] * ?
+    except OSError:
+        return []
+    for p in entries:
+        k = p.name[len(head):len(p.name) - len(tail)]
+        if p.name.startswith(head) and p.name.endswith(tail) and k.isdigit() and int(k) >= 2 \
+                and p.name == numbered_path(path, int(k)).name:
+            found.append((int(k), p))
+    return [p for _, p in sorted(found)]
+
+
+def _is_riff_wave(path: Path) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(12)
+    except OSError:
+        return False
+    return head[:4] == b"RIFF" and head[8:12] == b"WAVE"
+
+
+def written_by_us(path: Path) -> bool:
+    """``path`` is a RIFF/WAVE file that a :class:`WavFileOutput` wrote (it carries :data:`WAV_MARK`)."""
+    import soundfile
+
+    if not _is_riff_wave(path):      # checked first: libsndfile would open other formats too
+        return False
+    try:
+        with soundfile.SoundFile(str(path)) as f:
+            return f.format == "WAV" and (f.software or "").startswith(WAV_MARK)
+    except Exception:  # noqa: BLE001 - unreadable or not audio: not ours
+        return False
+
+
+def wav_target_problem(path: Path) -> str | None:
+    """Why the WAV output may not write ``path`` (it exists and is not a WAV this output wrote), or None."""
+    if not path.exists() and not path.is_symlink():
+        return None
+    if not path.is_file():
+        return f"{path} exists and is not a file"
+    if written_by_us(path):
+        return None
+    what = "a WAV file this program's sound output did not write" if _is_riff_wave(path) else "not a WAV file"
+    return f"{path} exists and is {what}: refused, it would be overwritten (remove it or choose another name)"
+
 
 class WavFileOutput:
     """Writes the sound being played into a WAV file, at a device's pace.
@@ -38,6 +97,9 @@ class WavFileOutput:
     path : str or Path
         WAV file written (replaced) by the first :meth:`start`; the sounds started after it (the next
         items of a show) go to ``NAME.2.wav``, ``NAME.3.wav`` ...; 16-bit PCM, each sound's rate and channels.
+        Only a missing file or one this output wrote (:data:`WAV_MARK`) is replaced (:class:`SoundError`
+        otherwise), and the first start removes the ``NAME.K.wav`` an earlier run wrote, so the files
+        beside ``path`` are this run's (``written`` lists them).
     block_frames : int
         Frames per device block.
     buffer_blocks : int
@@ -83,13 +145,19 @@ class WavFileOutput:
         self.stop()
         self.join()
         info = sound.info
+        target = self.path if self.starts == 0 else numbered_path(self.path, self.starts + 1)
+        problem = wav_target_problem(target)   # checked again here: the file may have appeared since
+        if problem:
+            raise SoundError(problem)
+        if self.starts == 0:
+            self._remove_stale_siblings()
         self.starts += 1
-        target = self.path if self.starts == 1 else self.path.with_name(f"{self.path.stem}.{self.starts}{self.path.suffix}")
         try:
             self._file = soundfile.SoundFile(str(target), "w", samplerate=info.samplerate,
                                              channels=info.channels, subtype="PCM_16", format="WAV")
         except Exception as exc:  # noqa: BLE001 - libsndfile and the OS report several types
             raise SoundError(f"{target}: cannot write the WAV output ({exc})") from None
+        self._file.software = WAV_MARK    # before the first frame, so libsndfile puts it in the header
         self.written.append(target)
         self.clock = AudioClock(info.samplerate, self.block_frames)
         self._blocks = sound.blocks(self.block_frames)
@@ -102,6 +170,16 @@ class WavFileOutput:
             self._thread = threading.Thread(target=self._run, name="wav-output", daemon=True)
             self._thread.start()
         return self.clock
+
+    def _remove_stale_siblings(self) -> None:
+        # An earlier run's NAME.K.wav beyond this run's items would pass for this run's sound: removed
+        # (only those this output wrote; any other file is left, and refused if this run reaches it).
+        for p in numbered_siblings(self.path):
+            if written_by_us(p):
+                try:
+                    p.unlink()
+                except OSError as exc:
+                    raise SoundError(f"{p}: cannot remove an earlier run's WAV output ({exc.strerror})") from None
 
     def stop(self) -> None:
         """Stop playing (any thread, never blocks); the file is closed by the output's thread."""
@@ -215,9 +293,10 @@ def build_output(spec: str):
     Raises
     ------
     SoundError
-        Unknown kind (the message lists the kinds), a WAV output without a path, or one
-        whose folder does not exist or is not writable (checked before a show starts, not
-        found out when the first sound begins).
+        Unknown kind (the message lists the kinds), a WAV output without a path, one not named
+        ``*.wav``, one whose folder does not exist or is not writable, or one that would replace a
+        file (``FILE`` or a ``FILE.K.wav`` beside it) that is not a WAV this output wrote (checked
+        before a show starts, not found out when the first sound begins).
     """
     from core.io.atomic import output_folder_problem
 
@@ -229,7 +308,7 @@ def build_output(spec: str):
         if not rest:
             raise SoundError(f"--audio {spec!r}: 'wav' needs a file, e.g. wav:out.wav")
         path = Path(rest).expanduser()
-        problem = output_folder_problem(path)
+        problem = _wav_suffix_problem(path) or output_folder_problem(path) or _wav_files_problem(path)
         if problem:
             raise SoundError(f"--audio {spec!r}: {problem}")
         return WavFileOutput(path)
@@ -238,3 +317,19 @@ def build_output(spec: str):
 
         return PortAudioOutput(rest or None)
     raise SoundError(f"--audio {spec!r}: expected wav:FILE, portaudio[:DEVICE] or none")
+
+
+def _wav_suffix_problem(path: Path) -> str | None:
+    # a slip such as wav:show.upglib would replace the library with sound
+    if path.suffix.lower() != ".wav":
+        return f"{path}: a WAV output's file must end in .wav"
+    return None
+
+
+def _wav_files_problem(path: Path) -> str | None:
+    """Why ``path`` or a ``NAME.K.wav`` beside it may not be replaced (not a WAV this output wrote), or None."""
+    for p in [path, *numbered_siblings(path)]:
+        problem = wav_target_problem(p)
+        if problem:
+            return problem
+    return None
