@@ -9,11 +9,16 @@ listed in the clip's ``meta["lost_spans"]``.
 the sound beside the skeleton, aligned to it on the host clock
 (:mod:`core.sound.take_audio`): the library motion's soundtrack, or ``OUT.wav``
 next to a file.
+
+Ctrl-C (or SIGTERM, SIGHUP) ends the take early and saves it as a normal end
+does (exit code 0; ``--seconds inf`` records until then). A second one during
+the save abandons it (atomic: OUT is left as it was) for a rescue CSV, exit 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 from core.errors import UPGError
@@ -26,7 +31,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--source", default="demo://", metavar="URL",
                    help="demo:// (default), file://PATH[?loop=1&rate=1], udp://HOST:PORT, "
                         "osc://HOST:PORT[?format=osceleton|nimate|dpkinect], camera://INDEX?model=PATH")
-    p.add_argument("--seconds", type=float, required=True, help="how long to record (a play-once file may end sooner)")
+    p.add_argument("--seconds", type=float, required=True,
+                   help="how long to record (a play-once file may end sooner; inf: until Ctrl-C); "
+                        "Ctrl-C ends the take early and saves it")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="OUT.csv, OUT.txt (MSR) or LIB::NAME")
     p.add_argument("--audio-input", default=None, metavar="SRC",
                    help="also record sound: mic, mic:DEVICE, file:PATH or http://PHONE:PORT/audio.wav (a phone "
@@ -59,6 +66,27 @@ def run(args: argparse.Namespace) -> int:
     source = open_source(args.source)
     name = args.output.rpartition("::")[2] if "::" in args.output else "recording"
     recorder = Recorder(source, autosave_dir=args.autosave_dir, name=name)
+    clip = None
+    try:
+        clip, sound, stopped_by = _record(recorder, source, audio, take, args)
+        where = _save_or_rescue(recorder, clip, args.output, name, sound)
+    except KeyboardInterrupt as exc:
+        # A second Ctrl-C (during the save), or one before recording began: keep what there is, then end.
+        return _interrupted(recorder, clip, args.output, name, exc)
+    finally:
+        if take is not None:
+            take.close()
+    recorder.discard_autosave()
+    spans = clip.meta["lost_spans"]
+    ended = f" (ended early by {stopped_by})" if stopped_by else ""
+    _say(f"{clip.n_frames} frames, {clip.duration:.2f} s{ended}, {len(clip.meta['lost_frames'])} lost in "
+         f"{len(spans)} span(s); {source.stats().summary()} -> {where}")
+    # 0 after Ctrl-C too: ending a take with Ctrl-C (e.g. ``--seconds inf``) is a normal end, and it was saved.
+    return 0
+
+
+def _record(recorder, source, audio, take, args: argparse.Namespace) -> tuple:
+    """Record until the time is up, a play-once source ends or a stop signal: ``(clip, sound, stopped_by)``."""
     sound = None
     try:
         if audio is not None:
@@ -66,41 +94,93 @@ def run(args: argparse.Namespace) -> int:
         recorder.start()
         print(f"recording {args.source}{' and ' + audio.name if audio is not None else ''} for "
               f"{args.seconds:g} s ...", flush=True)
-        end = time.monotonic() + args.seconds
-        while time.monotonic() < end and not recorder.wait_finished(min(0.1, max(0.0, end - time.monotonic()))):
-            pass
+        stopped_by = _wait_for_end(recorder, args.seconds)
         clip = recorder.stop()
         if audio is not None:
-            from core.sound.take_audio import AUDIO_LINGER_S
-
-            time.sleep(AUDIO_LINGER_S)
-            audio.stop()
-            audio.join()
-            if audio.error:
-                print(f"warning: the audio input failed ({audio.error}); the take is kept without sound", flush=True)
-            else:
-                sound = take.finish(recorder.t0, clip.duration + 1.0 / max(clip.frame_rate, 1.0))
+            sound = _finish_audio(audio, take, recorder, clip)
     finally:
         source.close()
         if audio is not None:
             audio.stop()
     source.raise_if_failed()
+    return clip, sound, stopped_by
+
+
+def _wait_for_end(recorder, seconds: float) -> str | None:
+    """Wait out ``seconds`` (or a play-once source's end); None, or what stopped the take early.
+
+    Ctrl-C, SIGTERM and SIGHUP (``StopSignal``) end the take here so that it is
+    saved as at a normal end: with ``--seconds inf`` they are the only way to end it.
+    """
+    end = time.monotonic() + seconds
     try:
-        where = _save(clip, args.output, sound)
+        while time.monotonic() < end and not recorder.wait_finished(min(0.1, max(0.0, end - time.monotonic()))):
+            pass
+    except KeyboardInterrupt as exc:
+        reason = getattr(exc, "reason", "Ctrl-C")
+        _say(f"{reason}: recording ended, saving the take (another Ctrl-C skips to a quick rescue copy)", err=True)
+        return reason
+    return None
+
+
+def _finish_audio(audio, take, recorder, clip):
+    """Stop the audio input after a short linger; the take's sound, or None if the input failed."""
+    from core.sound.take_audio import AUDIO_LINGER_S
+
+    time.sleep(AUDIO_LINGER_S)
+    audio.stop()
+    audio.join()
+    if audio.error:
+        _say(f"warning: the audio input failed ({audio.error}); the take is kept without sound")
+        return None
+    return take.finish(recorder.t0, clip.duration + 1.0 / max(clip.frame_rate, 1.0))
+
+
+def _save_or_rescue(recorder, clip, output: str, name: str, sound) -> str:
+    """Save the take where asked; if that fails, keep it in a rescue CSV and raise saying where."""
+    try:
+        return _save(clip, output, sound)
     except (UPGError, OSError) as exc:
         # The take is never lost: it goes to a skeleton CSV beside the target (else here, else /tmp).
-        kept = rescue_take(clip, args.output, name)
-        lib = _target_file(args.output) if "::" in args.output else "LIB"
-        raise UPGError(f"{exc}\n  the take was kept in {kept} (add it with: python -m core library {lib} add "
-                       f"{kept})" if kept else f"{exc}\n  and the take could not be kept anywhere") from None
-    finally:
-        if take is not None:
-            take.close()
-    recorder.discard_autosave()
-    spans = clip.meta["lost_spans"]
-    print(f"{clip.n_frames} frames, {clip.duration:.2f} s, {len(clip.meta['lost_frames'])} lost in "
-          f"{len(spans)} span(s); {source.stats().summary()} -> {where}")
-    return 0
+        kept = rescue_take(clip, output, name)
+        raise UPGError(f"{exc}\n  {_kept_note(recorder, output, kept)}") from None
+
+
+def _interrupted(recorder, clip, output: str, name: str, exc: KeyboardInterrupt) -> int:
+    """A stop signal before the take was saved: write it to a rescue CSV (fast, atomic); exit code 130."""
+    from core.sources.recorder import RecordError
+
+    reason = getattr(exc, "reason", "Ctrl-C")
+    if clip is None:
+        try:
+            clip = recorder.stop()      # idempotent: the frames received until now
+        except RecordError:
+            _say(f"interrupted ({reason}): nothing was recorded", err=True)
+            return 130
+    kept = rescue_take(clip, output, name)
+    _say(f"interrupted ({reason}) before the take was saved to {output} (left as it was)\n  "
+         f"{_kept_note(recorder, output, kept)}", err=True)
+    return 130
+
+
+def _kept_note(recorder, output: str, kept: str | None) -> str:
+    """Where an unsaved take went, and how to add it (else where its autosave copy is)."""
+    lib = _target_file(output) if "::" in output else "LIB"
+    if kept:
+        return f"the take was kept in {kept} (add it with: python -m core library {lib} add {kept})"
+    saver = recorder.autosaver
+    if saver is not None:
+        return (f"the take could not be written anywhere; its autosave copy is in {saver.session_dir} "
+                f"(add it with: python -m core library {lib} recover {saver.session_dir.parent})")
+    return "and the take could not be kept anywhere"
+
+
+def _say(text: str, err: bool = False) -> None:
+    """Print, ignoring a terminal that is gone (after SIGHUP): the take is saved all the same."""
+    try:
+        print(text, file=sys.stderr if err else sys.stdout, flush=True)
+    except OSError:
+        pass
 
 
 def _target_file(output: str):

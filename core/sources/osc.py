@@ -24,9 +24,11 @@ it is lost, the next one). Samples of other users are ignored (counted in
 ``meta["other_user_samples"]``).
 
 Counters: a datagram python-osc cannot parse, and a joint message with wrong
-arguments (missing or non-finite values, an unknown joint name), count as
-malformed. Other addresses (hands, colour coordinates ...) are ignored and
-counted in ``meta["ignored_messages"]``. OSC carries no sequence numbers, so
+arguments (missing or non-finite values, a coordinate of more than 1e6 in
+magnitude as sent or after ``scale``, the limit of ``udp://``; an unknown
+joint name), count as malformed (the message is dropped). Other addresses
+(hands, colour coordinates ...) are ignored and counted in
+``meta["ignored_messages"]``. OSC carries no sequence numbers, so
 nothing is out of order. Coordinates are multiplied by ``scale`` (e.g.
 ``0.001`` for millimetres; angles do not depend on it); ``flip_y=1`` negates y
 for trackers whose y points down.
@@ -111,6 +113,9 @@ class OscSource(UdpSource):
         if sample is None:
             self.meta["ignored_messages"] += 1
             return
+        # Checked before the sample counts for anything: a malformed message leaves no trace but the counter.
+        nan = (np.nan, np.nan, np.nan)                   # arrived, but not tracked
+        xyz = self._scaled(sample.xyz) if sample.confidence > 0.0 else nan
         if self.user is None:
             self.user = sample.user
         if sample.user not in self.meta["users_seen"] and len(self.meta["users_seen"]) < 64:
@@ -120,15 +125,22 @@ class OscSource(UdpSource):
             return
         if sample.joint in self._pending:
             self._emit(now)          # rule 2: the next frame began
-        x, y, z = sample.xyz
-        if sample.confidence > 0.0:
-            self._pending[sample.joint] = (x * self._scale, y * self._sy, z * self._scale)
-        else:
-            self._pending[sample.joint] = (np.nan, np.nan, np.nan)   # arrived, but not tracked
+        self._pending[sample.joint] = xyz
         self._last_sample = now
         assert self.joint_set is not None
         if len(self._pending) == self.joint_set.n_joints:
             self._emit(now)          # rule 1: complete
+
+    def _scaled(self, xyz: tuple[float, float, float]) -> tuple[float, float, float]:
+        """Scale (and flip) a sample; beyond ``MAX_ABS_COORD`` after ``scale`` it is malformed too.
+
+        The raw limit alone would let ``scale=1e300`` turn any sample into inf.
+        """
+        x, y, z = xyz
+        scaled = (x * self._scale, y * self._sy, z * self._scale)
+        if not all(abs(v) <= fmts.MAX_ABS_COORD for v in scaled):      # False for inf and NaN too
+            raise fmts.BadMessage(f"coordinate {scaled} beyond {fmts.MAX_ABS_COORD:g} after scale {self._scale:g}")
+        return scaled
 
     def _user_event(self, kind: str, user: int, now: float) -> None:
         if kind != "lost" or self.user is None or user != self.user:

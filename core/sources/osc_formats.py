@@ -10,6 +10,9 @@
 * **dp.kinect**: ``/skel/USER/JOINT x y z conf`` plus ``/new_user``,
   ``/calib_success``, ``/lost_user USER``; joint names in :data:`DPKINECT`.
   A confidence of 0 (not tracked) makes the joint invalid.
+
+Coordinates must be finite numbers of at most ``MAX_ABS_COORD`` (1e6, as for
+``udp://``) in magnitude; a joint message with another is a :class:`BadMessage`.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from dataclasses import dataclass
 
 from core.joint_sets import OPENNI
 from core.skeleton import JointSet
+from core.sources.udp_json import MAX_ABS_COORD   # one limit for both network sources
 
 FORMATS: tuple[str, ...] = ("osceleton", "nimate", "dpkinect")
 
@@ -82,10 +86,18 @@ def _number(v: object, what: str) -> float:
     return float(v)
 
 
+def _coordinate(v: object, what: str) -> float:
+    # An absurd coordinate (1e30) would pass as a valid joint; the angle maths squares it (inf).
+    x = _number(v, what)
+    if abs(x) > MAX_ABS_COORD:
+        raise BadMessage(f"{what} must be at most {MAX_ABS_COORD:g} in magnitude, got {v!r}")
+    return x
+
+
 def _xyz(params: list, start: int, address: str) -> tuple[float, float, float]:
     if len(params) < start + 3:
         raise BadMessage(f"{address}: expected x y z, got {len(params) - start} values")
-    return (_number(params[start], "x"), _number(params[start + 1], "y"), _number(params[start + 2], "z"))
+    return tuple(_coordinate(params[start + k], axis) for k, axis in enumerate("xyz"))  # type: ignore[return-value]
 
 
 def parse_joint(fmt: str, address: str, params: list) -> JointSample | None:
@@ -95,7 +107,8 @@ def parse_joint(fmt: str, address: str, params: list) -> JointSample | None:
     ------
     BadMessage
         The address is a joint message of ``fmt`` but its arguments are wrong
-        (missing values, non-numbers, NaN/inf, an unknown joint name).
+        (missing values, non-numbers, NaN/inf, a coordinate beyond ``MAX_ABS_COORD``,
+        an unknown joint name).
     """
     js = JOINT_SET_OF[fmt]
     if fmt == "osceleton":
