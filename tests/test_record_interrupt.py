@@ -89,3 +89,25 @@ def test_second_ctrl_c_during_the_save_rescues_the_take(tmp_path):
     assert len(rescued) == 1, (out, err)
     assert load_skeleton(rescued[0]).n_frames > 0
     assert str(rescued[0].resolve()) in err and "library" in err
+
+
+def test_a_source_that_fails_mid_take_keeps_what_came_before(tmp_path, monkeypatch, capsys):
+    # The take was thrown away with the source's error: "nothing is lost" means the frames before it.
+    from core.cli import main
+    from core.demo import DemoPerformer
+    from core.sources.replay import ClipReplaySource
+
+    class Breaks(ClipReplaySource):
+        def _accept(self, frame, received_at=None, seq=None):
+            if self._accepted == 30:
+                raise ConnectionResetError("the sender went away")
+            super()._accept(frame, received_at, seq)
+
+    clip = DemoPerformer(seconds=10.0).clip()
+    monkeypatch.setattr("core.sources.registry.open_source",
+                        lambda url, **kw: Breaks(clip, url, rate=8.0).open())
+    out = tmp_path / "take.csv"
+    assert main(["record", "--source", "demo://", "--seconds", "30", "-o", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "the source failed during the take" in err and "the sender went away" in err
+    assert load_skeleton(out).n_frames == 30

@@ -81,6 +81,11 @@ def run(args: argparse.Namespace) -> int:
     ended = f" (ended early by {stopped_by})" if stopped_by else ""
     _say(f"{clip.n_frames} frames, {clip.duration:.2f} s{ended}, {len(clip.meta['lost_frames'])} lost in "
          f"{len(spans)} span(s); {source.stats().summary()} -> {where}")
+    if source.error is not None:
+        # Nothing is lost: the frames before the failure were saved above; the exit code says it ended badly.
+        print(f"warning: the source failed during the take: {source.error}; the {clip.n_frames} frames "
+              "recorded before it were saved", file=sys.stderr, flush=True)
+        return 1
     # 0 after Ctrl-C too: ending a take with Ctrl-C (e.g. ``--seconds inf``) is a normal end, and it was saved.
     return 0
 
@@ -102,8 +107,9 @@ def _record(recorder, source, audio, take, args: argparse.Namespace) -> tuple:
         source.close()
         if audio is not None:
             audio.stop()
-    source.raise_if_failed()
-    return clip, sound, stopped_by
+    if clip is None or clip.n_frames == 0:
+        source.raise_if_failed()        # nothing to keep: the source's error is the answer
+    return clip, sound, stopped_by       # a source that failed mid-take: what came before it is saved
 
 
 def _wait_for_end(recorder, seconds: float) -> str | None:
