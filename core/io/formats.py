@@ -199,7 +199,8 @@ def add_formats_bench_args(parser) -> None:
     parser.add_argument("data_dir", nargs="?", default=None, metavar="DATA_DIR",
                         help="folder of MSR *_skeleton3D.txt files to load (optional)")
     parser.add_argument("--bvh-frames", type=int, default=6000, help="frames of the synthetic BVH (default 6000)")
-    parser.add_argument("--repeat", type=int, default=3, help="runs per measurement; the best is shown")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="runs per measurement; the median is shown, every run counted (default 3)")
 
 
 def run_formats_bench(args) -> int:
@@ -214,15 +215,16 @@ def run_formats_bench(args) -> int:
     from core.io.skeleton_csv import read_skeleton_csv, write_skeleton_csv
     from core.io.trajectory_csv import read_trajectory_csv, write_trajectory_csv
 
-    def best(fn) -> float:
+    def median_of_runs(fn) -> float:
+        # The median of every run (it was the best of them: a figure must count every trial).
         times = []
         for _ in range(max(1, args.repeat)):
             start = time.perf_counter()
             fn()
             times.append(time.perf_counter() - start)
-        return min(times)
+        return float(np.median(times))
 
-    demo_s = best(lambda: (lambda p: (p.clip(), p.true_angles()))(DemoPerformer(seed=0)))
+    demo_s = median_of_runs(lambda: (lambda p: (p.clip(), p.true_angles()))(DemoPerformer(seed=0)))
     print(f"demo performer: 20 s clip (600 frames) + ground truth in {demo_s * 1e3:.1f} ms")
     rng = np.random.default_rng(0)
     # A CMU-sized tree: 31 joints (root with 6 channels, the rest ZYX), a chain of 5 per limb.
@@ -239,19 +241,19 @@ def run_formats_bench(args) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         bvh_path = f"{tmp}/bench.bvh"
         write_bvh(BvhData(joints=joints, frame_time=1 / 120, motion=motion), bvh_path)
-        read_s = best(lambda: read_bvh(bvh_path, scale=0.01))
+        read_s = median_of_runs(lambda: read_bvh(bvh_path, scale=0.01))
         data = read_bvh_data(bvh_path)
-        fk_s = best(lambda: forward_kinematics(data, 0.01))
+        fk_s = median_of_runs(lambda: forward_kinematics(data, 0.01))
         print(f"BVH read (parse + FK), {n} frames x {len(joints)} joints: {read_s:.3f} s = "
               f"{n / read_s:,.0f} frames/s; FK alone {n / fk_s:,.0f} frames/s")
         perf = DemoPerformer(seed=0)
         clip, truth = perf.clip(), perf.true_angles()
         skel_path, traj_path = f"{tmp}/s.csv", f"{tmp}/t.csv"
-        w_s = best(lambda: write_skeleton_csv(clip, skel_path))
-        r_s = best(lambda: read_skeleton_csv(skel_path))
+        w_s = median_of_runs(lambda: write_skeleton_csv(clip, skel_path))
+        r_s = median_of_runs(lambda: read_skeleton_csv(skel_path))
         print(f"skeleton CSV, {clip.n_frames} frames x 20 joints: write {w_s * 1e3:.1f} ms, read {r_s * 1e3:.1f} ms")
-        w_s = best(lambda: write_trajectory_csv(truth, traj_path))
-        r_s = best(lambda: read_trajectory_csv(traj_path))
+        w_s = median_of_runs(lambda: write_trajectory_csv(truth, traj_path))
+        r_s = median_of_runs(lambda: read_trajectory_csv(traj_path))
         print(f"trajectory CSV, {truth.n_frames} x {len(truth.joints)}: write {w_s * 1e3:.1f} ms, "
               f"read {r_s * 1e3:.1f} ms")
     if args.data_dir:

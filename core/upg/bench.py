@@ -38,14 +38,20 @@ def add_playback_bench_args(parser: argparse.ArgumentParser) -> None:
 
 
 def bench_motion(n_joints: int, n_osc: int, rng: np.random.Generator, duration: float = 4.0) -> LearnedMotion:
-    """A looping motion shaped like a learned one: 3 goals and 3 amplitude knots per joint."""
+    """A looping motion shaped like a learned one: 3 goals and 3 amplitude knots per joint.
+
+    Its joints are the Bioloid's (up to its 18), so the engine's own player factory can build it.
+    """
+    from core.robot import load_profile
+
+    names = load_profile("bioloid").joint_names
     joints = []
     for j in range(n_joints):
         disc = DiscretePart(rng.uniform(-30, 30), [0.0, 0.9, 2.8], rng.uniform(-60, 60, 3), b=rng.uniform(10, 30),
                             d=rng.uniform(5, 15))
         rhy = RhythmicPart(np.arange(1, n_osc + 1, dtype=float), rng.uniform(-np.pi, np.pi, n_osc), [0.0, 0.7, 3.1],
                            rng.uniform(0, 15, (n_osc, 3)), a=12.0, c=5.0)
-        joints.append(JointModel(f"joint{j}", disc, rhy))
+        joints.append(JointModel(names[j] if j < len(names) else f"joint{j}", disc, rhy))
     return LearnedMotion(tuple(joints), omega=2 * np.pi * 0.9, duration=duration, dt=0.005)
 
 
@@ -100,10 +106,19 @@ def time_pool(n_steps: int = 200_000, dt: float = 0.001) -> tuple[float, float]:
 def run_playback_bench(args: argparse.Namespace) -> int:
     rng = np.random.default_rng(args.seed)
     motion = bench_motion(args.joints, args.oscillators, rng)
-    ticks = time_ticks(MotionPlayer(motion, loop=True), args.ticks, args.tick_dt) * 1e6
+    if args.joints <= 18:
+        # The player `play` and the app get: the engine's factory (the robot's joint order, rest pose and
+        # speed limits), not a bare MotionPlayer.
+        from core.playback.engine import default_player_factory
+        from core.robot import load_profile
+
+        player, how = default_player_factory(motion, load_profile("bioloid"), True), "the engine's player factory"
+    else:
+        player, how = MotionPlayer(motion, loop=True), "a bare MotionPlayer (more joints than the Bioloid has)"
+    ticks = time_ticks(player, args.ticks, args.tick_dt) * 1e6
     print(f"on-line tick, {args.joints} joints x {args.oscillators} oscillators, dt {args.tick_dt * 1e3:g} ms, "
-          f"{args.ticks} ticks: median {np.median(ticks):.1f} us, p99 {np.percentile(ticks, 99):.1f} us, "
-          f"max {ticks.max():.1f} us (target median <= 50 us)")
+          f"{args.ticks} ticks ({how}; 200 warm-up ticks before them not counted): median {np.median(ticks):.1f} us, "
+          f"p99 {np.percentile(ticks, 99):.1f} us, max {ticks.max():.1f} us (target median <= 50 us)")
     what = f"{args.population} candidates x 4 oscillators, {args.steps} steps of {args.dt * 1e3:g} ms"
     if kernels.HAVE_NUMBA:
         compile_s = kernels.warm_up()
