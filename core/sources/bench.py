@@ -125,9 +125,11 @@ class _Chain:
         sink = build_sink(f"dynamixel:{self.emu.device_path}", self.profile)
         self.engine = PlaybackEngine(self.profile, [sink], rate_hz=engine_rate, watchdog_s=0.2,
                                      arrival_sync=synced, realtime=realtime)
-        self.source = open_source("udp://127.0.0.1:0", capacity=1024)
+        # The source's queue and the clutch's engage speed are `mirror`'s own defaults (the bench once used
+        # a 1024-frame queue and a 300 deg/s engage); the measurement starts once the clutch has engaged.
+        self.source = open_source("udp://127.0.0.1:0")
         self.engine.start()
-        self.mirror = Mirror(self.source, self.profile, self.engine, engage_speed_dps=300.0,
+        self.mirror = Mirror(self.source, self.profile, self.engine,
                              on_put=self.engine.notify_arrival if synced else None, inline=synced)
         self.mirror.live = _logging_box(len(self.profile.joints), lambda: self.engine.thread)
         self.mirror.start(engage=True)
@@ -160,11 +162,27 @@ def _latencies(box, writes: np.ndarray, since: float) -> tuple[np.ndarray, np.nd
     return np.array(out), np.array(bus)
 
 
+def _engage(chain, clip, rate: float, limit_s: float = 30.0) -> None:
+    """Send the clip until the mirror's clutch has engaged (its ramp from the robot's pose caught up).
+
+    Nothing is measured before: at `mirror`'s engage speed (45 deg/s) the ramp from rest takes seconds,
+    and the poses on the way are the clutch's, not the chain's latency.
+    """
+    from core.sources.mirror import ENGAGED
+
+    start = time.monotonic()
+    seq = _sender(chain.source.bound, clip, rate, 1.0)
+    while chain.mirror.clutch != ENGAGED:
+        if time.monotonic() - start > limit_s:
+            raise RuntimeError(f"the mirror's clutch did not engage within {limit_s:g} s")
+        seq += _sender(chain.source.bound, clip, rate, 0.5, seq0=seq)    # seq keeps rising: none is out of order
+    time.sleep(0.2)
+
+
 def _latency_run(args, clip, rate: float, synced: bool, label: str, realtime: bool = True) -> None:
     chain = _Chain(args.synced_rate if synced else args.engine_rate, synced, realtime)
     try:
-        _sender(chain.source.bound, clip, rate, 1.0)            # engage and settle
-        time.sleep(0.2)
+        _engage(chain, clip, rate)
         since = time.monotonic()
         sent = _sender(chain.source.bound, clip, rate, args.seconds, seq0=10 ** 6)
         time.sleep(0.1)
@@ -220,8 +238,7 @@ def run_mirror_bench(args: argparse.Namespace) -> int:
     for rate in floods:
         chain = _Chain(args.synced_rate if synced else args.engine_rate, synced, realtimes[0])
         try:
-            _sender(chain.source.bound, clip, 60.0, 0.5)
-            time.sleep(0.2)                                         # let the warm-up frames land
+            _engage(chain, clip, 60.0)                              # the warm-up frames have landed
             before_src, before_mirror = chain.source.stats().received, chain.mirror.frames
             sent = _sender(chain.source.bound, clip, rate, args.flood_seconds, seq0=10 ** 6)
             time.sleep(0.3)
