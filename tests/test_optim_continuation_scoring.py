@@ -56,7 +56,8 @@ def test_a_learner_that_fails_on_a_clip_keeps_its_rows_as_lost(monkeypatch):
     def broken(*a, **k):
         raise RuntimeError("learner broke")
 
-    monkeypatch.setattr("core.optim.data.clip_trajectory", lambda path, robot="bioloid": _wave_clip())
+    monkeypatch.setattr(bench_continue, "clip_and_seen_part",
+                        lambda path, robot, f, w: (_wave_clip(), split_clip(_wave_clip(), f, w).training()))
     monkeypatch.setattr("core.optim.base.fit", broken)
     rows, failures = bench_continue.run_clip("wave.bvh", ["fast"], 0, "bioloid", 0.5, 0.8)
     mine = [r for r in rows if r["method"] == "fast"]
@@ -84,3 +85,25 @@ def test_a_stiffness_the_learner_picked_is_counted_as_a_fitted_number():
     n = bench_continue.count_parameters(picked, "r_elbow")
     picked.meta["settings"]["b"] = 20.0                             # as if the settings had given it
     assert bench_continue.count_parameters(picked, "r_elbow") == n - 1
+
+
+def test_the_seen_part_does_not_depend_on_what_follows_it(tmp_path):
+    # The pipeline ran on the whole clip before the cut: its smoothing and repair let the unseen part
+    # shape the last seen frames (up to 1.3 degrees on the waves).
+    import dataclasses
+
+    from core.demo import DemoPerformer
+    from core.io.skeleton_csv import write_skeleton_csv
+
+    clip = DemoPerformer(seconds=8.0, seed=3).clip()
+    changed = clip.positions.copy()
+    half = clip.n_frames // 2
+    changed[half:] = changed[half:][::-1]                       # what follows the cut, played backwards
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    write_skeleton_csv(clip, a)
+    write_skeleton_csv(dataclasses.replace(clip, positions=changed), b)
+    whole_a, seen_a = bench_continue.clip_and_seen_part(str(a), "bioloid", 0.5, 0.8)
+    whole_b, seen_b = bench_continue.clip_and_seen_part(str(b), "bioloid", 0.5, 0.8)
+    assert seen_a.n_frames == split_clip(whole_a, 0.5, 0.8).n_train
+    assert np.allclose(seen_a.angles, seen_b.angles, equal_nan=True)
+    assert not np.allclose(whole_a.angles[:seen_a.n_frames], whole_b.angles[:seen_a.n_frames], equal_nan=True)

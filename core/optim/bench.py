@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import re
 import sys
 import time
@@ -293,13 +292,16 @@ def run_learn_bench(args: argparse.Namespace) -> int:
           "range; p95 and max over the trajectories); over-speed: share of its ticks faster than the robot "
           "joint's speed limit (the safety layer clamps them); held beyond: the same for the motions with a "
           "loop, played by the player with the loop held 10 s (the last 5 s; p95 and max over their trajectories)")
-    print(f"\nwall time {_dur(wall)} on {platform.machine()} ({args.jobs} jobs)")
+    from core.run_context import describe, run_context
+
+    context = run_context()
+    print(f"\nwall time {_dur(wall)} ({args.jobs} jobs); {describe(context)}")
     if args.json:
         from core.io.atomic import atomic_write_text
 
         doc = {"dataset": [str(Path(d).resolve()) for d in args.data_dir], "subjects": subj, "actions": acts,
                "joints": joints, "robot": args.robot, "seed": args.seed, "settings": settings,
-               "tuned_subjects": list(TUNED_SUBJECTS), "rows": rows, "rows_heldout": rows_held,
+               "tuned_subjects": list(TUNED_SUBJECTS), "run": context, "rows": rows, "rows_heldout": rows_held,
                "paper": paper, "wall_time_s": wall, "trajectories": results}
         atomic_write_text(args.json, json.dumps(doc, indent=1, default=_json_default))
         print(f"wrote {args.json}")

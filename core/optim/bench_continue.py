@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 import time
 import traceback
@@ -90,11 +89,39 @@ def count_parameters(motion, name: str) -> int:
     return int(count)
 
 
+def clip_and_seen_part(path: str, robot: str, train_fraction: float, window_end: float):
+    """The whole clip's robot angles (what is scored) and the seen part's, processed alone.
+
+    The capture pipeline (glitch repair from the clip's medians, zero-phase smoothing) run on
+    the whole clip lets what comes after the cut shape its last seen frames (up to 1.3 degrees
+    on the waves): the learner gets the first part as a recording of it alone would give it.
+
+    Returns
+    -------
+    (JointTrajectory, JointTrajectory)
+        The whole clip, shape (n, J); the seen part, shape (n_train, J), the same joints.
+    """
+    from core.capture.pipeline import clip_to_robot
+    from core.optim.data import load_skeleton_file
+    from core.robot import load_profile
+    from core.skeleton import SkeletonClip
+
+    clip = load_skeleton_file(path)
+    profile = load_profile(robot)
+    whole = clip_to_robot(clip, profile)
+    n = split_clip(whole, train_fraction, window_end).n_train
+    head = SkeletonClip(clip.joint_set, clip.times[:n], clip.positions[:n], clip.valid[:n], clip.source,
+                        None if clip.orientations is None else clip.orientations[:n], dict(clip.meta))
+    seen = clip_to_robot(head, profile)
+    if seen.joints != whole.joints or seen.n_frames != n:
+        raise ValueError(f"{path}: the seen part's angles do not match the clip's ({seen.n_frames} of {n} frames)")
+    return whole, seen
+
+
 def run_clip(path: str, optimizers: list[str], seed: int, robot: str, train_fraction: float,
              window_end: float) -> tuple[list[dict], list[dict]]:
     """Every learner and baseline on one clip: (per-joint result dicts, failures)."""
     from core.optim.base import fit
-    from core.optim.data import clip_trajectory
     from core.optim.metrics import oscillator_part, rhythm_share
     from core.playback.offline import commanded_path
     from core.robot import load_profile
@@ -102,7 +129,7 @@ def run_clip(path: str, optimizers: list[str], seed: int, robot: str, train_frac
     rows: list[dict] = []
     failures: list[dict] = []
     try:
-        traj = clip_trajectory(path, robot)
+        traj, seen = clip_and_seen_part(path, robot, train_fraction, window_end)
         split = split_clip(traj, train_fraction, window_end)
     except Exception as exc:  # noqa: BLE001 - one unreadable clip is reported, the run goes on
         return [], [{"clip": path, "method": None, "error": f"{type(exc).__name__}: {exc}"}]
@@ -112,7 +139,7 @@ def run_clip(path: str, optimizers: list[str], seed: int, robot: str, train_frac
     profile = load_profile(robot)
     times = split.times
     fine = fine_grid(split)
-    train = split.training()
+    train = seen
     n_valid = {traj.joints[k]: int(train.valid[:, k].sum()) for k in split.scored}
     for name in optimizers:
         t0 = time.perf_counter()
@@ -263,13 +290,16 @@ def run_continue_bench(args: argparse.Namespace) -> int:
     for fail in failures:
         print(f"FAILED {fail['method'] or 'load'} on {fail['clip']}: {fail['error']}"
               + (" (its joints count as lost)" if fail["method"] else ""))
+    from core.run_context import describe, run_context
+
+    context = run_context()
     print(f"{len(clips)} clips ({len(unscored)} with no scored joint, left out for every method), "
-          f"{len(failures)} failures, wall time {time.perf_counter() - t0:.1f} s on {platform.machine()} "
-          f"({args.jobs} jobs)")
+          f"{len(failures)} failures, wall time {time.perf_counter() - t0:.1f} s ({args.jobs} jobs); "
+          f"{describe(context)}")
     if args.json:
         from core.io.atomic import atomic_write_text
 
-        doc = {"rows": rows, "clips": len(clips), "clips_unscored": [f["clip"] for f in unscored],
+        doc = {"rows": rows, "clips": len(clips), "clips_unscored": [f["clip"] for f in unscored], "run": context,
                "failures": failures, "settings": settings,
                "train_fraction": args.train_fraction, "window_end": args.window_end, "seed": args.seed,
                "robot": args.robot, "trajectories": results}
