@@ -12,12 +12,12 @@ import pytest
 
 pytest.importorskip("pytestqt")
 
-from PySide6.QtCore import QPoint, QSettings, Qt  # noqa: E402
+from PySide6.QtCore import QPoint, Qt  # noqa: E402
 from PySide6.QtGui import QTextDocument  # noqa: E402
 
-from app.main_window import MainWindow  # noqa: E402
 from app.model import AppModel  # noqa: E402
 from core.io.library import Motion  # noqa: E402
+from tests.test_app_layout import window  # noqa: E402,F401  (the default-size window fixture)
 
 WAIT_MS = 30000
 
@@ -30,16 +30,6 @@ def app_model():
     model.shutdown()
 
 
-@pytest.fixture
-def window(qtbot, tmp_path):
-    model = AppModel("bioloid", preview=False)
-    win = MainWindow(model, QSettings(str(tmp_path / "settings.ini"), QSettings.IniFormat))
-    win.show()
-    qtbot.waitExposed(win)
-    qtbot.waitUntil(lambda: win.servos.table.viewport().height() > 100, timeout=WAIT_MS)
-    yield win
-    win.shutdown()
-    win.close()
 
 
 def _engine(**state):
