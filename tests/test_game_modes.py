@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import pytest
 
 from core.capture.pipeline import clip_to_robot
@@ -65,10 +66,18 @@ def test_command_mode_plays_the_bound_motion_on_the_emulator(spotter_parts, bus)
     assert engine.wait_until(lambda s: s.mode == "hold", 20)
     outcomes = _perform(mode, [("idle", 2.0), ("wave", 2.0), ("idle", 2.0)])
     assert [(o.event.name, o.action, o.motion, o.reason) for o in outcomes] == [("wave", "play", "bow", "")]
-    since = time.monotonic()
     assert engine.wait_until(lambda s: s.motion == "bow" and s.mode == "play", 10)
-    # The goals go out on the bus (through the safety layer: the engine is the only writer).
-    assert emu.wait_for_packet(lambda p: p.instruction == SYNC_WRITE, timeout=5.0, since=since)
+    # The motion's goals reach the servos (through the safety layer: the engine is the only writer):
+    # the held pose's Sync Writes go out anyway, so the servo's goal must follow the motion's path,
+    # a raise of the shoulder roll towards 60 degrees, not the rest pose's 0.
+    sid = PROFILE.joints[PROFILE.joint_names.index("r_shoulder_roll")].servo_id
+    rest = PROFILE.degrees_to_positions(PROFILE.rest_deg)[PROFILE.joint_names.index("r_shoulder_roll")]
+    raised = PROFILE.degrees_to_positions(np.where(np.array(PROFILE.joint_names) == "r_shoulder_roll", 30.0,
+                                                   PROFILE.rest_deg))[PROFILE.joint_names.index("r_shoulder_roll")]
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and abs(emu.register(sid, "goal_position") - rest) < abs(raised - rest):
+        time.sleep(0.02)
+    assert abs(emu.register(sid, "goal_position") - rest) >= abs(raised - rest)   # past 30 degrees of the raise
 
 
 def test_command_mode_never_plays_while_the_emergency_stop_is_latched(spotter_parts, bus):

@@ -108,7 +108,38 @@ def test_corrupt_vocabulary_gives_a_clear_error_and_changes_nothing(tmp_path, ed
         Library.load(path)
     assert str(path) in str(info.value)
     assert path.read_bytes() == before          # a failed load writes nothing
-    assert lib.gestures.names() == ["wave", "halt"]   # the library in memory is untouched
+
+
+def test_a_corrupt_vocabulary_is_refused_by_the_game_command_and_the_control_room(tmp_path, qtbot):
+    # What the user opens it with: the game command exits 2 naming the file, and the control room
+    # keeps the library it had (the loader's own refusal is the test above).
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("pytestqt")
+    from app.model import AppModel
+
+    lib = _library(tmp_path)
+    path = lib.save()
+    _rewrite(path, lambda d: d["gestures"]["classes"][0].update(symmetric="yes"))
+    before = path.read_bytes()
+    repo = Path(__file__).resolve().parent.parent
+    proc = subprocess.run([sys.executable, "-m", "core", "game", "--library", str(path), "--mode", "command",
+                           "--source", "demo://", "--sink", "mujoco"], cwd=repo, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2 and str(path) in proc.stderr and "field 'symmetric'" in proc.stderr
+    model = AppModel("bioloid", preview=False)
+    try:
+        (tmp_path / "good").mkdir()
+        assert model.open_library(_library(tmp_path / "good").save())
+        kept = model.library
+        assert model.open_library(path) is False
+        assert model.library is kept and model.library.gestures.names() == ["wave", "halt"]
+        assert any(str(path) in e.message for e in model.errors.entries)
+    finally:
+        model.shutdown()
+    assert path.read_bytes() == before
 
 
 def test_corrupt_take_array_is_caught_by_its_checksum(tmp_path):

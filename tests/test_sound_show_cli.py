@@ -148,3 +148,20 @@ def test_remove_sound_on_a_motion_without_one_writes_nothing(tmp_path):
     assert (lib_path.read_bytes(), bak.read_bytes()) == before
     r = core("show", f"{lib_path}::nosuch", "--remove-sound")
     assert r.returncode == 2 and "nosuch" in r.stderr
+
+
+def test_with_no_sound_card_the_default_output_plays_the_show_silently_and_says_so(tmp_path):
+    from core.sound.outputs import list_devices
+
+    if list_devices():
+        pytest.skip("this machine has a sound output device")
+    lib_path = tmp_path / "l.upglib"
+    lib = Library(path=lib_path)
+    lib.add(Motion.from_model("wave", wave()))
+    lib.save()
+    write_tone(tmp_path / "t.wav", seconds=0.5)
+    assert core("show", f"{lib_path}::wave", "--set-sound", tmp_path / "t.wav").returncode == 0
+    r = core("show", f"{lib_path}::wave", "--sink", "mujoco", "--no-realtime")    # --audio portaudio, the default
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "item 1/1: wave" in r.stdout and "no faults" in r.stdout
+    assert "no sound output device found" in r.stderr and "--audio wav:FILE" in r.stderr
