@@ -50,9 +50,10 @@ def play(player: MotionPlayer, seconds: float, dt: float = 0.01) -> np.ndarray:
     return np.array([player.step(dt) for _ in range(int(round(seconds / dt)))])
 
 
-def test_learned_wave_keeps_its_frequency_and_amplitude_for_a_minute():
+@pytest.mark.parametrize("learner", ["fast", "enac"])     # ours, and the paper's learner
+def test_learned_wave_keeps_its_frequency_and_amplitude_for_a_minute(learner):
     demo = wave_demo()
-    motion = fit(demo, "fast")
+    motion = fit(demo, learner)
     assert motion.has_loop and motion.loop_end is None          # the demonstration ends still waving
     ratios = np.concatenate([j.rhythmic.freq_ratio for j in motion.joints])
     assert np.all(ratios == np.round(ratios))                   # one clock, integer harmonics
@@ -67,8 +68,9 @@ def test_learned_wave_keeps_its_frequency_and_amplitude_for_a_minute():
     assert np.mean(tail) == pytest.approx(80.0, abs=1.5)        # the raised posture holds
 
 
-def test_phase_offset_between_joints_holds_after_a_minute_a_tempo_change_and_a_kick():
-    motion = fit(wave_demo(phase_deg=70.0), "fast")
+@pytest.mark.parametrize("learner", ["fast", "enac"])
+def test_phase_offset_between_joints_holds_after_a_minute_a_tempo_change_and_a_kick(learner):
+    motion = fit(wave_demo(phase_deg=70.0), learner)
     player = MotionPlayer(motion, loop=True)
     w = motion.omega
 
@@ -126,7 +128,9 @@ def test_playing_once_without_hold_follows_the_demonstration_through_the_outro()
     assert player.finished or player.section == "outro"
 
 
-def test_raise_hold_lower_learns_a_few_goals_not_a_dense_grid():
+@pytest.mark.parametrize("learner", ["fast", "enac", "pso", "ica", "abc", "cmaes"])
+def test_raise_hold_lower_learns_a_few_goals_not_a_dense_grid(learner):
+    # The same structure for every learner (issue 11): not one goal per 0.1 s, for any of them.
     t = np.arange(0, 6.0, 1 / 30)
     rng = np.random.default_rng(3)
     up = smoothstep((t - 0.8) / 0.7)
@@ -135,9 +139,10 @@ def test_raise_hold_lower_learns_a_few_goals_not_a_dense_grid():
     elbow = 15 + 40 * up - 40 * down
     demo = JointTrajectory(t, np.column_stack([shoulder, elbow]) + rng.normal(0, 0.4, (t.size, 2)),
                            ("r_shoulder_pitch", "r_elbow"), source="raise-hold-lower")
-    motion = fit(demo, "fast")
-    n_goals = motion.joint("r_shoulder_pitch").discrete.goals.size
-    assert 3 <= n_goals <= 5, motion.joint("r_shoulder_pitch").discrete.goal_times
+    motion = fit(demo, learner)
+    for joint in ("r_shoulder_pitch", "r_elbow"):
+        n_goals = motion.joint(joint).discrete.goals.size
+        assert 3 <= n_goals <= 5, (joint, motion.joint(joint).discrete.goal_times)
     assert not motion.has_loop
 
 
