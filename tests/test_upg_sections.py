@@ -286,3 +286,29 @@ def test_held_excess_measures_a_held_loop_against_the_demonstrated_range():
     assert max(held.values()) < 5.0, held          # the old player: the ramp's goal ran off (595 %)
     no_loop = LearnedMotion(motion.joints, motion.omega, motion.duration, motion.dt)
     assert held_excess(no_loop, demo) == {}
+
+
+def test_after_finish_the_outro_plays_as_demonstrated_at_its_own_phase():
+    # Release waits for the clock to come round to the hold point's phase, then motion time goes back by
+    # whole periods: the outro is the demonstration's, oscillators and all. Released at once (at any
+    # phase), the outro would start from another point of the wave than the one it was demonstrated from.
+    from core.optim.synthetic import synthetic_motion
+    from core.upg.rollout import rollout_motion
+
+    motion = synthetic_motion(freq_hz=1.0, duration=4.0)        # loop 0.9-3.0 s, outro (lowering) after it
+    player = MotionPlayer(motion, loop=False)
+    player.hold_loop(True)
+    dt = 0.01
+    play(player, 8.37, dt)                                       # held, at some phase of the clock
+    assert player.holding
+    player.finish()
+    outs, taus = [], []
+    while not player.finished:
+        outs.append(player.step(dt))
+        taus.append(player.time)
+        assert len(outs) < 1000
+    outs, taus = np.array(outs), np.array(taus)
+    outro = (taus > motion.loop_end + 0.05) & (taus <= motion.duration)
+    assert outro.sum() > 50
+    demo = rollout_motion(motion, taus[outro], dt)
+    assert np.abs(outs[outro] - demo).max() < 0.5               # degrees, against a 15-degree wave
