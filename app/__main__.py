@@ -73,7 +73,9 @@ def create_window(args: argparse.Namespace, settings=None):
         if args.robot:
             raise                      # asked for on the command line: main() says why and exits
         # a remembered profile file that was moved or broken must not stop the control room from starting
-        remembered_broken = f"the remembered robot profile cannot be loaded ({exc}); using bioloid"
+        remembered_broken = (f"the remembered robot profile cannot be loaded ({exc}); using bioloid, and the "
+                             "servos of the remembered port are not connected (the Bioloid's calibration is not "
+                             "theirs): choose the robot with --robot, then connect")
         profile = load_profile("bioloid")
     model = AppModel(profile)
     model.training_process.warm_up()   # the learners' process starts now, not on the first click
@@ -91,6 +93,8 @@ def create_window(args: argparse.Namespace, settings=None):
         model.statusMessage.emit(f"the last library, {library}, is gone: an empty, unsaved library is open")
     port = args.port if args.port is not None else (settings.value("servo/port") or "emulator")
     port = None if str(port).lower() == "none" else str(port)
+    if remembered_broken and args.port is None and port != "emulator":
+        port = "emulator"      # never drive a remembered real robot with another robot's calibration
     def demo_motion():
         # After the sinks are open: training while the servo bus is being probed slows the probe.
         if not args.no_demo_motion and len(model.library) == 0:

@@ -279,7 +279,7 @@ class MainWindow(QMainWindow):
         s.setValue("window/geometry", self.saveGeometry())
         s.setValue("window/state", self.saveState(SETTINGS_VERSION))
         s.setValue("servo/port", self.model.port_wanted or "")
-        s.setValue("robot/profile", self.model.profile.name)
+        s.setValue("robot/profile", remembered_profile(self.model.profile))
         if self.model.library.path is not None:
             s.setValue("library/last", str(self.model.library.path))
         s.sync()
@@ -300,6 +300,23 @@ class MainWindow(QMainWindow):
         self.frame_timer.stop()
         self.save_settings()
         self.model.shutdown()
+
+
+def remembered_profile(profile) -> str:
+    """What the settings keep of a robot profile: a built-in's name, else the file it was loaded from.
+
+    Its name alone brought a profile given by path back as "unknown robot", and the control room then
+    fell back to the Bioloid's calibration for that robot's servos.
+    """
+    from pathlib import Path
+
+    from core.robot import ROBOTS_DIR
+
+    path = Path(profile.path) if profile.path else None
+    if path is None or not path.is_file():
+        return profile.name
+    path = path.resolve()
+    return profile.name if path.parent == Path(ROBOTS_DIR).resolve() else str(path)
 
 
 def _saved_bytes(value):

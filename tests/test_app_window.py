@@ -318,3 +318,41 @@ def test_a_damaged_settings_file_gives_the_defaults_not_a_crash(qtbot, tmp_path)
     finally:
         win.shutdown()
         win.close()
+
+
+def test_a_profile_given_by_path_is_remembered_and_a_lost_one_never_drives_the_remembered_port(tmp_path, monkeypatch):
+    # Saved by name, a profile given by path came back as "unknown robot" and the control room drove
+    # that robot's servos with the Bioloid's calibration.
+    from app.__main__ import build_parser, create_window
+    from app.model import AppModel
+
+    custom = tmp_path / "myrobot.toml"
+    custom.write_text((REPO / "resources" / "robots" / "bioloid.toml").read_text()
+                      .replace('name = "bioloid"', 'name = "myrobot"', 1))
+    ports = []
+    monkeypatch.setattr(AppModel, "start_demo", lambda self, port=None, source="demo", then=None: ports.append(port))
+    settings = QSettings(str(tmp_path / "s.ini"), QSettings.IniFormat)
+    model, win = create_window(build_parser().parse_args(["--robot", str(custom), "--port", "none",
+                                                          "--no-demo-motion"]), settings)
+    try:
+        assert model.profile.name == "myrobot"
+        win.save_settings()
+    finally:
+        win.shutdown()
+        win.close()
+    assert settings.value("robot/profile") == str(custom.resolve())
+    settings.setValue("servo/port", "/dev/ttyUSB7")
+    model, win = create_window(build_parser().parse_args(["--no-demo-motion"]), settings)   # a restart
+    try:
+        assert model.profile.name == "myrobot" and ports[-1] == "/dev/ttyUSB7"
+    finally:
+        win.shutdown()
+        win.close()
+    custom.unlink()                                       # the file moved away: bioloid, and not that port
+    model, win = create_window(build_parser().parse_args(["--no-demo-motion"]), settings)
+    try:
+        assert model.profile.name == "bioloid" and ports[-1] == "emulator"
+        assert any("servos of the remembered port are not connected" in e.message for e in model.errors.entries)
+    finally:
+        win.shutdown()
+        win.close()
