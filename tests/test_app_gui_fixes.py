@@ -203,3 +203,23 @@ def test_skeleton_file_field_is_wide_enough_to_read(window):
     edit = window.skeleton.argument_edit
     assert edit.width() >= 200
     assert edit.fontMetrics().horizontalAdvance(edit.placeholderText()) + 12 <= edit.width()
+
+
+def test_a_lost_player_is_said_where_the_operator_looks(qtbot, app_model):
+    # The watchdog held the robot, then eased it to rest, while the Transport still read "section: -
+    # (mirror)" and the preview "mode: mirror": nothing said that the robot was moving on its own.
+    from app.widgets.transport import TransportBar
+    from core.playback.state import EngineState
+
+    assert EngineState.player_lost.fget(SimpleNamespace(watchdog="ok")) == ""
+    bar = TransportBar(app_model, lambda: None)
+    qtbot.addWidget(bar)
+    bar.show()
+    for watchdog, said in (("hold", "PLAYER LOST: holding the pose"), ("easing", "PLAYER LOST: easing to rest")):
+        app_model.host.engine = _engine(mode="mirror", section=None, watchdog=watchdog,
+                                        player_lost=EngineState.player_lost.fget(SimpleNamespace(watchdog=watchdog)))
+        bar.refresh(0)
+        assert bar.section_label.text() == f"section: - (mirror): {said}"
+    app_model.host.engine = _engine(mode="mirror", section=None, watchdog="ok", player_lost="")
+    bar.refresh(0)
+    assert bar.section_label.text() == "section: - (mirror)"

@@ -102,5 +102,8 @@ class PreviewPanel(QWidget):
             st = engine.state
             motion = f" {st.motion}" if st.motion else ""
             text = f"mode: {st.mode}{motion}   engine {st.tick_stats.mean_rate_hz:.0f} Hz"
+            if st.player_lost:      # the watchdog moves the robot: say so where the robot is shown
+                text += f"   {st.player_lost}"
             if text != self.info_label.text():
                 self.info_label.setText(text)
+                self.info_label.setStyleSheet("color: #c62828; font-weight: bold" if st.player_lost else "")

@@ -172,8 +172,12 @@ class TransportBar(QWidget):
         section = getattr(st, "section", None) if st is not None and st.mode == "play" else None
         held = bool(getattr(st, "holding", False)) if st is not None else False
         text = f"section: {section}{' (held)' if held else ''}" if section else f"section: - ({st.mode if st else 'no engine'})"
+        lost = getattr(st, "player_lost", "") if st is not None else ""
+        if lost:    # mirroring a player the tracker lost: the watchdog holds, then eases the robot to rest
+            text += f": {lost}"
         if self.section_label.text() != text:
             self.section_label.setText(text)
+            self.section_label.setStyleSheet("color: #c62828; font-weight: bold" if lost else "")
         # The toggle shows the engine's hold (a Loop play, a show), not only the last click.
         if time.monotonic() - self._hold_clicked_at >= HOLD_SETTLE_S:
             self._show_hold(held and st.mode == "play")

@@ -110,6 +110,11 @@ class EngineState:
     realtime: str = "off (not requested)"
     engine_watchdog: str = "off"
 
+    @property
+    def player_lost(self) -> str:
+        """What the watchdog does while the live player is lost ("" when it does nothing), for an operator."""
+        return {"hold": "PLAYER LOST: holding the pose", "easing": "PLAYER LOST: easing to rest"}.get(self.watchdog, "")
+
     def summary(self) -> str:
         """One status line for a terminal."""
         s = self.tick_stats
