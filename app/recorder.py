@@ -154,11 +154,16 @@ class Recorder(QObject):
             return motion
 
         def done(result) -> None:
+            name = Path(str(path)).name
+            how = f" with joint map {Path(str(joint_map)).name}" if joint_map else ""
             if isinstance(result, _RigNotRecognised):
-                self._hub.statusMessage.emit(f"import {Path(result.path).name}: its joints were not recognised")
+                # with a map: it was applied, and still leaves roles unmapped (the question says which)
+                self._hub.statusMessage.emit(f"import {name}{how}: its joints were not recognised"
+                                             + (" (the map leaves some roles unmapped)" if joint_map else ""))
                 self.rigNotRecognised.emit(result.path, result.message)
             else:
                 self.document.add_motion(result)
+                self._hub.statusMessage.emit(f"imported {name} as {result.name!r}{how}")
 
         self._hub.run_worker(job, f"import {Path(str(path)).name}", done)
 

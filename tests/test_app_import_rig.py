@@ -35,8 +35,13 @@ def test_an_unknown_rig_asks_for_a_joint_map_and_imports_with_it(qtbot, model, t
     src = _mmd_file(tmp_path)
     asked = []
     panel.choose_joint_map = lambda path, message: asked.append((path, message)) or str(_joint_map(tmp_path))
+    said = []
+    model.statusMessage.connect(said.append)
     model.import_file(str(src))
     qtbot.waitUntil(lambda: len(model.library) == 1, timeout=WAIT_MS)
+    # the last word is the import with the map, not the question before it
+    qtbot.waitUntil(lambda: said and said[-1].startswith(f"imported {src.name} as "), timeout=WAIT_MS)
+    assert said[-1].endswith("with joint map mmd.toml")
     assert len(asked) == 1 and asked[0][0] == str(src)
     assert "joints found:" in asked[0][1] and "左腕" in asked[0][1]          # what the rig has, for the user
     motion = model.library.get(model.library.names()[0])
