@@ -76,3 +76,39 @@ def test_a_show_plays_on_the_apps_engine_item_by_item(qtbot, tmp_path):
         model.host.engine = None
         engine.shutdown()
         model.shutdown()
+
+
+def test_a_show_is_defined_and_its_sound_sent_to_a_wav_file_from_the_panel(qtbot, app_model, tmp_path, monkeypatch):
+    # The panel could play a show but not define one, and offered no WAV file output (the only output
+    # of a machine without a sound card).
+    from PySide6.QtCore import Qt
+    from PySide6.QtWidgets import QDialog, QFileDialog
+
+    from app.show_model import ShowModel
+    from app.widgets.show_panel import ShowPanel
+
+    app_model.library.add(Motion.from_model("wave", wave()))
+    app_model.library.add(Motion.from_model("bow", wave(goal=30.0)))
+    shows = ShowModel(app_model)
+    panel = ShowPanel(shows)
+    qtbot.addWidget(panel)
+
+    def choose(dialog):
+        dialog.name_edit.setText("opening")
+        dialog.list.item(1).setCheckState(Qt.Checked)          # bow, then wave: the order of the list
+        dialog.list.item(0).setCheckState(Qt.Checked)
+        dialog.list.insertItem(0, dialog.list.takeItem(1))     # dragged to the top
+        return QDialog.Accepted
+
+    monkeypatch.setattr(panel, "run_dialog", choose)
+    panel.new_button.click()
+    assert app_model.library.shows["opening"].items[0].motion == "bow"
+    assert [i.motion for i in app_model.library.shows["opening"].items] == ["bow", "wave"]
+    assert panel.picker.currentText() == "opening" and app_model.library.dirty
+    monkeypatch.setattr(QFileDialog, "getSaveFileName", lambda *a, **k: (str(tmp_path / "show_out"), ""))
+    panel.output.setCurrentIndex(panel.output.findData("wav-ask"))
+    assert shows.output_spec == f"wav:{tmp_path / 'show_out.wav'}"
+    assert panel.output.currentText() == f"WAV file: {tmp_path / 'show_out.wav'}"
+    monkeypatch.setattr(QFileDialog, "getSaveFileName", lambda *a, **k: ("", ""))     # cancelled: No sound
+    panel.output.setCurrentIndex(panel.output.findData("wav-ask"))
+    assert shows.output_spec == "none" and panel.output.currentIndex() == 0

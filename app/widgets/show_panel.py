@@ -19,9 +19,11 @@ class ShowPanel(QWidget):
         self.stop_button = QPushButton("Stop show")
         self.sound_button = QPushButton("Set soundtrack...")
         self.devices_button = QPushButton("Find sound devices")
+        self.new_button = QPushButton("New show...")
         self.status = QLabel("")
+        self.status.setWordWrap(True)
         row = QHBoxLayout()
-        for w in (self.play_button, self.stop_button, self.sound_button, self.devices_button):
+        for w in (self.play_button, self.stop_button, self.new_button, self.sound_button, self.devices_button):
             row.addWidget(w)
         layout = QVBoxLayout(self)
         layout.addWidget(QLabel("Show or motion"))
@@ -31,14 +33,14 @@ class ShowPanel(QWidget):
         layout.addWidget(self.timeline)
         layout.addLayout(row)
         layout.addWidget(self.status)
-        self.output.addItem("No sound", "none")
+        self._fill_outputs([])
         self.refresh()
         show_model.showsChanged.connect(self.refresh)
         show_model.itemStarted.connect(self._item_started)
         show_model.showEnded.connect(lambda why: self.status.setText(f"show {why}"))
         self.picker.currentTextChanged.connect(self._fill_timeline)
-        self.output.currentIndexChanged.connect(lambda _i: setattr(show_model, "output_spec",
-                                                                   self.output.currentData() or "none"))
+        self.output.currentIndexChanged.connect(self._output_picked)
+        self.new_button.clicked.connect(self._new_show)
         self.play_button.clicked.connect(self._play)
         self.stop_button.clicked.connect(show_model.stop)
         self.sound_button.clicked.connect(self._choose_sound)
@@ -49,17 +51,57 @@ class ShowPanel(QWidget):
         can take long; it must not happen while the window opens and the engine starts)."""
         from core.sound.outputs import list_devices
 
+        devices = list_devices()
+        self._fill_outputs(devices)
+        self.shows.output_spec = self.output.currentData() or "none"
+        self.status.setText(f"{len(devices)} sound output device(s)" if devices else
+                            "no sound output device found (a WAV file output needs none)")
+
+    def _fill_outputs(self, devices: list[dict]) -> None:
         self.output.blockSignals(True)
         self.output.clear()
         self.output.addItem("No sound", "none")
-        devices = list_devices()
         for d in devices:
             self.output.addItem(f"{d['name']} ({d['hostapi']}){' - default' if d['default'] else ''}",
                                 f"portaudio:{d['index']}")
+        # The show's sound written to a file (core.sound.outputs, wav:FILE): no sound card needed.
+        self.output.addItem("WAV file...", "wav-ask")
         self.output.blockSignals(False)
-        self.shows.output_spec = self.output.currentData() or "none"
-        self.status.setText(f"{len(devices)} sound output device(s)" if devices else
-                            "no sound output device found")
+
+    def _output_picked(self, _index: int) -> None:
+        spec = self.output.currentData() or "none"
+        if spec == "wav-ask":
+            from app.widgets.library_panel import start_dir
+
+            path, _ = QFileDialog.getSaveFileName(self, "Write the show's sound to", start_dir(self.shows.app),
+                                                  "WAV files (*.wav)")
+            if not path:
+                self.output.setCurrentIndex(0)          # back to No sound
+                return
+            path = path if path.lower().endswith(".wav") else path + ".wav"
+            self.output.blockSignals(True)
+            self.output.insertItem(self.output.count() - 1, f"WAV file: {path}", f"wav:{path}")
+            self.output.setCurrentIndex(self.output.count() - 2)
+            self.output.blockSignals(False)
+            spec = f"wav:{path}"
+        self.shows.output_spec = spec
+
+    def _new_show(self) -> None:
+        from PySide6.QtWidgets import QDialog
+
+        from app.widgets.show_dialog import NewShowDialog
+
+        dialog = NewShowDialog(self.shows.library.names(), self)
+        if self.run_dialog(dialog) != QDialog.Accepted:
+            return
+        if self.shows.define_show(dialog.name(), dialog.motions()):
+            self.refresh()
+            self.picker.setCurrentText(dialog.name())
+            self.status.setText(f"show {dialog.name()!r}: {len(dialog.motions())} motion(s) (save the library to keep it)")
+
+    def run_dialog(self, dialog) -> int:
+        """``dialog.exec()`` (tests replace it)."""
+        return dialog.exec()
 
     def refresh(self) -> None:
         current = self.picker.currentText()
