@@ -18,6 +18,30 @@ _STATE_COLOURS = {"tracking": "#2e7d32", "lost": "#ef6c00", "stalled": "#c62828"
 VIEW_BOUNDS = (-4.0, -4.0, 8.0, 8.0)
 
 
+def counters_text(stats) -> str:
+    """A live source's non-zero counters (``SourceStats``), or '' when there are none.
+
+    A stream whose datagrams arrive but are all thrown away shows "stalled 0 fps"; these say
+    why (out of order, malformed, overflow) and whether the sender restarted its sequence.
+    """
+    if stats is None:
+        return ""
+    drops = [f"{n} {what}" for n, what in ((stats.dropped_out_of_order, "out of order"),
+                                           (stats.dropped_malformed, "malformed"),
+                                           (stats.dropped_overflow, "overflow")) if n]
+    parts = [f"dropped {stats.dropped}: {', '.join(drops)}"] if drops else []
+    restarts = getattr(stats, "restarts", 0)
+    if restarts:
+        parts.append(f"{restarts} sender restart{'s' if restarts != 1 else ''}")
+    return "; ".join(parts)
+
+
+def _source_stats(feed):
+    """The feed's live-source counters, or None (demo and file feeds, or a feed that does not tell)."""
+    stats_of = getattr(feed, "source_stats", None)
+    return stats_of() if callable(stats_of) else None
+
+
 class _View:
     """One 2D projection of the skeleton: bones as line pairs, joints as dots."""
 
@@ -111,8 +135,12 @@ class SkeletonPanel(QWidget):
         feed = self._model.feed
         state = feed.tracking_state()
         rec = f" &nbsp; <b style='color:#c62828'>REC {feed.recorded_frames()} frames</b>" if feed.recording else ""
+        counters = counters_text(_source_stats(feed))
+        # Before the label: in a narrow dock the line is cut at the right, and the counters say why
+        # a stream stalls.
+        counters = f" &nbsp; <span style='color:#ef6c00'>{counters}</span>" if counters else ""
         text = (f"<b style='color:{_STATE_COLOURS[state]}'>{state}</b> &nbsp; {feed.frame_rate():.0f} fps"
-                f" &nbsp; {feed.label}{rec}")
+                f"{counters} &nbsp; {feed.label}{rec}")
         if text != self.state_label.text():      # a new text asks the window for a new layout
             self.state_label.setText(text)
         sample = feed.latest()

@@ -11,7 +11,8 @@ The buffer is bounded: when a consumer falls behind, the oldest frames are
 dropped and counted as ``dropped_overflow``. Input that cannot be understood is
 dropped and counted as ``dropped_malformed``; frames older than the newest one
 already accepted (by the sender's sequence number or clock) as
-``dropped_out_of_order``. Nothing a sender does can raise in the consumer.
+``dropped_out_of_order``; a sender that restarted its counter is counted in
+``restarts`` (its frames are kept). Nothing a sender does can raise in the consumer.
 """
 
 from __future__ import annotations
@@ -68,7 +69,8 @@ class SourceStats:
     of them with no valid joint (tracking lost). The ``dropped_*`` counters
     are frames or packets thrown away: input that could not be parsed,
     arriving after a newer one, or pushed out of a full buffer by newer frames.
-    ``last_arrival`` is on ``time.monotonic()``; ``rate_hz`` is measured over
+    ``restarts`` counts senders seen restarting their sequence (frames kept,
+    not dropped). ``last_arrival`` is on ``time.monotonic()``; ``rate_hz`` is measured over
     the last few seconds of arrivals (0 before two frames, or after 2 s of silence).
     """
 
@@ -79,6 +81,8 @@ class SourceStats:
     dropped_overflow: int
     last_arrival: float | None
     rate_hz: float
+    #: Last, with a default: code building a SourceStats without it keeps working.
+    restarts: int = 0
 
     @property
     def dropped(self) -> int:
@@ -88,7 +92,7 @@ class SourceStats:
         """One human-readable line."""
         return (f"{self.received} frames ({self.lost_frames} lost-tracking) at {self.rate_hz:.1f} Hz; dropped "
                 f"{self.dropped_malformed} malformed, {self.dropped_out_of_order} out of order, "
-                f"{self.dropped_overflow} overflow")
+                f"{self.dropped_overflow} overflow; {self.restarts} sender restarts")
 
 
 class FrameBuffer:
@@ -159,7 +163,8 @@ class SkeletonSource:
     :meth:`_run` (the source thread; return when :attr:`_stop` is set) and
     optionally :meth:`_teardown` (after the thread ended). They hand frames
     to consumers with :meth:`_accept` and count bad input with
-    :meth:`_count_malformed` / :meth:`_count_out_of_order`.
+    :meth:`_count_malformed` / :meth:`_count_out_of_order` (and sender restarts
+    with :meth:`_count_restart`).
 
     Use it as a context manager, or call :meth:`open` and :meth:`close`.
 
@@ -184,6 +189,7 @@ class SkeletonSource:
         self._lost = 0
         self._malformed = 0
         self._out_of_order = 0
+        self._restarts = 0
         self._arrivals: collections.deque[float] = collections.deque(maxlen=_RATE_WINDOW)
         self._finished = threading.Event()
         self._hooks: list = []
@@ -296,6 +302,10 @@ class SkeletonSource:
         with self._stats_lock:
             self._out_of_order += n
 
+    def _count_restart(self) -> None:
+        with self._stats_lock:
+            self._restarts += 1
+
     # --- reading (any thread) ---------------------------------------------------------
     def latest(self) -> ReceivedFrame | None:
         """The newest frame (not consumed), or None before the first."""
@@ -328,12 +338,13 @@ class SkeletonSource:
         with self._stats_lock:
             arrivals = list(self._arrivals)
             received, lost = self._accepted, self._lost
-            malformed, ooo = self._malformed, self._out_of_order
+            malformed, ooo, restarts = self._malformed, self._out_of_order, self._restarts
         recent = [t for t in arrivals if now - t <= 2.0]
         rate = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 1 and recent[-1] > recent[0] else 0.0
         return SourceStats(received=received, lost_frames=lost, dropped_malformed=malformed,
                            dropped_out_of_order=ooo, dropped_overflow=self.buffer.overflow,
-                           last_arrival=arrivals[-1] if arrivals else None, rate_hz=float(rate))
+                           last_arrival=arrivals[-1] if arrivals else None, rate_hz=float(rate),
+                           restarts=restarts)
 
     def raise_if_failed(self) -> None:
         """Raise the error that ended the source thread, as a :class:`SourceError`."""

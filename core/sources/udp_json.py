@@ -13,10 +13,13 @@ Format (UTF-8 JSON, one object per datagram)::
   (:mod:`core.joint_sets`).
 * ``seq`` (optional, integer from 0 to 2**63 - 1): sender's frame counter. A
   datagram whose ``seq`` is not above the last accepted one is dropped as out
-  of order, unless it is more than 1000 below it (the sender restarted: accepted).
+  of order, unless the sender restarted: it is more than 1000 below it, or no
+  datagram was accepted for :data:`RESTART_PAUSE_S` (0.5 s) before it. A
+  restart is accepted, the order restarts from it, and it is counted in
+  ``SourceStats.restarts``.
 * ``t`` (optional, seconds, at most 1e10 in magnitude): sender's clock, kept as
   ``frame.time``; without ``seq``, a ``t`` not above the last accepted one is
-  out of order.
+  out of order, unless it comes after such a pause (a restart, as for ``seq``).
 * ``valid`` (optional): ``false`` marks the whole frame lost (tracking lost);
   an object ``{"joint": false, ...}`` invalidates single joints.
 
@@ -41,13 +44,20 @@ from core.sources.urls import SourceAddress
 DEFAULT_JOINT_SET = "kinect_v1"
 #: A sequence number this far below the last one means the sender restarted.
 SEQ_RESTART = 1000
+#: A datagram not above the last accepted one, after this long without an accepted datagram, is a
+#: restarted sender: a reordered datagram arrives within milliseconds of its neighbours, a tracker
+#: restarting its counter after a gap. 0.5 s is 15 frame periods at 30 Hz and 4 at 8 Hz, and short
+#: enough that a restarted sender is tracked again at once (under the 1000-below rule alone, a
+#: sender restarting at seq 1 stayed dropped until it passed the old counter: 33 s at 30 fps).
+RESTART_PAUSE_S = 0.5
 #: Largest ``seq``: a 64-bit counter, the widest a sender keeps. Python's JSON reads integers of any
 #: size, so 10**30 would be taken as a counter (and fit no int64 log of ``ReceivedFrame.seq``);
 #: a counter is never negative.
 MAX_SEQ = 2**63 - 1
 #: Largest ``|t|`` in seconds: Unix-epoch seconds fit (until 2286) with a sub-microsecond float
 #: resolution. A finite but absurd clock (1e308) would overflow time differences, and would
-#: make every later frame "out of order" (without ``seq`` there is no restart rule).
+#: make every later frame "out of order" until a pause (without ``seq``, only the pause rule
+#: restarts the order).
 MAX_ABS_T = 1e10
 #: Largest ``|coordinate|``: a kilometre in millimetres, so any unit a tracker uses fits (the
 #: angle layer is scale-free). The angle maths squares coordinates: 1e308 would become inf.
@@ -161,6 +171,8 @@ class JsonUdpSource(UdpSource):
         super().__init__(url, host, port, capacity)
         self._last_seq: int | None = None
         self._last_t: float | None = None
+        #: Arrival (monotonic) of the last accepted datagram: the pause rule measures from it.
+        self._last_accept_at: float | None = None
 
     def _datagram(self, data: bytes, now: float) -> None:
         try:
@@ -168,20 +180,38 @@ class JsonUdpSource(UdpSource):
         except MalformedFrame:
             self._count_malformed()
             return
-        if seq is not None:
-            last = self._last_seq
-            if last is not None and seq <= last and last - seq <= SEQ_RESTART:
-                self._count_out_of_order()
-                return
-            self._last_seq = seq
-        elif t is not None and self._last_t is not None and t <= self._last_t:
+        if not self._in_order(seq, t, now):
             self._count_out_of_order()
             return
+        if seq is not None:
+            self._last_seq = seq
         if t is not None:
             self._last_t = t
+        self._last_accept_at = now
         if self.joint_set is None:
             self.joint_set = frame.joint_set
         self._accept(frame, now, seq)
+
+    def _in_order(self, seq: int | None, t: float | None, now: float) -> bool:
+        """Whether to accept the datagram: newer than the last accepted one, or a sender restart (counted).
+
+        ``seq`` orders when present; otherwise ``t`` does; with neither, everything is accepted.
+        """
+        if seq is not None:
+            if self._last_seq is None or seq > self._last_seq:
+                return True
+            restarted = self._last_seq - seq > SEQ_RESTART or self._paused(now)
+        elif t is not None and self._last_t is not None and t <= self._last_t:
+            restarted = self._paused(now)
+        else:
+            return True
+        if restarted:
+            self._count_restart()
+        return restarted
+
+    def _paused(self, now: float) -> bool:
+        """No datagram accepted for :data:`RESTART_PAUSE_S`: an old one now is a restarted sender, not a reordering."""
+        return self._last_accept_at is not None and now - self._last_accept_at >= RESTART_PAUSE_S
 
 
 def open_udp_source(address: SourceAddress, capacity: int = DEFAULT_CAPACITY) -> JsonUdpSource:
