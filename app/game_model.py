@@ -246,14 +246,19 @@ class GameModel(QObject):
             self.app.report_error(f"copy me: {exc}")
             return
         rnd.add(score)
+        if rnd.done:
+            # Saved before roundChanged: the panel redraws the high scores from the settings on it.
+            self._keep_high_score(rnd)
         self.copyScore.emit(score)
         self.roundChanged.emit(rnd)
         if rnd.done:
-            self.settings.setValue("game/high_scores", json.dumps(
-                add_high_score(self.high_scores(), self._player, rnd.total, len(rnd.motions))))
             self._end_round()
         else:
             self._next_copy()
+
+    def _keep_high_score(self, rnd: CopyRound) -> None:
+        self.settings.setValue("game/high_scores", json.dumps(
+            add_high_score(self.high_scores(), self._player, rnd.total, len(rnd.motions))))
 
     def high_scores(self) -> list[dict]:
         raw = self.settings.value("game/high_scores", "[]")

@@ -88,6 +88,26 @@ def _drain(source) -> Iterator[SkeletonFrame]:
         source.close()
 
 
+def _open_demo(argument: str) -> tuple[Iterator[SkeletonFrame], str]:
+    """The demo through the core's registry, so the GUI takes every ``demo://`` option the CLI does.
+
+    ``script=gestures`` (the game's scripted performer), ``noise``, ``rate``, ``loop``... A bare
+    ``?key=value`` query is taken as a demo address; the demo loops unless ``loop=0``.
+    """
+    from core.sources.registry import open_source as open_registered
+
+    url = argument.strip() or "demo://"
+    if "://" not in url:
+        url = "demo://" + url
+    if not url.lower().startswith("demo://"):
+        raise SourceUnavailable(f"demo source: {argument!r} is not a demo:// address (e.g. demo://?script=gestures)")
+    try:
+        source = open_registered(url)
+    except UPGError as exc:
+        raise SourceUnavailable(str(exc)) from None
+    return _drain(source), source.url
+
+
 def open_source(kind: str, argument: str = "") -> tuple[Iterator[SkeletonFrame], str]:
     """Frames of a source kind, paced in real time, and a label for the UI.
 
@@ -96,8 +116,8 @@ def open_source(kind: str, argument: str = "") -> tuple[Iterator[SkeletonFrame],
     kind : str
         One of :data:`SOURCE_KINDS`.
     argument : str
-        ``demo``: a ``demo://`` URL (optional); ``file``: the skeleton file path, or a
-        ``file://PATH?joint_map=MAP.toml&up=z`` address (options as for the core's sources);
+        ``demo``: a ``demo://`` URL with any of the core's demo options (optional); ``file``: the
+        skeleton file path, or a ``file://PATH?joint_map=MAP.toml&up=z`` address (options as for the core's sources);
         ``osc`` / ``udp``: ``host:port``; ``camera``: device index.
 
     Raises
@@ -106,12 +126,7 @@ def open_source(kind: str, argument: str = "") -> tuple[Iterator[SkeletonFrame],
         Unknown kind, or a live source whose module is not installed.
     """
     if kind == "demo":
-        from core.demo import DemoPerformer
-        from core.io.formats import demo_options, is_demo_url
-
-        opts = demo_options(argument) if argument and is_demo_url(argument) else {}
-        performer = DemoPerformer(**opts)
-        return performer.frames(realtime=True, loop=True), performer.url
+        return _open_demo(argument)
     if kind == "file":
         if not argument:
             raise SourceUnavailable("file source: choose a skeleton file first")

@@ -3,10 +3,12 @@ Command table and "Teach gesture", with figures big enough to read from 3 m away
 
 from __future__ import annotations
 
+import time
+
 from PySide6.QtCore import Qt
 from PySide6.QtGui import QFont
-from PySide6.QtWidgets import (QComboBox, QGridLayout, QHBoxLayout, QLabel, QLineEdit, QListWidget, QProgressBar,
-                               QPushButton, QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (QComboBox, QGridLayout, QHBoxLayout, QHeaderView, QLabel, QLineEdit, QListWidget,
+                               QProgressBar, QPushButton, QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget)
 
 from core.game.recogniser import NULL_CLASS
 from core.game.spotter import GestureEvent
@@ -26,6 +28,15 @@ def _font(points: int, bold: bool = True) -> QFont:
     f.setPointSize(points)
     f.setBold(bold)
     return f
+
+
+def event_line(item, now: float | None = None) -> str:
+    """``14:03:27  wave (100 %) -> played 'bow'``: the time of day it was spotted (``now``, epoch
+    seconds; default the present), since the event's own times are the source's clock (a
+    tracker's monotonic seconds mean nothing to an operator)."""
+    event = item if isinstance(item, GestureEvent) else item.event
+    line = f"{time.strftime('%H:%M:%S', time.localtime(now))}  {event.name} ({100 * event.confidence:.0f} %)"
+    return line if isinstance(item, GestureEvent) else f"{line} -> {item.response_text()}"
 
 
 class GamePanel(QWidget):
@@ -71,8 +82,7 @@ class GamePanel(QWidget):
         self.events.setFont(_font(MEDIUM_PT - 6, bold=False))
         layout.addWidget(self.events)
 
-        self.table = QTableWidget(0, 3)
-        self.table.setHorizontalHeaderLabels(["gesture", "takes", "response"])
+        self.table = self._command_table()
         layout.addWidget(self.table)
 
         teach = QHBoxLayout()
@@ -117,6 +127,19 @@ class GamePanel(QWidget):
         return panel
 
     # --- vocabulary / Command table ----------------------------------------------------------
+    @staticmethod
+    def _command_table() -> QTableWidget:
+        """Gesture / takes / response, none clipped: the takes and response columns take their
+        content's width (the response combo's longest item) and the gesture column the rest."""
+        table = QTableWidget(0, 3)
+        table.setHorizontalHeaderLabels(["gesture", "takes", "response"])
+        table.setWordWrap(False)   # "punch (either hand)" on one line, not two
+        header = table.horizontalHeader()
+        header.setSectionResizeMode(0, QHeaderView.Stretch)
+        header.setSectionResizeMode(1, QHeaderView.ResizeToContents)
+        header.setSectionResizeMode(2, QHeaderView.ResizeToContents)
+        return table
+
     def refresh_vocabulary(self) -> None:
         vocab = self.game.vocabulary
         motions = [NO_RESPONSE, STOP_TEXT] + self.game.app.library.names()
@@ -125,6 +148,7 @@ class GamePanel(QWidget):
             self.table.setItem(row, 0, QTableWidgetItem(cls.name + (" (either hand)" if cls.symmetric else "")))
             self.table.setItem(row, 1, QTableWidgetItem(str(len(cls.takes))))
             box = QComboBox()
+            box.setSizeAdjustPolicy(QComboBox.AdjustToContents)   # the column sizes to its longest item
             box.addItems(motions)
             current = STOP_TEXT if cls.response == STOP_RESPONSE else (cls.response or NO_RESPONSE)
             box.setCurrentText(current if current in motions else NO_RESPONSE)
@@ -158,9 +182,7 @@ class GamePanel(QWidget):
     def show_event(self, item) -> None:
         event = item if isinstance(item, GestureEvent) else item.event
         self.last_gesture.setText(f"{event.name}  {100 * event.confidence:.0f} %")
-        text = item.summary() if not isinstance(item, GestureEvent) else \
-            f"{event.name} ({100 * event.confidence:.0f} %) at {event.end:.1f} s"
-        self.events.insertItem(0, text)
+        self.events.insertItem(0, event_line(item))
         while self.events.count() > MAX_EVENTS:
             self.events.takeItem(self.events.count() - 1)
 

@@ -34,11 +34,15 @@ class CommandOutcome:
     motion: str | None = None
     reason: str = ""
 
-    def summary(self) -> str:
-        e = self.event
-        what = {"play": f"played {self.motion!r}", "stop": "stopped (ease to rest)",
+    def response_text(self) -> str:
+        """What was done, e.g. ``played 'bow'`` (the GUI puts its own time stamp in front)."""
+        return {"play": f"played {self.motion!r}", "stop": "stopped (ease to rest)",
                 "none": "no response bound", "refused": f"refused: {self.reason}"}[self.action]
-        return f"{e.name} ({100 * e.confidence:.0f} %) at {e.end:.1f} s -> {what}"
+
+    def summary(self) -> str:
+        """One line for the CLI log; the time is the source's clock (``frame.time``)."""
+        e = self.event
+        return f"{e.name} ({100 * e.confidence:.0f} %) at {e.end:.1f} s -> {self.response_text()}"
 
 
 class CommandMode:
