@@ -73,6 +73,23 @@ def _replay(clip: SkeletonClip, loop: bool = True) -> Iterator[SkeletonFrame]:
         offset += span
 
 
+class _SourceFrames:
+    """The frames of a running ``core.sources`` source (:func:`_drain`), with the source kept for its counters."""
+
+    def __init__(self, source) -> None:
+        self.source = source
+        self._frames = _drain(source)
+
+    def __iter__(self) -> "_SourceFrames":
+        return self
+
+    def __next__(self) -> SkeletonFrame:
+        return next(self._frames)
+
+    def close(self) -> None:
+        self._frames.close()
+
+
 def _drain(source) -> Iterator[SkeletonFrame]:
     """Frames of a running ``core.sources`` source as they arrive; closes it when the consumer stops."""
     try:
@@ -105,7 +122,7 @@ def _open_demo(argument: str) -> tuple[Iterator[SkeletonFrame], str]:
         source = open_registered(url)
     except UPGError as exc:
         raise SourceUnavailable(str(exc)) from None
-    return _drain(source), source.url
+    return _SourceFrames(source), source.url
 
 
 def open_source(kind: str, argument: str = "") -> tuple[Iterator[SkeletonFrame], str]:
@@ -154,7 +171,7 @@ def open_source(kind: str, argument: str = "") -> tuple[Iterator[SkeletonFrame],
             source = open_live(url)
         except UPGError as exc:
             raise SourceUnavailable(str(exc)) from None
-        return _drain(source), url
+        return _SourceFrames(source), url
     raise SourceUnavailable(f"unknown source kind {kind!r}; choose one of {', '.join(SOURCE_KINDS)}")
 
 
@@ -183,6 +200,12 @@ class LiveFeed:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.live_targets = None  # a core.playback.targets.LiveTargets while mirroring
+        self._source = None
+
+    def source_stats(self):
+        """The live source's counters (:class:`core.sources.base.SourceStats`), or None (a file replay)."""
+        source = self._source
+        return source.stats() if source is not None else None
 
     # --- control (any thread; never blocks) -------------------------------------
     def start(self, kind: str = "demo", argument: str = "") -> None:
@@ -190,6 +213,7 @@ class LiveFeed:
         frames, label = open_source(kind, argument)
         self.stop()
         self.kind, self.label = kind, label
+        self._source = getattr(frames, "source", None)     # a live core source: its counters
         self._stop = threading.Event()
         with self._lock:
             self._latest = None

@@ -159,3 +159,29 @@ def test_panel_shows_the_out_of_order_count(qtbot):
     feed.stats = _stats()                   # all zero again: no counters on the line
     panel.refresh()
     assert "out of order" not in panel.state_label.text() and "dropped" not in panel.state_label.text()
+
+
+def test_the_control_rooms_feed_hands_the_live_sources_counters_to_the_panel():
+    # The panel could show the counters, but the feed hid its source: a stalled stream said nothing.
+    import socket as _socket
+    import time as _time
+
+    from app.live_feed import LiveFeed
+    from core.robot import load_profile
+
+    feed = LiveFeed(load_profile("bioloid"))
+    feed.start("udp", "127.0.0.1:0")
+    try:
+        sock = _socket.socket(_socket.AF_INET, _socket.SOCK_DGRAM)
+        sock.sendto(b"not json", feed._source.bound)
+        deadline = _time.monotonic() + 10
+        while _time.monotonic() < deadline and feed.source_stats().dropped_malformed == 0:
+            _time.sleep(0.01)
+        assert feed.source_stats().dropped_malformed == 1
+    finally:
+        feed.stop()
+    feed.start("demo")
+    try:
+        assert feed.source_stats() is not None            # the demo runs through the core's sources too
+    finally:
+        feed.stop()
