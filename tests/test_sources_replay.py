@@ -129,3 +129,10 @@ def test_frame_buffer_latest_drain_overflow():
     assert [r.index for r in buf.drain()] == [2, 3, 4]
     assert buf.drain() == [] and buf.latest().index == 4
     assert not buf.wait(0.01)
+
+
+def test_a_bad_demo_option_names_the_address_once():
+    with pytest.raises(SourceError) as info:
+        open_source("demo://?nope=1")
+    assert str(info.value) == ("demo://?nope=1: unknown demo option 'nope'; known: seconds, seed, fps, noise, "
+                               "lost, glitches")

@@ -45,7 +45,8 @@ def open_demo_source(address: SourceAddress, capacity: int = DEFAULT_CAPACITY) -
         else:
             raise ValueError(f"script must be 'drum' or 'gestures', got {opts['script']!r}")
     except (InputFormatError, ValueError) as exc:
-        raise SourceError(f"{address.url}: {exc}") from None
+        # the reason only: an InputFormatError names the address it parsed (the options rebuilt), not the user's
+        raise SourceError(f"{address.url}: {getattr(exc, 'reason', exc)}") from None
     rate = opts.get("rate", 1.0)
     if not rate > 0:
         raise SourceError(f"{address.url}: rate must be positive, got {rate}")
