@@ -29,6 +29,8 @@ from PySide6.QtCore import QEventLoop, QSettings, Qt, QTimer  # noqa: E402
 from PySide6.QtTest import QTest  # noqa: E402
 from PySide6.QtWidgets import QApplication, QDialog, QFileDialog, QInputDialog, QLineEdit, QMessageBox  # noqa: E402
 
+from app.widgets.show_dialog import NewShowDialog  # noqa: E402
+
 from app.main_window import MainWindow  # noqa: E402
 from app.model import AppModel  # noqa: E402
 
@@ -228,6 +230,13 @@ DIALOGS = {
         True, lambda win: (win.show_panel.refresh(), win.show_panel.picker.setCurrentIndex(0),
                            QTest.mouseClick(win.show_panel.sound_button, Qt.LeftButton)), QFileDialog,
         lambda win, names: _library_names(win) == names and not win.model.library.sounds),
+    "Show panel: New show": (
+        True, lambda win: QTest.mouseClick(win.show_panel.new_button, Qt.LeftButton), NewShowDialog,
+        lambda win, names: _library_names(win) == names and not win.model.library.shows),
+    "Show panel: WAV file output": (
+        True, lambda win: win.show_panel.output.setCurrentIndex(win.show_panel.output.findData("wav-ask")),
+        QFileDialog, lambda win, names: win.show_panel.shows.output_spec == "none"
+        and win.show_panel.output.currentIndex() == 0),
 }
 
 
@@ -328,7 +337,8 @@ def test_every_dialog_call_in_the_app_is_covered():
                                  r"QFileDialog\.get\w+|QInputDialog\.get\w+|QDialog\(|\.exec\(\))", line):
                 calls.append((path.relative_to(APP_DIR).as_posix(), m.group(1)))
     # library_panel: the unsaved-changes question and its Save-as, Open, Save as, Import,
-    # Rename, Delete, the unknown-rig question and its joint-map file; skeleton_view: Browse; show_panel: a motion's soundtrack; __main__: the application's own event loop.
+    # Rename, Delete, the unknown-rig question and its joint-map file; skeleton_view: Browse; show_panel: a motion's
+    # soundtrack, New show (show_dialog) and the WAV file output; __main__: the application's own event loop.
     assert sorted(calls) == sorted([
         ("__main__.py", ".exec()"), ("__main__.py", ".exec()"),
         ("widgets/library_panel.py", "QMessageBox.question"), ("widgets/library_panel.py", "QFileDialog.getSaveFileName"),
@@ -337,7 +347,8 @@ def test_every_dialog_call_in_the_app_is_covered():
         ("widgets/library_panel.py", "QMessageBox.question"),
         ("widgets/library_panel.py", ".exec()"), ("widgets/library_panel.py", "QFileDialog.getOpenFileName"),
         ("widgets/skeleton_view.py", "QFileDialog.getOpenFileName"),
-        ("widgets/show_panel.py", "QFileDialog.getOpenFileName"),
+        ("widgets/show_panel.py", "QFileDialog.getOpenFileName"), ("widgets/show_panel.py", "QFileDialog.getSaveFileName"),
+        ("widgets/show_panel.py", ".exec()"),
     ]), "a dialog was added or removed in app/: add it to DIALOGS in this file"
 
 

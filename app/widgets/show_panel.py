@@ -100,7 +100,7 @@ class ShowPanel(QWidget):
             self.status.setText(f"show {dialog.name()!r}: {len(dialog.motions())} motion(s) (save the library to keep it)")
 
     def run_dialog(self, dialog) -> int:
-        """``dialog.exec()`` (tests replace it)."""
+        """Run the dialog modally (tests replace this)."""
         return dialog.exec()
 
     def refresh(self) -> None:
