@@ -29,10 +29,9 @@ from PySide6.QtCore import QEventLoop, QSettings, Qt, QTimer  # noqa: E402
 from PySide6.QtTest import QTest  # noqa: E402
 from PySide6.QtWidgets import QApplication, QDialog, QFileDialog, QInputDialog, QLineEdit, QMessageBox  # noqa: E402
 
-from app.widgets.show_dialog import NewShowDialog  # noqa: E402
-
 from app.main_window import MainWindow  # noqa: E402
 from app.model import AppModel  # noqa: E402
+from app.widgets.show_dialog import NewShowDialog  # noqa: E402
 
 #: Generous: the suite must pass with both cores busy.
 WAIT_MS = 20000
