@@ -25,8 +25,9 @@ REPO = Path(__file__).resolve().parent.parent
 PROFILE = load_profile("bioloid")
 
 
+@pytest.mark.parametrize("at_once", [False, True])      # True: while play still sets up, before its run loop
 @pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGTERM])
-def test_play_stops_with_torque_off_on_hangup_or_term(tmp_path, sig):
+def test_play_stops_with_torque_off_on_hangup_or_term(tmp_path, sig, at_once):
     from tests.test_playback_engine import wave
 
     motion = tmp_path / "wave.json"
@@ -40,10 +41,11 @@ def test_play_stops_with_torque_off_on_hangup_or_term(tmp_path, sig):
         try:
             line = proc.stdout.readline()
             assert line.startswith("playing"), line
-            deadline = time.monotonic() + 60
-            while time.monotonic() < deadline and not all(emu.torque_states().values()):
-                time.sleep(0.05)
-            assert all(emu.torque_states().values())
+            if not at_once:
+                deadline = time.monotonic() + 60
+                while time.monotonic() < deadline and not all(emu.torque_states().values()):
+                    time.sleep(0.05)
+                assert all(emu.torque_states().values())
             proc.send_signal(sig)
             out, _ = proc.communicate(timeout=60)
         finally:
@@ -73,3 +75,26 @@ def test_an_ignored_hangup_stays_ignored_and_handlers_are_restored():
     finally:
         signal.signal(signal.SIGHUP, before[0])
         signal.signal(signal.SIGTERM, before[1])
+
+
+def test_an_interrupt_no_command_handles_still_stops_every_running_engine(capsys):
+    # The last line of defence in core.cli._run: an interrupt between two statements of a command's
+    # setup ended the process with the engine thread killed and the servos under torque.
+    import argparse
+
+    from core.cli import _run
+    from core.io.dynamixel.sink import sink_for_port
+    from core.playback.engine import PlaybackEngine
+    from tests.test_playback_engine import wave
+
+    with ServoEmulator(protocol=1, ids=PROFILE.servo_ids, realtime=True) as emu:
+        def command(_args):
+            engine = PlaybackEngine(PROFILE, [sink_for_port(emu.device_path, PROFILE, latency_ms=25.0)],
+                                    realtime=False).start()
+            engine.play(wave()).result(10)
+            assert engine.wait_until(lambda s: all(emu.torque_states().values()), 30)
+            raise KeyboardInterrupt          # no command code handles it
+
+        assert _run(argparse.Namespace(func=command)) == 130
+        assert not any(emu.torque_states().values())
+    assert "EMERGENCY STOP: Ctrl-C" in capsys.readouterr().out

@@ -80,8 +80,19 @@ def _run(args: argparse.Namespace, stop_signals: bool = True) -> int:
         print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
+        _stop_engines(getattr(exc, "reason", "Ctrl-C"))
         try:      # after SIGHUP the terminal may be gone: writing to it fails
             print(f"interrupted: {exc.reason}" if hasattr(exc, "reason") else "interrupted", file=sys.stderr)
         except OSError:
             pass
         return 130
+
+
+def _stop_engines(reason: str) -> None:
+    """An interrupt no command handled: any engine still running gets the emergency stop (torque off)."""
+    engine_module = sys.modules.get("core.playback.engine")   # never imported: no engine ran
+    if engine_module is not None and engine_module.shut_down_running_engines(reason):
+        try:
+            print(f"EMERGENCY STOP: {reason}: the engine was stopped and shut down (torque off)", flush=True)
+        except OSError:   # the terminal is gone after SIGHUP
+            pass

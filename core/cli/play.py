@@ -266,6 +266,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"playing {args.motion} on {', '.join(s.name for s in sinks)} at {args.rate:g} Hz "
               f"(Ctrl-C: emergency stop)", flush=True)
         print(f"  real-time scheduling: {describe_realtime(engine)}", flush=True)
+    except KeyboardInterrupt as exc:
+        # Ctrl-C, SIGTERM or SIGHUP before the run loop took over: the same emergency stop as in it
+        engine.emergency_stop_sync(getattr(exc, "reason", "Ctrl-C"))
+        engine.shutdown()
+        print_summary(engine, engine.state)
+        return 130
     except BaseException:
         engine.shutdown()
         raise

@@ -21,6 +21,7 @@ import queue
 import sys
 import threading
 import time
+import weakref
 from collections.abc import Callable
 from typing import Any
 
@@ -71,6 +72,26 @@ def _release_switch_interval() -> None:
         _switch_users = max(0, _switch_users - 1)
         if _switch_users == 0:
             sys.setswitchinterval(_switch_saved)
+
+
+#: Engines started in this process and not shut down: what :func:`shut_down_running_engines` stops.
+_RUNNING: "weakref.WeakSet[PlaybackEngine]" = weakref.WeakSet()
+
+
+def shut_down_running_engines(reason: str) -> int:
+    """Emergency-stop and shut down every engine of this process still running; returns how many.
+
+    The command line's last line of defence: an interrupt (Ctrl-C, SIGTERM, SIGHUP) that lands
+    where no command handles it (between two statements of a command's setup) would otherwise end
+    the process with the engine thread killed and the servos holding their goals under torque.
+    """
+    engines = list(_RUNNING)
+    for engine in engines:
+        try:
+            engine.emergency_stop_sync(reason)
+        finally:
+            engine.shutdown()
+    return len(engines)
 
 
 def default_player_factory(motion: Any, profile: RobotProfile, loop: bool) -> Any:
@@ -192,6 +213,7 @@ class PlaybackEngine(EngineCommands, EngineEmergency):
             A sink failed to open (the sinks already opened are closed again).
         """
         self._start_latch = latched
+        _RUNNING.add(self)
         _acquire_switch_interval()
         self._holds_switch = True
         self._loop.start()
@@ -244,6 +266,7 @@ class PlaybackEngine(EngineCommands, EngineEmergency):
             then torqued off through its emergency path from this thread, and
             :attr:`stuck_on_shutdown` says so.
         """
+        _RUNNING.discard(self)
         if self._watchdog is not None:
             self._watchdog.stop()
         if self._manual:
