@@ -24,13 +24,7 @@ pytestmark = pytest.mark.timeout(120)
 HEAD = OPENNI.joints.index("head")
 
 
-def _wait(pred, timeout: float = 30.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.005)
-    return pred()
+from tests.test_sources_udp import _wait  # noqa: E402  (the sources' liveness wait)
 
 
 def _msg(address: str, *args):

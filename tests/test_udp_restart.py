@@ -32,13 +32,7 @@ def _fed(events) -> JsonUdpSource:
     return src
 
 
-def _wait(pred, timeout=30.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.005)
-    return pred()
+from tests.test_sources_udp import _wait  # noqa: E402  (the sources' liveness wait)
 
 
 # --- the rule, on a made-up clock (no sockets, no timing) ----------------------------------------
