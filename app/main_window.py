@@ -9,7 +9,7 @@ remembers its layout (and the last library, port and robot profile) in QSettings
 from __future__ import annotations
 
 
-from PySide6.QtCore import QSettings, Qt, QTimer
+from PySide6.QtCore import QSettings, QSize, Qt, QTimer
 from PySide6.QtGui import QAction, QKeySequence
 from PySide6.QtWidgets import QDockWidget, QLabel, QMainWindow, QScrollArea, QToolBar, QVBoxLayout, QWidget
 
@@ -32,6 +32,17 @@ from app.widgets.transport import TransportBar
 #: Frame timer rate: telemetry sampling and plot redraws (PlotJuggler / acconeer pattern).
 FRAME_MS = 30   # 33 per second: >= 30 redraws/s with a little room for a late tick
 SETTINGS_VERSION = 1
+#: Panels that are not put in a scroll area: the preview scales its image to the dock.
+UNSCROLLED_DOCKS = frozenset({"preview"})
+
+
+def first_run_size(available: QSize) -> QSize:
+    """The window's size on a first run: 1600x1000, or the screen's free area where that is smaller.
+
+    A window larger than a laptop's screen (1366x768) put the bottom docks, and on some window
+    managers the Re-arm button, off the screen.
+    """
+    return QSize(min(1600, available.width()), min(1000, available.height()))
 
 
 def _scrolled(widget: QWidget) -> QScrollArea:
@@ -88,14 +99,14 @@ class MainWindow(QMainWindow):
         # One line per panel: key, title, widget, area (default_layout() arranges the known ones).
         self._dock("skeleton", "Live skeleton", self.skeleton, Qt.LeftDockWidgetArea)
         self._dock("library", "Motion library", self.library, Qt.LeftDockWidgetArea)
-        self._dock("optimiser", "Optimiser", _scrolled(self.optimiser), Qt.LeftDockWidgetArea)
+        self._dock("optimiser", "Optimiser", self.optimiser, Qt.LeftDockWidgetArea)
         self._dock("preview", "MuJoCo preview", self.preview, Qt.RightDockWidgetArea)
         self._dock("servos", "Servos", self.servos, Qt.RightDockWidgetArea)
-        self._dock("transport", "Transport", _scrolled(self.transport), Qt.BottomDockWidgetArea)
+        self._dock("transport", "Transport", self.transport, Qt.BottomDockWidgetArea)
         self._dock("training", "Training", self.training, Qt.BottomDockWidgetArea)
         self._dock("errors", "Errors", self.errors, Qt.BottomDockWidgetArea)
         self._dock("timeline", "Motion timeline", self.timeline, Qt.TopDockWidgetArea)
-        self._dock("game", "Game", _scrolled(GamePanel.for_app(model, settings)), Qt.RightDockWidgetArea)
+        self._dock("game", "Game", GamePanel.for_app(model, settings), Qt.RightDockWidgetArea)
         self.show_panel = add_show_dock(self)
         self._menus()
 
@@ -121,11 +132,16 @@ class MainWindow(QMainWindow):
         self.frame_timer.start(FRAME_MS)
         self._shut = False
         self._sizes_pending = False
+        self._layout_pending = False
         self.restore_settings()
         self._update_title()
 
     # --- building ---------------------------------------------------------------
     def _dock(self, key: str, title: str, widget, area) -> QDockWidget:
+        if not isinstance(widget, QScrollArea) and key not in UNSCROLLED_DOCKS:
+            # Each panel scrolls inside its dock, so the window's minimum size is the docks' small
+            # minimum, not the sum of every panel's: the control room fits a 1280x720 laptop screen.
+            widget = _scrolled(widget)
         dock = QDockWidget(title, self)
         dock.setObjectName(f"dock_{key}")
         dock.setWidget(widget)
@@ -198,9 +214,14 @@ class MainWindow(QMainWindow):
         geometry = _saved_bytes(s.value("window/geometry"))
         state = _saved_bytes(s.value("window/state"))
         if geometry is None or not self.restoreGeometry(geometry):
-            self.resize(1600, 1000)
+            self.resize(first_run_size(self.screen().availableGeometry().size()))
         if state is None or not self.restoreState(state, SETTINGS_VERSION):
-            self.default_layout()
+            if self.isVisible():
+                self.default_layout()
+            else:
+                # Arranged once shown (showEvent): tab groups made and undone before the window is
+                # shown leave their old tab bars drawn over the docks (Qt), "Training | Errors" twice.
+                self._layout_pending = True
         self.estop_toolbar.show()  # whatever a saved layout says, the e-stop stays visible
         self.optimiser.remember(s)
         self.transport.remember(s)
@@ -270,6 +291,9 @@ class MainWindow(QMainWindow):
 
     def showEvent(self, event) -> None:
         super().showEvent(event)
+        if self._layout_pending:
+            self._layout_pending = False
+            self.default_layout()
         if self._sizes_pending:
             self._sizes_pending = False
             self._default_sizes()

@@ -8,6 +8,12 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+#: The offscreen platform's one screen is 800x800; the GUI tests model a desktop (the control room
+#: opens at 1600x1000 where the screen has room: app.main_window.first_run_size), so they get a
+#: 1920x1080 screen. Smaller screens are tested in a child process (test_app_small_screen).
+OFFSCREEN_DESKTOP = Path(__file__).resolve().parent / "data" / "offscreen_1920x1080.json"
+if os.environ["QT_QPA_PLATFORM"] == "offscreen":
+    os.environ["QT_QPA_PLATFORM"] = f"offscreen:configfile={OFFSCREEN_DESKTOP}"
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 REPO = Path(__file__).resolve().parent.parent

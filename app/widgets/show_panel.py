@@ -149,6 +149,5 @@ def add_show_dock(window) -> ShowPanel:
     from app.show_model import ShowModel
 
     panel = ShowPanel(ShowModel(window.model, parent=window))
-    window._dock("show", "Show", panel, Qt.BottomDockWidgetArea)
-    window.tabifyDockWidget(window.docks["training"], window.docks["show"])
+    window._dock("show", "Show", panel, Qt.BottomDockWidgetArea)   # default_layout tabs it with Training
     return panel
