@@ -12,6 +12,8 @@ import argparse
 import os
 import sys
 
+#: ``--source`` kinds (app.live_feed.SOURCE_KINDS, repeated so --help does not import the app).
+SOURCE_KIND_CHOICES = ("demo", "file", "osc", "udp", "camera")
 ORGANIZATION = "UPG Puppetry"
 APPLICATION = "control room"
 
@@ -21,7 +23,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", help="servo port: a serial device, 'emulator' (default) or 'none'")
     p.add_argument("--library", help="motion library to open (default: the last one)")
     p.add_argument("--robot", help="robot profile name or path (default: the last one, else bioloid)")
-    p.add_argument("--source", default="demo", help="live source kind at start (default: demo)")
+    p.add_argument("--source", choices=SOURCE_KIND_CHOICES,
+                   help="live source kind at start (default: the last one used, else demo)")
     p.add_argument("--no-demo-motion", action="store_true",
                    help="do not train and loop the built-in demo motion when the library is empty")
     p.add_argument("--settings", metavar="FILE.ini",
@@ -100,7 +103,14 @@ def create_window(args: argparse.Namespace, settings=None):
         if not args.no_demo_motion and len(model.library) == 0:
             model.seed_demo_motion(play=True)
 
-    model.start_demo(port=port, source=args.source, then=demo_motion)
+    if args.source:
+        source, argument = args.source, ""
+    else:       # the live source of the last run (a UDP stream, a camera), else the demo performer
+        source = str(settings.value("source/kind") or "demo")
+        argument = str(settings.value("source/argument") or "")
+        if source not in SOURCE_KIND_CHOICES:
+            source, argument = "demo", ""
+    model.start_demo(port=port, source=source, then=demo_motion, argument=argument)
     if getattr(args, "train", None):
         def train_again():
             model.trainingEnded.disconnect(train_again)

@@ -190,6 +190,7 @@ class LiveFeed:
         self.profile = profile
         self.on_error = on_error
         self.kind = ""
+        self.argument = ""
         self.label = ""
         self._lock = threading.Lock()
         self._latest: FeedSample | None = None
@@ -212,7 +213,7 @@ class LiveFeed:
         """Switch to a source; raises SourceUnavailable before touching the running one."""
         frames, label = open_source(kind, argument)
         self.stop()
-        self.kind, self.label = kind, label
+        self.kind, self.argument, self.label = kind, argument, label
         self._source = getattr(frames, "source", None)     # a live core source: its counters
         self._stop = threading.Event()
         with self._lock:

@@ -304,6 +304,9 @@ class MainWindow(QMainWindow):
         s.setValue("window/state", self.saveState(SETTINGS_VERSION))
         s.setValue("servo/port", self.model.port_wanted or "")
         s.setValue("robot/profile", remembered_profile(self.model.profile))
+        if self.model.feed.kind:
+            s.setValue("source/kind", self.model.feed.kind)
+            s.setValue("source/argument", self.model.feed.argument)
         if self.model.library.path is not None:
             s.setValue("library/last", str(self.model.library.path))
         s.sync()

@@ -104,12 +104,25 @@ class AppModel(QObject):
 
     # --- startup / shutdown -------------------------------------------------------------
     def start_demo(self, port: str | None = EMULATOR_PORT, source: str = "demo",
-                   then: Callable[[], None] | None = None) -> None:
-        """Demo source, MuJoCo preview and (by default) the servo emulator; ``then`` runs once connected."""
+                   then: Callable[[], None] | None = None, argument: str = "") -> None:
+        """Demo source, MuJoCo preview and (by default) the servo emulator; ``then`` runs once connected.
+
+        ``source`` and ``argument`` name the live source (the one remembered from the last run, say);
+        one that cannot be opened is reported and the demo performer feeds the skeleton instead.
+        """
         try:
-            self.set_source(source)
+            self.set_source(source, argument)
         except Exception as exc:
-            self.hub.report_error(f"live source: {exc}")
+            if source == "demo" and not argument:
+                self.hub.report_error(f"live source: {exc}")
+            else:
+                where = f"{source} {argument}".strip()
+                self.hub.report_error(f"live source {where}: {exc}; the demo performer feeds the skeleton "
+                                      "instead (choose the source in the Live skeleton panel)")
+                try:
+                    self.set_source("demo")
+                except Exception as exc2:
+                    self.hub.report_error(f"live source: {exc2}")
         self.engine_control.connect_servos(port, then)
 
     def set_source(self, kind: str, argument: str = "") -> None:

@@ -330,7 +330,8 @@ def test_a_profile_given_by_path_is_remembered_and_a_lost_one_never_drives_the_r
     custom.write_text((REPO / "resources" / "robots" / "bioloid.toml").read_text()
                       .replace('name = "bioloid"', 'name = "myrobot"', 1))
     ports = []
-    monkeypatch.setattr(AppModel, "start_demo", lambda self, port=None, source="demo", then=None: ports.append(port))
+    monkeypatch.setattr(AppModel, "start_demo", lambda self, port=None, source="demo", then=None, argument="":
+                        ports.append(port))
     settings = QSettings(str(tmp_path / "s.ini"), QSettings.IniFormat)
     model, win = create_window(build_parser().parse_args(["--robot", str(custom), "--port", "none",
                                                           "--no-demo-motion"]), settings)

@@ -111,10 +111,19 @@ class SkeletonPanel(QWidget):
         layout.addWidget(self.state_label)
         layout.addLayout(views, 1)
         self.use_button.clicked.connect(self._use)
+        model.sourceChanged.connect(lambda _label: self.show_source())
+        self.show_source()
         self.browse_button.clicked.connect(self._browse)
         self._pairs_for: object = None
         self._pairs = np.empty((0, 2), dtype=int)
         self._last_time = None
+
+    def show_source(self) -> None:
+        """Show the running source's kind and argument (one started from the command line or settings)."""
+        feed = self._model.feed
+        if feed.kind:
+            self.source_combo.setCurrentText(feed.kind)
+            self.argument_edit.setText(feed.argument)
 
     def _use(self) -> None:
         try:
