@@ -227,7 +227,7 @@ class MainWindow(QMainWindow):
         self.transport.remember(s)
         self.plots.remember(s)
         port = s.value("servo/port")
-        if port:
+        if port and str(port).lower() != "none":
             self.servos.set_port(str(port))
 
     def default_layout(self) -> None:
@@ -302,7 +302,9 @@ class MainWindow(QMainWindow):
         s = self.settings
         s.setValue("window/geometry", self.saveGeometry())
         s.setValue("window/state", self.saveState(SETTINGS_VERSION))
-        s.setValue("servo/port", self.model.port_wanted or "")
+        # "none": started with --port none or disconnected, so the next start connects nothing either
+        # (saved as "", it connected the emulator)
+        s.setValue("servo/port", self.model.port_wanted or "none")
         s.setValue("robot/profile", remembered_profile(self.model.profile))
         if self.model.feed.kind:
             s.setValue("source/kind", self.model.feed.kind)

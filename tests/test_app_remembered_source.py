@@ -83,3 +83,21 @@ def test_an_unknown_source_kind_is_a_usage_error(capsys):
     with pytest.raises(SystemExit):
         build_parser().parse_args(["--source", "kinect2"])
     assert "--source" in capsys.readouterr().err
+
+
+def test_no_servos_is_remembered_as_no_servos(qtbot, tmp_path, monkeypatch):
+    # --port none was saved as "", and the next start connected the servo emulator.
+    from app.model import AppModel
+
+    settings = QSettings(str(tmp_path / "s.ini"), QSettings.IniFormat)
+    model, win = _start(settings)                              # --port none
+    _close(win)
+    assert settings.value("servo/port") == "none"
+    ports = []
+    monkeypatch.setattr(AppModel, "start_demo", lambda self, port=None, source="demo", then=None, argument="":
+                        ports.append(port))
+    model, win = create_window(build_parser().parse_args(["--no-demo-motion"]), settings)     # a restart
+    try:
+        assert ports == [None] and win.servos.port_combo.currentText() != "none"
+    finally:
+        _close(win)
