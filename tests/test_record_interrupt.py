@@ -26,11 +26,11 @@ REPO = Path(__file__).resolve().parent.parent
 RECORD_FOR_S = 2.0
 
 
-def _start(output: str, tmp_path: Path) -> subprocess.Popen:
+def _start(output: str, tmp_path: Path, *extra: str) -> subprocess.Popen:
     """``record --seconds inf`` from demo://, once it has said it records."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
     proc = subprocess.Popen([sys.executable, "-m", "core", "record", "--seconds", "inf", "-o", output,
-                             "--autosave-dir", str(tmp_path / "autosave")],
+                             "--autosave-dir", str(tmp_path / "autosave"), *extra],
                             cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     line = ""
     while not line.startswith("recording"):       # a "note:" line about long takes comes first
@@ -71,10 +71,16 @@ def test_ctrl_c_saves_the_take_to_a_library(tmp_path, sig):
     assert motion.recording is not None and motion.recording.n_frames > 0
 
 
-def test_second_ctrl_c_during_the_save_rescues_the_take(tmp_path):
+@pytest.mark.parametrize("with_sound", [False, True])
+def test_second_ctrl_c_during_the_save_rescues_the_take(tmp_path, with_sound):
     lib = tmp_path / "show.upglib"
+    extra = ()
+    if with_sound:     # the take's sound was lost with the second Ctrl-C: now it goes beside the CSV
+        from tests.sound_support import write_tone
+
+        extra = ("--audio-input", f"file:{write_tone(tmp_path / 'mic.wav', seconds=30.0, samplerate=16000)}")
     with library_lock(lib):          # another program is saving: record's save has to wait
-        proc = _start(f"{lib}::take", tmp_path)
+        proc = _start(f"{lib}::take", tmp_path, *extra)
         proc.send_signal(signal.SIGINT)
         seen = []
         while not any(line.startswith("waiting:") for line in seen):
@@ -87,8 +93,17 @@ def test_second_ctrl_c_during_the_save_rescues_the_take(tmp_path):
     assert not lib.exists(), "an abandoned save leaves the library as it was"
     rescued = list(tmp_path.glob("take-unsaved-*.csv"))
     assert len(rescued) == 1, (out, err)
-    assert load_skeleton(rescued[0]).n_frames > 0
+    clip = load_skeleton(rescued[0])
+    assert clip.n_frames > 0
     assert str(rescued[0].resolve()) in err and "library" in err
+    heard = rescued[0].with_suffix(".wav")
+    assert heard.is_file() == with_sound, (out, err)
+    if with_sound:
+        import soundfile
+
+        info = soundfile.info(str(heard))
+        assert abs(info.duration - clip.duration) < 0.2 and info.samplerate == 16000
+        assert str(heard) in err and "--set-sound" in err
 
 
 def test_a_source_that_fails_mid_take_keeps_what_came_before(tmp_path, monkeypatch, capsys):

@@ -66,13 +66,13 @@ def run(args: argparse.Namespace) -> int:
     source = open_source(args.source)
     name = args.output.rpartition("::")[2] if "::" in args.output else "recording"
     recorder = Recorder(source, autosave_dir=args.autosave_dir, name=name)
-    clip = None
+    clip = sound = None
     try:
         clip, sound, stopped_by = _record(recorder, source, audio, take, args)
         where = _save_or_rescue(recorder, clip, args.output, name, sound)
     except KeyboardInterrupt as exc:
         # A second Ctrl-C (during the save), or one before recording began: keep what there is, then end.
-        return _interrupted(recorder, clip, args.output, name, exc)
+        return _interrupted(recorder, clip, args.output, name, exc, sound=sound, take=take)
     finally:
         if take is not None:
             take.close()
@@ -149,11 +149,17 @@ def _save_or_rescue(recorder, clip, output: str, name: str, sound) -> str:
     except (UPGError, OSError) as exc:
         # The take is never lost: it goes to a skeleton CSV beside the target (else here, else /tmp).
         kept = rescue_take(clip, output, name)
-        raise UPGError(f"{exc}\n  {_kept_note(recorder, output, kept)}") from None
+        heard = rescue_sound(sound, kept)
+        raise UPGError(f"{exc}\n  {_kept_note(recorder, output, kept, heard)}") from None
 
 
-def _interrupted(recorder, clip, output: str, name: str, exc: KeyboardInterrupt) -> int:
-    """A stop signal before the take was saved: write it to a rescue CSV (fast, atomic); exit code 130."""
+def _interrupted(recorder, clip, output: str, name: str, exc: KeyboardInterrupt, sound=None,
+                 take=None) -> int:
+    """A stop signal before the take was saved: write it to a rescue CSV (fast, atomic); exit code 130.
+
+    The take's sound goes beside it as a WAV: ``sound`` if it was aligned already, else what ``take``
+    collected, aligned now (a second Ctrl-C while the sound was being finished or the take saved lost it).
+    """
     from core.sources.recorder import RecordError
 
     reason = getattr(exc, "reason", "Ctrl-C")
@@ -164,14 +170,50 @@ def _interrupted(recorder, clip, output: str, name: str, exc: KeyboardInterrupt)
             _say(f"interrupted ({reason}): nothing was recorded", err=True)
             return 130
     kept = rescue_take(clip, output, name)
+    if sound is None and take is not None and kept:
+        sound = _aligned_sound(take, recorder, clip)
+    heard = rescue_sound(sound, kept)
     _say(f"interrupted ({reason}) before the take was saved to {output} (left as it was)\n  "
-         f"{_kept_note(recorder, output, kept)}", err=True)
+         f"{_kept_note(recorder, output, kept, heard)}", err=True)
     return 130
 
 
-def _kept_note(recorder, output: str, kept: str | None) -> str:
+def _aligned_sound(take, recorder, clip):
+    """What ``take`` heard, aligned to the clip; None if it heard nothing or cannot be read."""
+    from core.sound.soundtrack import SoundError
+
+    try:
+        return take.finish(recorder.t0, clip.duration + 1.0 / max(clip.frame_rate, 1.0))
+    except (SoundError, OSError, RuntimeError, TypeError):
+        return None
+
+
+def rescue_sound(sound, kept: str | None) -> str | None:
+    """Write a take's sound beside its rescue CSV (same name, ``.wav``); its path, or None."""
+    from pathlib import Path
+
+    from core.io.atomic import atomic_write_bytes
+
+    if sound is None or not kept:
+        return None
+    path = Path(kept).with_suffix(".wav")
+    try:
+        atomic_write_bytes(path, sound.data)
+    except OSError:
+        return None
+    return str(path)
+
+
+def _kept_note(recorder, output: str, kept: str | None, heard: str | None = None) -> str:
     """Where an unsaved take went, and how to add it (else where its autosave copy is)."""
     lib = _target_file(output) if "::" in output else "LIB"
+    if kept and heard and "::" in output:
+        name = output.rpartition("::")[2]
+        return (f"the take was kept in {kept} and its sound in {heard} (add them with: python -m core "
+                f"library {lib} add {kept} --name '{name}', then python -m core show {output!r} --set-sound "
+                f"{heard})")
+    if kept and heard:
+        return f"the take was kept in {kept} and its sound in {heard}"
     if kept:
         return f"the take was kept in {kept} (add it with: python -m core library {lib} add {kept})"
     saver = recorder.autosaver
