@@ -12,16 +12,21 @@ loop thread asks for real-time scheduling (``realtime=True``, the default;
 :attr:`EngineState.realtime` says what it got), and a watchdog thread
 (:mod:`core.playback.watchdog`) bounds the work of a source step and torques
 the servos off itself when a tick is stuck (:mod:`core.playback.emergency`).
+
+The engine is split by idea: one tick is :mod:`core.playback.tick`, the
+commands :mod:`core.playback.commands`, the published state
+:mod:`core.playback.snapshots`, the stuck-thread torque off
+:mod:`core.playback.emergency`, the process-wide registry of running engines
+:mod:`core.playback.running`, the default player
+:mod:`core.playback.player_factory`; this module holds the engine's
+construction, lifecycle and its sinks' lifetime.
 """
 
 from __future__ import annotations
 
-import math
 import queue
-import sys
 import threading
 import time
-import weakref
 from collections.abc import Callable
 from typing import Any
 
@@ -31,84 +36,26 @@ from core.errors import UPGError
 from core.playback.commands import EngineCommands, PlaybackError
 from core.playback.emergency import EngineEmergency
 from core.playback.loop import RealTimeLoop, TickStats
+from core.playback.player_factory import default_player_factory
+from core.playback.running import (  # noqa: F401 - re-exported: callers name them here
+    _RUNNING, SWITCH_INTERVAL_S, _acquire_switch_interval, _release_switch_interval, shut_down_running_engines)
 from core.playback.safety import Fault, SafetyConfig, SafetyLayer
 from core.playback.sink import Sink
-from core.playback.state import EngineState, Mode, frozen_copy
-from core.playback.targets import CriticallyDampedBlend, HoldTargets, MirrorTargets, PlayerTargets, TargetSource
-from core.playback.watchdog import EngineWatchdog, GuardedCalls, SourceOverrun, WatchdogConfig
+from core.playback.snapshots import EngineSnapshots
+from core.playback.state import EngineState, Mode
+from core.playback.targets import CriticallyDampedBlend, HoldTargets, TargetSource
+from core.playback.tick import REST_REACHED_DEG, EngineTick  # noqa: F401 - REST_REACHED_DEG re-exported
+from core.playback.watchdog import EngineWatchdog, GuardedCalls, WatchdogConfig
 from core.robot import RobotProfile
 
 __all__ = ["PlaybackEngine", "PlaybackError", "default_player_factory"]
 
-#: GIL switch interval while an engine runs: with the default 5 ms, any other
-#: thread running pure Python (GUI, skeleton source, preview rendering) can
-#: delay the loop's wake-up by up to 5 ms; 0.5 ms brings that to about 0.7 ms.
-SWITCH_INTERVAL_S = 0.0005
-#: How close (degrees, every joint) the stop must come to rest to count as there.
-REST_REACHED_DEG = 0.5
 #: Highest tick rate: a Sync Write of 18 AX-12A goals takes about 0.6 ms at 1 Mbps and a tick
 #: costs 0.2-1 ms of Python, so above 1 kHz every tick overruns (5 kHz asked: 3.9 kHz got, 2,179 overruns/s).
 MAX_RATE_HZ = 1000.0
 
-# Engines running now, and the switch interval from before the first one started:
-# the last engine to stop restores it (the setting is process-wide).
-_switch_lock = threading.Lock()
-_switch_users = 0
-_switch_saved = 0.005
 
-
-def _acquire_switch_interval() -> None:
-    global _switch_users, _switch_saved
-    with _switch_lock:
-        if _switch_users == 0:
-            _switch_saved = sys.getswitchinterval()
-            sys.setswitchinterval(min(_switch_saved, SWITCH_INTERVAL_S))
-        _switch_users += 1
-
-
-def _release_switch_interval() -> None:
-    global _switch_users
-    with _switch_lock:
-        _switch_users = max(0, _switch_users - 1)
-        if _switch_users == 0:
-            sys.setswitchinterval(_switch_saved)
-
-
-#: Engines started in this process and not shut down: what :func:`shut_down_running_engines` stops.
-_RUNNING: "weakref.WeakSet[PlaybackEngine]" = weakref.WeakSet()
-
-
-def shut_down_running_engines(reason: str) -> int:
-    """Emergency-stop and shut down every engine of this process still running; returns how many.
-
-    The command line's last line of defence: an interrupt (Ctrl-C, SIGTERM, SIGHUP) that lands
-    where no command handles it (between two statements of a command's setup) would otherwise end
-    the process with the engine thread killed and the servos holding their goals under torque.
-    """
-    engines = list(_RUNNING)
-    for engine in engines:
-        try:
-            engine.emergency_stop_sync(reason)
-        finally:
-            engine.shutdown()
-    return len(engines)
-
-
-def default_player_factory(motion: Any, profile: RobotProfile, loop: bool) -> Any:
-    """Build a :class:`core.upg.player.MotionPlayer` for ``motion`` in profile joint order.
-
-    Joints the motion does not model hold the profile's rest pose.
-    """
-    try:
-        from core.upg.player import MotionPlayer
-    except ImportError as exc:
-        raise PlaybackError(f"cannot play a learned motion: core.upg.player is not available ({exc})") from None
-    return MotionPlayer(motion, joint_names=profile.joint_names, loop=loop,
-                        rest=dict(zip(profile.joint_names, profile.rest_deg.tolist())),
-                        max_speed_dps=profile.max_speed_dps)
-
-
-class PlaybackEngine(EngineCommands, EngineEmergency):
+class PlaybackEngine(EngineCommands, EngineEmergency, EngineTick, EngineSnapshots):
     """Real-time playback of motions, live mirroring and holds, through one safety layer.
 
     Parameters
@@ -300,31 +247,6 @@ class PlaybackEngine(EngineCommands, EngineEmergency):
     def thread(self) -> threading.Thread | None:
         return self._loop.thread
 
-    # --- reading (any thread, never blocks) --------------------------------------
-    @property
-    def state(self) -> EngineState:
-        """The latest immutable snapshot (with a watchdog trip the stuck engine thread has not seen yet)."""
-        return self._overlay(self._state)
-
-    def add_listener(self, callback: Callable[[EngineState], None]) -> None:
-        """Call ``callback(state)`` from the engine thread on events (mode, e-stop, fault,
-        watchdog changes), never once per tick. Keep it cheap: set a flag, post to a queue."""
-        with self._listeners_lock:
-            self._listeners.append(callback)
-
-    def remove_listener(self, callback: Callable[[EngineState], None]) -> None:
-        with self._listeners_lock:
-            self._listeners.remove(callback)
-
-    def wait_until(self, predicate: Callable[[EngineState], bool], timeout: float) -> bool:
-        """Poll the state until ``predicate(state)`` holds; False on timeout."""
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if predicate(self.state):
-                return True
-            time.sleep(0.002)
-        return predicate(self.state)
-
     # --- sinks' lifetime (engine thread) ----------------------------------------------
     def _open_sinks(self) -> None:
         self._start_error = None
@@ -361,112 +283,7 @@ class PlaybackEngine(EngineCommands, EngineEmergency):
         self._mode = Mode.IDLE
         self._publish(running=False)
 
-    # --- one tick (engine thread) ---------------------------------------------------------
-    def _tick(self, t: float, dt: float) -> None:
-        self._t = t
-        self.safety.activity = "engine"
-        try:
-            self._drain()
-            self._step(t, dt)
-        except SourceOverrun:     # cannot land outside a guarded call (watchdog.py); never kill the thread
-            self._source_overrun("the engine", t)
-        except Exception as exc:  # noqa: BLE001 - the engine thread never dies
-            self.safety.record_fault(Fault("engine", "tick_error", f"{type(exc).__name__}: {exc}", True, t))
-            self.safety.emergency_stop(f"engine: tick_error: {exc}", t)
-            self._enter_estop()
-        if self.safety.ticks % 10 == 0:
-            self._stats = self._loop.stats()
-        self._publish()
-
-    def _step(self, t: float, dt: float) -> None:
-        try:
-            self.safety.activity = f"stepping the source ({getattr(self._source, 'kind', 'source')})"
-            budget = self.watchdog_config.source_cpu_s if self.watchdog_config is not None else float("inf")
-            desired = np.asarray(self.guards.run(self._source.next, budget, "source step", dt), dtype=np.float64)
-        except SourceOverrun:
-            desired = self._source_overrun("the source's step", t).next(dt)
-        except Exception as exc:  # noqa: BLE001 - a broken source holds, it does not crash
-            self._source_errors += 1
-            self.safety.record_fault(Fault("source", "source_error", f"{type(exc).__name__}: {exc}", False, t))
-            self._switch(HoldTargets(self.safety.commanded), Mode.HOLD, blend=False)
-            desired = self._source.next(dt)
-        self.safety.activity = "engine"
-        age = None
-        if isinstance(self._source, MirrorTargets):
-            ts = self._source.last_timestamp()
-            age = self._clock() - (self._mirror_since if ts is None else max(ts, self._mirror_since))
-            tripped = self.safety.watchdog in ("hold", "easing")
-            if tripped and age <= self.safety.config.watchdog_s:
-                # Fresh targets again after a watchdog hold: hand over smoothly.
-                self._blend = CriticallyDampedBlend(self.safety.commanded, self.blend_s)
-        self._target_age = age
-        if self._blend is not None:
-            desired = self._blend.apply(desired, dt)
-            if self._blend.done:
-                self._blend = None
-        self._desired = desired
-        commanded = self.safety.tick(desired, t, age)
-        if self.safety.latched:
-            if self._mode != Mode.ESTOP:
-                self._enter_estop()
-            return
-        if self._mode == Mode.PLAY and self._source.finished:
-            self._switch(HoldTargets(commanded), Mode.HOLD, blend=False)
-        elif self._mode == Mode.STOPPING and self._blend is None \
-                and np.max(np.abs(commanded - self.safety.rest)) < REST_REACHED_DEG:
-            self._mode = Mode.HOLD
-
-    def _source_overrun(self, what: str, t: float) -> HoldTargets:
-        """A guarded call was interrupted for using too much CPU: hold, with the fault recorded."""
-        self._source_errors += 1
-        budget = self.watchdog_config.source_cpu_s if self.watchdog_config is not None else float("nan")
-        self.safety.record_fault(Fault("source", "source_overrun",
-                                       f"{what} used more than {budget * 1e3:.1f} ms of CPU in one tick (a motion "
-                                       "with too dense a schedule?); stopped it, holding the pose", False, t))
-        self._switch(HoldTargets(self.safety.commanded), Mode.HOLD, blend=False)
-        return self._source
-
-    # --- snapshots ---------------------------------------------------------------------
-    def _snapshot(self, running: bool) -> EngineState:
-        sf = self.safety
-        src = self._source
-        player = src.player if isinstance(src, PlayerTargets) else None
-        mt = getattr(player, "time", None) if player is not None else None
-        return EngineState(
-            mode=self._mode, t=self._t, running=running, estop_latched=sf.latched, estop_reason=sf.reason,
-            estop_category=sf.config.estop_category, stop_phase=sf.stop_phase,
-            faults=tuple(sf.active_faults), fault_log=tuple(sf.fault_log),
-            commanded_deg=frozen_copy(sf.commanded), desired_deg=frozen_copy(self._desired),
-            watchdog=sf.watchdog, target_age_s=self._target_age, blending=self._blend is not None,
-            motion=src.name if isinstance(src, PlayerTargets) else None, loop=self._loop_motion,
-            section=getattr(player, "section", None) if player is not None else None,
-            holding=bool(getattr(player, "holding", False)) if player is not None else False,
-            motion_time=float(mt) if isinstance(mt, (int, float)) and math.isfinite(mt) else None,
-            amplitude=self._amplitude, tempo=self._tempo,
-            offset_deg=self._offset if np.ndim(self._offset) == 0 else frozen_copy(self._offset),
-            tick_stats=self._stats, sinks=tuple((s.name, sf.statuses.get(s.name)) for s in self.sinks),
-            realtime=str(self._loop.realtime), engine_watchdog=self._watchdog_text(),
-            counters={"limit_clips": sf.limit_clips, "velocity_clamps": sf.velocity_clamps,
-                      "nan_holds": sf.nan_holds, "writes_failed": sf.writes_failed,
-                      "watchdog_trips": sf.watchdog_trips, "source_errors": self._source_errors,
-                      "listener_errors": self._listener_errors, "estop_latency_s": self._estop_latency_s,
-                      "source_interrupts": self.guards.interrupts},
-        )
-
-    def _publish(self, running: bool = True) -> None:
-        state = self._snapshot(running)
-        self._state = state      # one reference assignment: readers never see a half-made state
-        key = (state.mode, state.estop_latched, state.stop_phase, self.safety.faults_total, state.watchdog, running)
-        if key != self._event_key:
-            self._event_key = key
-            with self._listeners_lock:
-                listeners = list(self._listeners)
-            for cb in listeners:
-                try:
-                    cb(state)
-                except Exception:  # noqa: BLE001 - a GUI bug must not stop the robot's loop
-                    self._listener_errors += 1
-
+    # --- live arrivals and timing (any thread) ---------------------------------------
     def notify_arrival(self, _received_at: float | None = None) -> None:
         """A live pose was put: with ``arrival_sync``, tick as soon as allowed (any thread)."""
         self._loop.arrive()

@@ -1,7 +1,8 @@
 """Dynamixel servo bus (dynamixel_sdk), its playback sink, and a servo emulator on a pty.
 
 See ``docs/servos.md``. Import the pieces from their modules:
-:mod:`.bus` (ServoBus), :mod:`.sink` (DynamixelSink), :mod:`.emulator`
+:mod:`.bus` (ServoBus; with :mod:`.bus_transport`, :mod:`.bus_status`,
+:mod:`.bus_torque_off`), :mod:`.sink` (DynamixelSink), :mod:`.emulator`
 (ServoEmulator), :mod:`.status` (ServoStatus, alarms, DynamixelError),
 :mod:`.control_tables`, :mod:`.ports`, :mod:`.bench`.
 """

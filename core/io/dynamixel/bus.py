@@ -7,6 +7,12 @@ on status reads (:meth:`ServoBus.poll_status_step`): protocol 1.0 has no Sync
 Read, so one servo is read per step, round robin; protocol 2.0 reads as many
 servos as fit the budget with one Sync Read.
 
+The class is split by idea: port ownership, SDK error translation and
+single transactions are :mod:`.bus_transport`, torque off (also the
+any-thread emergency path) is :mod:`.bus_torque_off`, status reading is
+:mod:`.bus_status`; this module holds the bus itself (open/close,
+discovery, writes).
+
 Threading: exactly one thread owns the port (the SDK's ``is_using`` flag is
 not a lock). The owner is the first thread that does I/O after :meth:`open`
 or :meth:`release`; any other thread then gets ``RuntimeError`` while the
@@ -24,37 +30,24 @@ pyserial exception when the adapter disappears) becomes one
 from __future__ import annotations
 
 import contextlib
-import os
-import termios
 import threading
 import time
-from typing import Callable, Iterable
+from typing import Iterable
 
 import dynamixel_sdk
 import numpy as np
-import serial
 
 from core.io.dynamixel.control_tables import ControlTable, control_table, table_for_protocol
-from core.io.dynamixel import raw_stop
 from core.io.dynamixel.bus_status import StatusReading
+from core.io.dynamixel.bus_torque_off import BROADCAST_ID, TorqueOff  # noqa: F401 - BROADCAST_ID re-exported
+from core.io.dynamixel.bus_transport import (  # noqa: F401 - re-exported: older imports name them here
+    _CORRUPT, _NO_DATA_TEXT, _PORT_ERRORS, COMM_SUCCESS, MAX_TAKEN_REPLIES, BusTransport)
 from core.io.dynamixel.ports import SDK_BAUDRATES, BusPortHandler
 from core.io.dynamixel.status import DynamixelError, ServoStatus
 from core.robot import RobotProfile
 
-BROADCAST_ID = dynamixel_sdk.BROADCAST_ID
-COMM_SUCCESS = dynamixel_sdk.COMM_SUCCESS
-_CORRUPT = dynamixel_sdk.COMM_RX_CORRUPT
-_PORT_ERRORS = (serial.SerialException, OSError, termios.error)
 
-# pyserial's words when select() said "readable" and read() then returned nothing: the
-# bytes were taken by another reader of the same tty (a `core estop` verifying its stop
-# beside a running `play`), or the device hung up. A port that is still there and answers
-# termios is the first; up to this many in a row are missed replies, more a lost port.
-_NO_DATA_TEXT = "returned no data"
-MAX_TAKEN_REPLIES = 10
-
-
-class ServoBus(StatusReading):
+class ServoBus(BusTransport, TorqueOff, StatusReading):
     """The servos of ``profile`` on serial port ``port``.
 
     Parameters
@@ -118,141 +111,6 @@ class ServoBus(StatusReading):
             if table.protocol == protocol:
                 return table
         return table_for_protocol(protocol)
-
-    # --- ownership -------------------------------------------------------------
-    @contextlib.contextmanager
-    def _owned(self):
-        me = threading.current_thread()
-        owner = self._owner
-        if owner is None or not owner.is_alive():
-            self._owner = me
-        elif owner is not me:
-            raise RuntimeError(f"servo bus {self.port_name} is owned by thread {owner.name!r}; "
-                               f"thread {me.name!r} must not use it (call release() first)")
-        if not self._io_lock.acquire(blocking=False):
-            raise RuntimeError(f"servo bus {self.port_name}: overlapping calls (re-entrant use)")
-        try:
-            yield
-        finally:
-            self._io_lock.release()
-
-    def set_latency_ms(self, latency_ms: float) -> None:
-        """Change the slack on status-packet timeouts (takes effect at the next read)."""
-        self.latency_ms = float(latency_ms)
-        if self._port is not None:
-            self._port.latency_ms = self.latency_ms
-
-    def release(self) -> None:
-        """Give up ownership: the next thread doing I/O becomes the owner."""
-        self._owner = None
-
-    @property
-    def is_open(self) -> bool:
-        return self._port is not None and self._port.is_open and not self.port_lost
-
-    # --- low-level helpers --------------------------------------------------
-    def _sdk(self, what: str, fn: Callable, *args, garbage=None):
-        """Call an SDK function; a vanished port becomes DynamixelError(kind='port_lost').
-
-        ``garbage`` is returned where the SDK trips over a stray packet: a
-        late status packet of the same ID (the answer to an earlier request
-        that timed out) is taken for the answer and indexed past its end.
-        """
-        if self._port is None or not self._port.is_open:
-            raise DynamixelError(f"{what}: port {self.port_name} is not open", kind="port_lost")
-        try:
-            out = fn(*args)
-            self.taken_replies = 0
-            return out
-        except IndexError:
-            self._port.is_using = False
-            if garbage is None:
-                raise DynamixelError(f"{what}: garbled reply on {self.port_name}", kind="corrupt") from None
-            return garbage
-        except serial.SerialException as exc:
-            if _NO_DATA_TEXT in str(exc) and self.taken_replies < MAX_TAKEN_REPLIES and self._port_still_there():
-                self.taken_replies += 1
-                self._port.is_using = False
-                if garbage is None:
-                    raise DynamixelError(f"{what}: the reply on {self.port_name} was taken by another reader "
-                                         f"of the port ({exc})", kind="corrupt") from None
-                return garbage
-            self.port_lost = True
-            self._port.is_using = False
-            raise DynamixelError(f"{what}: port {self.port_name} lost ({exc})", kind="port_lost") from None
-        except _PORT_ERRORS as exc:
-            self.port_lost = True
-            self._port.is_using = False
-            raise DynamixelError(f"{what}: port {self.port_name} lost ({exc})", kind="port_lost") from None
-
-    def _port_still_there(self) -> bool:
-        """The device node exists and its open descriptor still answers termios (not hung up)."""
-        ser = getattr(self._port, "ser", None)
-        try:
-            termios.tcgetattr(ser.fd)
-            return os.path.exists(self.port_name)
-        except (AttributeError, TypeError, termios.error, OSError):
-            return False
-
-    def _comm_error(self, what: str, result: int, servo_id: int | None) -> DynamixelError:
-        text = self._ph.getTxRxResult(result)
-        who = f"servo {servo_id}" if servo_id is not None else "broadcast"
-        kind = {dynamixel_sdk.COMM_RX_TIMEOUT: "silent",
-                dynamixel_sdk.COMM_RX_CORRUPT: "corrupt"}.get(result, "tx_fail")
-        return DynamixelError(f"{what} ({who} on {self.port_name}): {text}", kind=kind,
-                              servo_id=servo_id, comm_result=result)
-
-    def _servo_error(self, what: str, error: int, servo_id: int) -> DynamixelError:
-        return DynamixelError(f"{what} (servo {servo_id} on {self.port_name}): "
-                              f"{self._ph.getRxPacketError(error)}", kind="servo_error",
-                              servo_id=servo_id, servo_error=error)
-
-    def _wire_ms(self, n_bytes: int) -> float:
-        return n_bytes * 10_000.0 / self.baudrate     # 10 bits per byte
-
-    def _header_len(self) -> int:
-        return 6 if self.protocol == 1.0 else 11      # bytes of a status packet with no data
-
-    def _transact(self, servo_id: int, instruction: int, address: int, payload: list[int],
-                  reply_len: int) -> tuple[list[int], int, int]:
-        """One instruction to one servo and its status packet: (data, comm result, error byte).
-
-        Built and parsed by the SDK (``txPacket`` / ``rxPacket``), but the
-        reply must be from ``servo_id`` AND carry ``reply_len`` data bytes.
-        The SDK's own ``readTxRx`` checks only the ID, so a late answer to an
-        earlier request (say a write's empty status packet) is read as data
-        (its checksum byte becomes the value); here such strays are skipped
-        and the real answer awaited until the timeout.
-        """
-        ph, port = self._ph, self._port
-        if self.protocol == 1.0:
-            tx = [0, 0, servo_id, len(payload) + 3, instruction, address] + payload + [0]
-        else:
-            n = len(payload) + 5
-            tx = [0, 0, 0, 0, servo_id, n & 0xFF, n >> 8, instruction, address & 0xFF, address >> 8] + payload + [0, 0]
-        result = ph.txPacket(port, tx)
-        if result != COMM_SUCCESS:
-            port.is_using = False
-            return [], result, 0
-        port.setPacketTimeout(self._header_len() + reply_len)
-        while True:
-            if self.protocol == 1.0:
-                rx, result = ph.rxPacket(port)
-            else:
-                rx, result = ph.rxPacket(port, False)
-            if result != COMM_SUCCESS:
-                return [], result, 0
-            if self.protocol == 1.0:
-                if rx[2] == servo_id and rx[3] == reply_len + 2:
-                    return list(rx[5:5 + reply_len]), result, rx[4]
-            elif rx[4] == servo_id and (rx[5] | (rx[6] << 8)) == reply_len + 4:
-                return list(rx[9:9 + reply_len]), result, rx[8]
-
-    def _read(self, what: str, servo_id: int, address: int, length: int) -> tuple[list[int], int, int]:
-        payload = [length] if self.protocol == 1.0 else [length & 0xFF, length >> 8]
-        with self._owned():
-            return self._sdk(what, self._transact, int(servo_id), dynamixel_sdk.INST_READ, address,
-                             payload, length, garbage=([], _CORRUPT, 0))
 
     # --- open / close -----------------------------------------------------------
     def open(self) -> None:
@@ -430,93 +288,3 @@ class ServoBus(StatusReading):
         if result != COMM_SUCCESS or len(data) != reg.size:
             return None
         return int.from_bytes(bytes(data), "little")
-
-    # --- emergency stop ---------------------------------------------------------
-    def emergency_torque_off(self, repeats: int = 3) -> None:
-        """Torque-off broadcast from ANY thread, also while the owner thread is stuck.
-
-        Written with one ``write()`` per packet on the open port's file
-        descriptor (or on a descriptor of its own when the port is closed), so
-        it neither needs the owner nor interleaves with the owner's packets
-        (:mod:`core.io.dynamixel.raw_stop`). Sent ``repeats`` times 1 ms apart:
-        on a half-duplex bus a status reply still on the wire would garble a
-        single broadcast.
-
-        Raises
-        ------
-        OSError
-            The port cannot be written at all.
-        """
-        packet = raw_stop.torque_off_packet(int(self.protocol), self.table.reg("torque_enable").address)
-        fd = None
-        port = self._port
-        with contextlib.suppress(Exception):
-            if port is not None and port.is_open and not self.port_lost:
-                fd = port.ser.fileno()
-        try:
-            if fd is None:
-                raise OSError("port not open here")
-            self._send_repeated(fd, packet, repeats)
-        except OSError:
-            # Closed by its owner meanwhile, or never open: a descriptor of our own.
-            own = raw_stop.open_port(self.port_name, self.baudrate)
-            try:
-                self._send_repeated(own, packet, repeats)
-            finally:
-                os.close(own)
-        self.torque_commanded = False
-
-    @staticmethod
-    def _send_repeated(fd: int, packet: bytes, repeats: int) -> None:
-        for i in range(max(1, repeats)):
-            if i:
-                time.sleep(0.001)
-            raw_stop.write_packet(fd, packet)
-
-    def torque_off_all(self, verify: bool = True, retries: int = 1) -> dict[int, str]:
-        """Torque off every servo NOW: one broadcast write (8 bytes on protocol 1.0).
-
-        Then, if ``verify``, read each profile servo's torque enable and write
-        0 to it directly where it is still on.
-
-        Returns
-        -------
-        dict
-            Servo ID -> ``"off"`` (read back 0), ``"forced_off"`` (read back
-            1 after the broadcast; a direct write fixed it), ``"still_on"``,
-            ``"no_answer"``; empty when not verified.
-
-        Raises
-        ------
-        DynamixelError
-            The broadcast could not be sent (port lost).
-        """
-        reg = self.table.reg("torque_enable")
-        with self._owned():
-            result = self._sdk("torque off broadcast", self._ph.write1ByteTxOnly, self._port,
-                               BROADCAST_ID, reg.address, 0)
-        if result != COMM_SUCCESS:
-            raise self._comm_error("torque off broadcast", result, None)
-        self.torque_commanded = False
-        report: dict[int, str] = {}
-        if not verify:
-            return report
-        for sid in self.ids:
-            state = self.read_register(sid, "torque_enable")
-            was_on = state == 1
-            for _ in range(retries + 1):
-                if state == 0:
-                    break
-                # Still on (it missed the broadcast) or no answer: tell it directly.
-                with contextlib.suppress(DynamixelError):
-                    self.write_register(sid, "torque_enable", 0)
-                state = self.read_register(sid, "torque_enable")
-                was_on = was_on or state == 1
-            if state == 0:
-                outcome = "forced_off" if was_on else "off"
-            else:
-                outcome = "no_answer" if state is None else "still_on"
-            report[sid] = outcome
-            st = self.statuses[sid]
-            st.torque_on = None if state is None else bool(state)
-        return report
