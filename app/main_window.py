@@ -45,10 +45,27 @@ def first_run_size(available: QSize) -> QSize:
     return QSize(min(1600, available.width()), min(1000, available.height()))
 
 
+class _FillLayout(QVBoxLayout):
+    """A layout that never asks for a height for its width (see :func:`_scrolled`)."""
+
+    def hasHeightForWidth(self) -> bool:   # noqa: N802 - Qt's name
+        return False
+
+
 def _scrolled(widget: QWidget) -> QScrollArea:
-    """A tall panel in a scroll area: its dock can be short without squeezing its content."""
+    """A tall panel in a scroll area: its dock can be short without squeezing its content.
+
+    The panel fills the dock down to its minimum size and scrolls only below that. It sits in a
+    holder whose layout has no height-for-width: a word-wrapped label made the scroll area size
+    the panel to its preferred height instead (the timeline's plot at its 400-odd px size hint in a
+    274 px dock, its trims row scrolled out of sight).
+    """
+    holder = QWidget()
+    layout = _FillLayout(holder)
+    layout.setContentsMargins(0, 0, 0, 0)
+    layout.addWidget(widget)
     area = QScrollArea()
-    area.setWidget(widget)
+    area.setWidget(holder)
     area.setWidgetResizable(True)
     area.setFrameShape(QScrollArea.NoFrame)
     return area

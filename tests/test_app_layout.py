@@ -60,6 +60,24 @@ def test_library_table_shows_its_last_column(window):
     assert _visible_columns(table)[-1] == "model"
 
 
+def test_panels_fill_their_docks_and_scroll_only_when_the_dock_is_smaller(qtbot, window):
+    # A word-wrapped label made a dock's scroll area size its panel to the preferred height: the
+    # timeline's trims row was scrolled out of sight at the default size, the training plots cut.
+    window.model.add_motion(Motion(name="a motion whose long description wraps over several lines"))
+    tl = window.timeline
+    for key, panel in (("timeline", tl), ("training", window.training), ("skeleton", window.skeleton)):
+        area = window.docks[key].widget()
+        window.docks[key].raise_()
+        qtbot.waitUntil(lambda: panel.isVisible(), timeout=WAIT_MS)
+        if area.viewport().height() >= panel.minimumSizeHint().height():
+            assert panel.height() <= area.viewport().height() + 1, key
+            assert not area.verticalScrollBar().isVisible(), key
+    button = tl.reset_trims_button
+    assert button.visibleRegion().boundingRect().size() == button.size()
+    label = tl.info_label
+    assert label.height() >= label.heightForWidth(label.width())        # every line of the note
+
+
 def test_reset_layout_brings_every_panel_back(qtbot, window):
     window.docks["servos"].setFloating(True)
     window.docks["training"].close()

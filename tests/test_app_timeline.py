@@ -58,8 +58,17 @@ def test_every_joint_sections_and_the_rollout_past_the_demonstration(window, dem
     tl = window.timeline
     model = demo_motion.model
     assert tl.shown_motion == demo_motion.name
+    # the joints that move have a lane each, in the profile's order; the still ones only on request
+    t, roll, _ = tl._rollout(demo_motion)
+    moving = [n for k, n in enumerate(tl.joint_names) if np.nanmax(roll[:, k]) - np.nanmin(roll[:, k]) >= 1.0]
+    assert 0 < len(moving) < 18 and tl.lane_names == moving
+    assert _lanes(tl.rollout_curve) == _lanes(tl.demo_curve) == len(moving)
+    ticks = [label for _, label in tl.plot.getAxis("left")._tickLevels[0]]
+    assert ticks == moving and f"{18 - len(moving)} still joints not drawn" in tl.info_label.text()
+    tl.still_box.setChecked(True)
     assert _lanes(tl.rollout_curve) == len(model.joints) == 18
-    assert _lanes(tl.demo_curve) == 18
+    assert _lanes(tl.demo_curve) == 18 and tl.lane_names == tl.joint_names
+    assert "still joint" not in tl.info_label.text()
     x_roll, x_demo = tl.rollout_curve.xData, tl.demo_curve.xData
     assert np.nanmax(x_roll) > 1.9 * model.duration         # goes on past the demonstration ...
     assert np.nanmax(x_demo) <= model.duration + 1e-6        # ... which ends at its duration
@@ -80,7 +89,7 @@ def test_playhead_follows_playback_and_a_click_seeks(qtbot, window, demo_motion)
     # A click at t = 0.8 duration in the plot: the motion plays from there.
     t = 0.8 * demo_motion.model.duration
     vb = tl.plot.getPlotItem().vb
-    scene = vb.mapViewToScene(QPointF(t, 5.0))
+    scene = vb.mapViewToScene(QPointF(t, len(tl.lane_names) / 2))
     view = tl.plot.mapFromScene(scene)
     model.engine.stop().result(10)
     qtbot.waitUntil(lambda: model.engine.state.mode != "play", timeout=WAIT_MS)
@@ -99,6 +108,7 @@ def test_trims_from_the_timeline_are_saved_and_reloaded(qtbot, window, tmp_path)
     tl.mute_box.setChecked(True)
     motion = model.selected_motion()
     assert motion.trims == {"r_elbow": JointTrim(10.0, 0.5, False), "l_elbow": JointTrim(0.0, 1.0, True)}
+    tl.still_box.setChecked(True)
     assert model.dirty and _lanes(tl.rollout_curve) == 17          # the muted joint is not played
     path = tmp_path / "trimmed.upglib"
     assert model.save_library(path)

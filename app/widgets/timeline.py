@@ -1,6 +1,7 @@
-"""The motion timeline: every joint of the selected motion over its whole duration.
+"""The motion timeline: the joints of the selected motion over its whole duration.
 
-One lane per joint (each scaled to its own range), the demonstration (grey)
+One lane per joint that moves (each scaled to its own range; *still joints*
+adds the others, which a motion of the arms leaves flat), the demonstration (grey)
 under the learned rollout (blue); the rollout runs on past the end of the
 demonstration (to :data:`CONTINUE_FACTOR` times its length, ``core.upg.rollout``;
 for a loop that runs to the end, the player with the loop held, ``core.upg.held``)
@@ -30,6 +31,12 @@ from core.upg.trims import JointTrim
 CONTINUE_FACTOR = 2.0
 #: Samples per second of the drawn rollout.
 SAMPLE_HZ = 30.0
+#: A joint whose demonstration and rollout both span less than this (degrees) is still: no lane of
+#: its own unless *still joints* is on (12 flat leg lanes squeezed an arm motion's 6 into a third
+#: of the panel, with labels too small to read).
+STILL_RANGE_DEG = 1.0
+#: Up to this many lanes the joint labels use the panel's font; more get a smaller one.
+FULL_FONT_LANES = 8
 _SECTION_BRUSHES = {"intro": (46, 125, 50, 40), "loop": (21, 101, 192, 40), "outro": (239, 108, 0, 45)}
 
 
@@ -51,14 +58,12 @@ class TimelinePanel(QWidget):
         self.plot.setLabel("bottom", "motion time", units="s")
         self.plot.setMinimumHeight(120)
         self.plot.disableAutoRange()
-        n = len(self.joint_names)
-        self.plot.setYRange(0.0, n, padding=0.0)
-        ticks = [(n - k - 0.5, name) for k, name in enumerate(self.joint_names)]
-        self.plot.getAxis("left").setTicks([ticks, []])
-        small = self.font()
-        small.setPointSizeF(max(6.0, small.pointSizeF() * 0.75))
-        self.plot.getAxis("left").setStyle(tickFont=small, tickTextOffset=2)
-        self.plot.getAxis("left").setWidth(self.fontMetrics().horizontalAdvance("r_shoulder_pitch") * 0.8)
+        #: The joints drawn, top to bottom (profile order).
+        self.lane_names: list[str] = list(self.joint_names)
+        self._small_font = self.font()
+        self._small_font.setPointSizeF(max(6.0, self._small_font.pointSizeF() * 0.75))
+        self._set_lanes(self.lane_names)
+        self.plot.getAxis("left").setWidth(max(self.fontMetrics().horizontalAdvance(n) for n in self.joint_names) + 8)
         self.demo_curve = self.plot.plot([], [], pen=pg.mkPen("#9e9e9e", width=1), connect="finite")
         self.rollout_curve = self.plot.plot([], [], pen=pg.mkPen("#1565c0", width=1), connect="finite")
         self.demo_curve.setZValue(1)
@@ -93,6 +98,8 @@ class TimelinePanel(QWidget):
         self.mute_box = QCheckBox("mute")
         self.mute_box.setToolTip("the joint holds the rest pose while this motion plays")
         self.reset_trims_button = QPushButton("Reset trims")
+        self.still_box = QCheckBox("still joints")
+        self.still_box.setToolTip("also draw the joints that do not move in this motion (flat lanes)")
         trims = QHBoxLayout()
         trims.addWidget(QLabel("Trim joint:"))
         trims.addWidget(self.trim_joint)
@@ -103,6 +110,7 @@ class TimelinePanel(QWidget):
         trims.addWidget(self.mute_box)
         trims.addWidget(self.reset_trims_button)
         trims.addStretch(1)
+        trims.addWidget(self.still_box)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(2, 2, 2, 2)
         layout.setSpacing(2)
@@ -118,6 +126,7 @@ class TimelinePanel(QWidget):
         for signal in (self.offset_spin.valueChanged, self.gain_spin.valueChanged, self.mute_box.toggled):
             signal.connect(self._trim_edited)
         self.reset_trims_button.clicked.connect(self._reset_trims)
+        self.still_box.toggled.connect(lambda _on: self.rebuild())
         self.plot.scene().sigMouseClicked.connect(self._clicked)
         model.selectionChanged.connect(lambda _: self.rebuild())
         model.libraryChanged.connect(self.rebuild)
@@ -145,9 +154,13 @@ class TimelinePanel(QWidget):
         self.plot.setXRange(0.0, max(t_end, 1e-3), padding=0.0)
         self.end_line.setPos(self.duration)
         self.end_line.show()
+        self._set_lanes(self._lane_joints(demo, roll, motion))
         self._lanes(demo_t, demo, roll_t, roll)
         if motion.model is not None:
             self._shade(motion.model, t_end)
+        hidden = len(self.joint_names) - len(self.lane_names)
+        if hidden:
+            note += f" {hidden} still joint{'s' if hidden > 1 else ''} not drawn (<i>still joints</i> shows them)."
         self.info_label.setText(note)
         self.info_label.setToolTip(note)
         self.redraws += 1
@@ -194,18 +207,40 @@ class TimelinePanel(QWidget):
         return t, cols, (f"<b>{motion.name}</b>: {model.duration:.1f} s; {describe_sections(model)}{hold}. Grey: "
                          f"the demonstration, blue: the rollout (on past the dashed line). Click to play from there.")
 
+    def _lane_joints(self, demo, roll, motion) -> list[str]:
+        """The joints to draw: all with *still joints*, else those that move or carry a trim."""
+        if self.still_box.isChecked():
+            return list(self.joint_names)
+        out = []
+        for k, name in enumerate(self.joint_names):
+            parts = [c[:, k] for c in (demo, roll) if c is not None]
+            moves = any(np.isfinite(p).any() and np.nanmax(p) - np.nanmin(p) >= STILL_RANGE_DEG for p in parts)
+            if moves or name in motion.trims:
+                out.append(name)
+        return out or list(self.joint_names)
+
+    def _set_lanes(self, names: list[str]) -> None:
+        """One lane per name, top to bottom; the axis labels them, in a smaller font when many."""
+        self.lane_names = list(names)
+        n = len(names)
+        self.plot.setYRange(0.0, n, padding=0.0)
+        self.plot.getAxis("left").setTicks([[(n - k - 0.5, name) for k, name in enumerate(names)], []])
+        font = self.font() if n <= FULL_FONT_LANES else self._small_font
+        self.plot.getAxis("left").setStyle(tickFont=font, tickTextOffset=2)
+
     def _lanes(self, demo_t, demo, roll_t, roll) -> None:
-        n = len(self.joint_names)
+        n = len(self.lane_names)
         xs_d, ys_d, xs_r, ys_r = [], [], [], []
         gap = np.array([np.nan])
-        for k in range(n):
+        for row, name in enumerate(self.lane_names):
+            k = self.joint_names.index(name)
             parts = [c[:, k] for c in (demo, roll) if c is not None]
             finite = np.concatenate([p[np.isfinite(p)] for p in parts]) if parts else np.empty(0)
             if finite.size == 0:
                 continue
             lo, hi = float(finite.min()), float(finite.max())
             mid, half = 0.5 * (lo + hi), max(0.5 * (hi - lo), 5.0)
-            base = n - k - 0.5
+            base = n - row - 0.5
 
             def lane(y):
                 return base + 0.42 * (y - mid) / half
@@ -229,7 +264,7 @@ class TimelinePanel(QWidget):
                                          pen=pg.mkPen(None))
             region.setZValue(-10)
             label = pg.TextItem(sec.name, color=(r, g, b), anchor=(0, 0))
-            label.setPos(sec.start, len(self.joint_names))
+            label.setPos(sec.start, len(self.lane_names))
             for item in (region, label):
                 self.plot.addItem(item)
                 self._regions.append(item)
@@ -238,7 +273,7 @@ class TimelinePanel(QWidget):
                                          pen=pg.mkPen(None))
             region.setZValue(-10)
             label = pg.TextItem("continues", color=(90, 90, 90), anchor=(0, 0))
-            label.setPos(model.duration, len(self.joint_names))
+            label.setPos(model.duration, len(self.lane_names))
             for item in (region, label):
                 self.plot.addItem(item)
                 self._regions.append(item)
