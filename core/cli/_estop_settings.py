@@ -13,6 +13,9 @@ import argparse
 DEFAULT_BAUDRATE = 1_000_000
 #: The protocols broadcast on when the protocol is not known: a servo ignores the other protocol's packet.
 UNKNOWN_PROTOCOLS = (1, 2)
+#: The speeds broadcast at when no robot is named (after the port's current speed, which a program
+#: driving the robot has set): the AX/MX protocol-1 default and the X series' factory default.
+UNKNOWN_BAUDRATES = (1_000_000, 57_600)
 
 #: Largest profile read before the broadcast (core.io.input_limits.MAX_PROFILE_BYTES, which imports numpy).
 MAX_PROFILE_BYTES = 1 << 20
@@ -106,16 +109,21 @@ def _non_negative(value: object) -> float | None:
     return number if math.isfinite(number) and number >= 0 else None
 
 
-def bus_settings(robot: str, protocol: object, baudrate: int | None) -> tuple[tuple[int, ...], int, str, list[str]]:
-    """The broadcast's protocols and baud rate, said in words, and the problems found; never raises.
+def bus_settings(robot: str | None, protocol: object,
+                 baudrate: int | None) -> tuple[tuple[int, ...], tuple[int, ...], str, list[str]]:
+    """The broadcast's protocols and baud rates, said in words, and the problems found; never raises.
 
     Reads the profile TOML the way :func:`core.robot.load_profile` finds it,
-    without numpy; the full validation runs later, with the read-back.
+    without numpy; the full validation runs later, with the read-back. With no
+    robot named, the bus is not known: the broadcast goes out on both protocols
+    and at every speed of :data:`UNKNOWN_BAUDRATES` (flags still pin either);
+    ``estop`` adds the port's current speed, first. Until 24 Dec no robot meant
+    the Bioloid's protocol 1 at 1 Mbps, and a protocol-2 robot kept its torque.
 
     Parameters
     ----------
-    robot : str
-        Profile name or TOML path.
+    robot : str or None
+        Profile name or TOML path; None: not named.
     protocol : object
         ``--protocol`` as given (None: the profile's).
     baudrate : int or None
@@ -124,16 +132,25 @@ def bus_settings(robot: str, protocol: object, baudrate: int | None) -> tuple[tu
     Returns
     -------
     tuple
-        (protocols to broadcast on, baud rate, "protocol 1 at 1000000 baud (AX-12A)"
-        or what was assumed, one line per problem with the flags or the profile).
+        (protocols to broadcast on, baud rates (the first is the read-back's),
+        "protocol 1 at 1000000 baud (AX-12A)" or what was assumed, one line per
+        problem with the flags or the profile).
     """
     problems: list[str] = []
+    if robot is None:
+        if protocol is not None:
+            protocols, proto_text = _choose_protocol(protocol, None, "", problems)
+        else:
+            protocols, proto_text = UNKNOWN_PROTOCOLS, "protocols 1 and 2 (no --robot)"
+        bauds = (baudrate,) if baudrate is not None else UNKNOWN_BAUDRATES
+        baud_text = " and ".join(str(b) for b in bauds) + " baud"
+        return protocols, bauds, f"{proto_text} at {baud_text}", problems
     head, where = _profile_head(robot, problems)
     protocols, proto_text = _choose_protocol(protocol, head, where, problems)
     baud, baud_text = _choose_baudrate(baudrate, head, where, problems)
     model = str(head.get("servo_model", "")) if head is not None and protocol is None else ""
     words = f"{proto_text} at {baud_text}" + (f" ({model})" if model and len(protocols) == 1 else "")
-    return protocols, baud, words, problems
+    return protocols, (baud,), words, problems
 
 
 def _profile_head(robot: str, problems: list[str]) -> tuple[dict | None, str]:

@@ -7,10 +7,12 @@ dispatcher (:func:`core.cli.main`) starts this command without importing the
 others. Only then is every servo read back through the SDK.
 
 Nothing that can still be sent waits for a check: the bus settings come from
-``--protocol``/``--baudrate``, else the robot profile, else the Bioloid's
-(protocol 1 at 1,000,000 baud; where the protocol is not known, the broadcast
-goes out on protocols 1 and 2, which is harmless: a servo ignores the other
-protocol's packet). A profile or read-back option that is unusable is reported
+``--protocol``/``--baudrate``, else the robot profile (``--robot``); with no
+robot named the bus is not known, and the broadcast goes out on protocols 1
+and 2 at the port's current speed (a program driving the robot set it), then
+at 1,000,000 and 57,600 baud, and the port's settings are restored; a servo
+ignores the other protocol's packet and a packet at another speed. Where the
+profile's protocol is unusable, the broadcast goes out on both protocols. A profile or read-back option that is unusable is reported
 only after the broadcast, with exit 2 and no read-back. The one problem that
 stops the command before anything is sent is a ``--baudrate`` the port cannot
 be set to (0, negative, not a number): no packet can be sent at that speed,
@@ -33,8 +35,8 @@ import os
 import sys
 import time
 
-from core.cli._estop_settings import (DEFAULT_BAUDRATE, bus_settings, check_readback_options,
-                                      parse_baudrate)
+from core.cli._estop_settings import (DEFAULT_BAUDRATE, UNKNOWN_BAUDRATES, bus_settings,
+                                      check_readback_options, parse_baudrate)
 
 #: Time between the two read-back passes that must both find every servo off (s).
 SETTLE_S = 0.05
@@ -48,7 +50,10 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--protocol", default=None, metavar="{1,2}",
                    help="Dynamixel protocol (default: the robot profile's; when neither is usable, "
                         "the broadcast goes out on both)")
-    p.add_argument("--robot", default="bioloid", help="robot profile name or TOML path (servo IDs to verify)")
+    p.add_argument("--robot", default=None,
+                   help="robot profile name or TOML path: its protocol, speed and servo IDs (default: not "
+                        "known: the broadcast goes out on protocols 1 and 2 at the port's current speed, "
+                        "1000000 and 57600 baud, and the Bioloid's servos are read back)")
     p.add_argument("--baudrate", default=None,
                    help=f"default: the profile's, else {DEFAULT_BAUDRATE}; a speed the port cannot be "
                         "set to stops the command before anything is sent")
@@ -125,10 +130,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: --baudrate must be a serial port speed such as {DEFAULT_BAUDRATE}, got {args.baudrate!r}; "
               "nothing was sent", file=sys.stderr)
         return 2
-    protocols, baud, words, problems = bus_settings(args.robot, args.protocol, baud_flag)
+    protocols, bauds, words, problems = bus_settings(args.robot, args.protocol, baud_flag)
     problems += check_readback_options(args)
-    sent = _broadcast(args.port, baud, protocols, problems)
+    sent, speeds = _broadcast(args.port, bauds, protocols, problems, current_first=args.robot is None)
     since = _since_process_start_ms(sent)
+    extra = [s for s in speeds if s not in bauds]
+    if extra:
+        words += f" (first at {extra[0]} baud, the port's current speed)"
     print(f"torque off broadcast sent on {args.port} with {words}"
           + (f", {since:.0f} ms after the command started" if since is not None else ""), flush=True)
     if problems:
@@ -139,16 +147,28 @@ def run(args: argparse.Namespace) -> int:
     if args.no_verify:
         print("  NOT VERIFIED (--no-verify): no servo was read back")
         return 0
-    return verify(args, protocols[0], baud)
+    if args.robot is None:
+        # The Bioloid's servos are read back, at the speed the port was driven at if it was
+        # (a program playing set it), and the port is left at that speed afterwards.
+        from core.io.dynamixel.raw_stop import PreservedPortSettings
+
+        speed = extra[0] if extra and extra[0] >= min(UNKNOWN_BAUDRATES) else bauds[0]
+        with PreservedPortSettings(args.port):
+            return verify(args, protocols[0], speed)
+    return verify(args, protocols[0], bauds[0])
 
 
-def _broadcast(port: str, baud: int, protocols: tuple[int, ...], problems: list[str]) -> float:
-    """Write the torque-off broadcast for each protocol; returns the time the first went out."""
+def _broadcast(port: str, bauds: tuple[int, ...], protocols: tuple[int, ...], problems: list[str],
+               current_first: bool = False) -> tuple[float, list[int]]:
+    """Write the torque-off broadcast for each protocol at each speed: (time the first went out, speeds)."""
     from core.errors import ServoBusError
     from core.io.dynamixel import raw_stop
 
+    packets = [raw_stop.torque_off_packet(p) for p in protocols]
     try:
-        return raw_stop.send_packets(port, baud, [raw_stop.torque_off_packet(p) for p in protocols])
+        if len(bauds) == 1 and not current_first:
+            return raw_stop.send_packets(port, bauds[0], packets), [bauds[0]]
+        return raw_stop.send_at_speeds(port, list(bauds), packets, current_first=current_first)
     except OSError as exc:
         for problem in problems:        # said too, so one run shows everything to fix
             print(f"error: {problem}", file=sys.stderr)
@@ -163,7 +183,7 @@ def verify(args: argparse.Namespace, protocol: int, baudrate: int) -> int:
     from core.io.dynamixel.status import DynamixelError
     from core.robot import load_profile
 
-    profile = load_profile(args.robot)
+    profile = load_profile(args.robot or "bioloid")
     bus = ServoBus(args.port, profile, protocol=protocol, baudrate=baudrate, latency_ms=args.timeout_ms)
     bus.open()                      # DynamixelError (a ServoBusError) -> exit 2 with the reason
     seen_on: set[int] = set()
@@ -194,7 +214,12 @@ def verify(args: argparse.Namespace, protocol: int, baudrate: int) -> int:
             time.sleep(SETTLE_S)
     finally:
         bus.close()                 # broadcasts torque off once more on the way out: harmless
-    return _report(last, seen_on, clean_passes >= 2)
+    code = _report(last, seen_on, clean_passes >= 2)
+    if args.robot is None and last and all(v is None for v in last.values()):
+        print(f"  no servo answered as the Bioloid's (protocol {protocol} at {baudrate} baud): the torque-off "
+              "broadcast went out on both protocols at the speeds above, but to read your robot's servos "
+              "back name it: --robot NAME|PATH")
+    return code
 
 
 def _read_torque(bus, sid: int) -> int | None:

@@ -133,6 +133,115 @@ def write_packet(fd: int, packet: bytes, timeout_s: float = 0.05) -> None:
         time.sleep(0.0005)
 
 
+def _speed_number(constant: int) -> int | None:
+    """The baud rate of a termios speed constant (``termios.B57600`` -> 57600), or None."""
+    for name in dir(termios):
+        if name.startswith("B") and name[1:].isdigit() and getattr(termios, name) == constant:
+            return int(name[1:])
+    return None
+
+
+def send_at_speeds(path: str, baudrates: list[int], packets: list[bytes],
+                   current_first: bool = True) -> tuple[float, list[int]]:
+    """Write ``packets`` at each speed in turn (the port's current one first), then restore its settings.
+
+    For a stop whose bus speed is not known (``estop`` without ``--robot``): a program
+    driving the robot has set the port to the robot's speed, so that speed goes first;
+    then each of ``baudrates``. Between speeds it waits for the packets to leave the
+    wire (their bits at that speed, plus 3 ms). The port's settings are put back as
+    they were, so the program driving it reads its servos again (and its torque check
+    sees the stop).
+
+    Parameters
+    ----------
+    path : str
+        The serial device.
+    baudrates : list of int
+        Speeds with a termios constant (:func:`has_termios_speed`).
+    packets : list of bytes
+        Written at every speed, 1 ms apart.
+    current_first : bool
+        Also write at the port's current speed, first.
+
+    Returns
+    -------
+    tuple
+        ``time.monotonic()`` just after the first packet was written, and the
+        speeds written at, in order.
+
+    Raises
+    ------
+    OSError
+        The port cannot be opened, configured or written.
+    """
+    for baud in baudrates:
+        if not has_termios_speed(int(baud)):
+            raise OSError(f"baud rate {baud} has no termios speed on this system")
+    fd = os.open(path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    try:
+        try:
+            original = termios.tcgetattr(fd)
+        except termios.error as exc:
+            errno, text = exc.args if len(exc.args) == 2 else (None, str(exc))
+            raise OSError(errno, f"{text} (not a serial port?)", path) from None
+        speeds: list[int] = []
+        current = _speed_number(original[4])
+        if current_first and current and has_termios_speed(current):
+            speeds.append(current)
+        speeds += [int(b) for b in baudrates if int(b) not in speeds]
+        sent = None
+        try:
+            for baud in speeds:
+                _make_raw(fd, getattr(termios, f"B{baud}"))
+                for k, packet in enumerate(packets):
+                    if k:
+                        time.sleep(0.001)
+                    write_packet(fd, packet)
+                    if sent is None:
+                        sent = time.monotonic()
+                # the bytes must be on the wire before the speed changes under them
+                time.sleep(sum(len(p) for p in packets) * 10.0 / baud + 0.003)
+        finally:
+            termios.tcsetattr(fd, termios.TCSANOW, original)
+    finally:
+        os.close(fd)
+    return sent, speeds
+
+
+class PreservedPortSettings:
+    """``with PreservedPortSettings(path):`` puts the port's termios settings back as they were on exit.
+
+    The tty's settings are shared by every program that has it open: a read-back at
+    another speed would leave the program driving the robot talking at the wrong one.
+    A port that cannot be read (not a tty) is left alone.
+    """
+
+    def __init__(self, path: str):
+        self.path = path
+        self._fd: int | None = None
+        self._attrs = None
+
+    def __enter__(self) -> "PreservedPortSettings":
+        try:
+            self._fd = os.open(self.path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+            self._attrs = termios.tcgetattr(self._fd)
+        except (OSError, termios.error):
+            if self._fd is not None:
+                os.close(self._fd)
+            self._fd = None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fd is None:
+            return
+        try:
+            termios.tcsetattr(self._fd, termios.TCSANOW, self._attrs)
+        except termios.error:
+            pass
+        finally:
+            os.close(self._fd)
+
+
 def broadcast_torque_off(path: str, baudrate: int, protocol: int, address: int | None = None,
                          repeats: int = 1) -> float:
     """Open ``path``, write the torque-off broadcast ``repeats`` times (1 ms apart), close.
