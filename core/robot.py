@@ -115,9 +115,10 @@ class RobotProfile:
             return None
         base = Path(self.path).parent if self.path else ROBOTS_DIR
         p = (base / self.mjcf) if not Path(self.mjcf).is_absolute() else Path(self.mjcf)
-        if not p.exists():
+        if not p.exists() and not Path(self.mjcf).is_absolute() and (RESOURCES / self.mjcf).exists():
+            # the built-in profiles name their models from resources/ (and so does a copy of one)
             p = RESOURCES / self.mjcf
-        return p
+        return p                # missing: the path beside the profile, which the error then names
 
     # --- servo units -------------------------------------------------------
     def degrees_to_positions(self, angles_deg: np.ndarray) -> np.ndarray:
@@ -254,6 +255,35 @@ class RobotProfile:
 
 # --- loading -----------------------------------------------------------------
 
+def _check_known_servo_model(model: "ServoModel", protocol: float, where: str) -> None:
+    """A servo model the project has a control table for must be described in that model's units.
+
+    A ``[servo_models.XM430-W350]`` table copied from the Bioloid's (1024 positions over 300
+    degrees, centre 512) loaded, read a servo at 2048 as 440 degrees, and the robot swung about 132
+    degrees to the rest pose when torque came on. Models without a table are checked where a servo
+    bus is opened for them.
+    """
+    from core.io.dynamixel.control_tables import control_table
+
+    try:
+        table = control_table(model.name)
+    except ProfileError:
+        return
+    wrong = []
+    if model.resolution != table.resolution:
+        wrong.append(f"resolution {model.resolution} (the {table.model} has {table.resolution} positions)")
+    if abs(model.range_deg - table.range_deg) > 0.5:
+        wrong.append(f"range_deg {model.range_deg:g} (the {table.model} turns {table.range_deg:g} degrees)")
+    centres = {table.resolution // 2, table.resolution // 2 - 1}
+    if model.center not in centres:
+        wrong.append(f"center {model.center} (the {table.model}'s centre is {table.resolution // 2})")
+    if float(protocol) != float(table.protocol):
+        wrong.append(f"[robot] protocol {protocol:g} (the {table.model} speaks protocol {table.protocol:g})")
+    if wrong:
+        raise ProfileError(f"{where}: not the {table.model}'s units: " + "; ".join(wrong)
+                           + " (copied from another servo model's table?)")
+
+
 def _field(table: dict, key: str, kind: type | tuple, where: str, default=None, required: bool = True):
     if key not in table:
         if required:
@@ -299,6 +329,7 @@ def profile_from_dict(data: dict, path: str = "<profile>") -> RobotProfile:
     )
     if model.resolution < 2 or not (0 <= model.center < model.resolution) or model.range_deg <= 0:
         raise ProfileError(f"{mw}: resolution, center and range_deg are inconsistent")
+    _check_known_servo_model(model, protocol, mw)
     raw_joints = data.get("joints")
     if not isinstance(raw_joints, list) or not raw_joints:
         raise ProfileError(f"{path}: no [[joints]] entries")
