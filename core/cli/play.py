@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -180,9 +181,11 @@ def load_motion(path_text: str, profile: RobotProfile):
     from core.io.library.transfer import is_library_spec, library_model, load_library_motion
     from core.io.motion_json import read_motion_json
 
+    learned_for = None
     if is_library_spec(path_text):
         library, name = load_library_motion(path_text)
         motion = library_model(library, name, path_text)
+        learned_for = library.get(name).robot_profile
         if name in library.sounds:
             print(f"note: {path_text} has a soundtrack; play does not play sound "
                   f"(`python -m core show {path_text} --sink ...` plays both)", flush=True)
@@ -193,6 +196,13 @@ def load_motion(path_text: str, profile: RobotProfile):
     unknown = [n for n in motion.joint_names if n not in profile.joint_names]
     if unknown:
         raise InputFormatError(f"motion joints {', '.join(unknown)} are not joints of robot {profile.name!r}", where)
+    learned_for = learned_for or motion.meta.get("robot_profile")
+    if learned_for and learned_for != profile.name:
+        # Same joint names, another robot: its angles mean that robot's poses (a mirrored elbow's
+        # -115 was clipped to the Bioloid's 0). Said, not refused: the safety layer's limits hold.
+        print(f"warning: {path_text} was learned for robot {learned_for!r} and plays on {profile.name!r} "
+              f"(its joint names match; {profile.name!r}'s limits apply): give --robot {learned_for} "
+              "if that is the robot on the port", file=sys.stderr, flush=True)
     return motion
 
 
