@@ -60,6 +60,8 @@ class EngineHost:
         self._render_stop = threading.Event()
         self._render_thread: threading.Thread | None = None
         self.render_error: str | None = None
+        #: A note about the preview that is no error (the model has no front_side camera: the free camera is used).
+        self.preview_note: str | None = None
         #: False while no panel shows the preview: the render thread then sleeps (the physics runs on).
         self.render_wanted = True
         self.estop_reason_on_start: Callable[[], str | None] = lambda: None
@@ -92,7 +94,10 @@ class EngineHost:
             from core.io.mujoco_preview import MujocoPreview
 
             w, h = self.preview_size
-            self._preview = MujocoPreview(self.profile, width=w, height=h, physics=True, camera="front_side")
+            # No camera named: the model's front_side camera if it has one (the Bioloid's), else
+            # MuJoCo's free camera aimed at the robot (a user's MJCF without cameras), said once.
+            self._preview = MujocoPreview(self.profile, width=w, height=h, physics=True)
+            self.preview_note = self._preview.camera_note
         return self._preview
 
     def _configure(self, port: str | None) -> str | None:

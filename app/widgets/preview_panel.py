@@ -104,6 +104,10 @@ class PreviewPanel(QWidget):
             text = f"mode: {st.mode}{motion}   engine {st.tick_stats.mean_rate_hz:.0f} Hz"
             if st.player_lost:      # the watchdog moves the robot: say so where the robot is shown
                 text += f"   {st.player_lost}"
+            note = getattr(host, "preview_note", None)
+            if note and not st.player_lost:     # a model without the front_side camera: say which view
+                text += "   free camera"
             if text != self.info_label.text():
                 self.info_label.setText(text)
+                self.info_label.setToolTip(note or "")
                 self.info_label.setStyleSheet("color: #c62828; font-weight: bold" if st.player_lost else "")

@@ -3,8 +3,9 @@
 MOTION is a learned-motion JSON (played by the UPG motion player), a
 joint-angle trajectory CSV (``time`` then robot joint columns, degrees), a
 library motion ``LIB::NAME`` (its learned model), or ``demo`` (a built-in arm
-wave). The playback runs through the same physics as the live preview, at the
-engine rate, and frames are taken at ``--fps``.
+wave; for a robot without the wave's arm joints, a sweep of its own joints).
+The playback runs through the same physics as the live preview, at the engine
+rate, and frames are taken at ``--fps``.
 
 An MP4 carries a sound: the library motion's soundtrack, or ``--sound FILE``
 (WAV, FLAC, OGG, MP3), from the playback's start, cut to the video's length
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -50,13 +52,20 @@ class FrameSide(argparse.Action):
 
 
 class DemoTargets:
-    """The built-in arm wave as a target stepper: ``step(dt) -> (n_joints,)`` degrees."""
+    """The built-in demo as a target stepper: ``step(dt) -> (n_joints,)`` degrees.
+
+    The arm wave for a profile with its joints (the Bioloid); another robot's
+    joints each swing out from rest and back (``waves`` is then False and
+    ``description`` says so).
+    """
 
     def __init__(self, profile: RobotProfile):
-        from core.io.mujoco_preview import demo_wave_deg
+        from core.io.mujoco_preview import demo_description, demo_has_wave, demo_wave_deg
 
         self._wave = demo_wave_deg
         self.profile = profile
+        self.waves = demo_has_wave(profile)
+        self.description = demo_description(profile)
         self.t = 0.0
 
     def step(self, dt: float) -> np.ndarray:
@@ -190,7 +199,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help=f"frame height, {MIN_FRAME_SIDE}-{MAX_FRAME_SIDE} pixels (default 240)")
     p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
     p.add_argument("--rate", type=float, default=100.0, help="engine tick rate in Hz (default 100)")
-    p.add_argument("--camera", default="front_side", help="front_side (default), front or side")
+    p.add_argument("--camera", default=None,
+                   help="a camera of the robot's MJCF (the Bioloid's: front_side, front, side), or 'free' "
+                        "(default: front_side if the model has it, else MuJoCo's free camera aimed at the robot)")
     p.add_argument("--robot", default="bioloid", help="robot profile name or path (default bioloid)")
     p.add_argument("--sheet", type=int, default=0, metavar="N", help="PNG: contact sheet of N frames")
     p.add_argument("--once", action="store_true", help="learned motion: play once, then hold (default: loop)")
@@ -253,6 +264,8 @@ def run(args: argparse.Namespace) -> int:
     with MujocoPreview(profile, width=args.width, height=args.height, physics=not args.no_physics,
                        camera=args.camera, shadows=args.shadows, reflections=args.shadows,
                        multisample=4) as preview:
+        if isinstance(source, DemoTargets) and not source.waves:   # said once the model is known to render
+            print(f"note: {source.description}", file=sys.stderr, flush=True)
         info = render_to_file(out, preview, source.step, seconds, fps=args.fps, rate_hz=args.rate,
                               sheet=args.sheet, sound=sound)
     with_sound = f", with sound ({sound.filename or 'soundtrack'})" if info.get("sound") else ""

@@ -15,6 +15,7 @@ libosmesa is installed. EGL contexts belong to one thread, so a
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import threading
@@ -30,8 +31,23 @@ from core.robot import RobotProfile, load_profile
 
 import mujoco  # noqa: E402  (already imported by mujoco_model)
 
+# Where the preview looks when the model has no camera, and what the demo moves: each its own module.
+from core.io.mujoco_camera import FREE_CAMERA_DOWN_DEG, FREE_CAMERA_RIGHT_DEG, free_camera  # noqa: E402,F401
+from core.io.preview_demo import (SWEEP_HZ, SWEEP_MAX_DEG, WAVE_JOINTS, demo_description,  # noqa: E402,F401
+                                  demo_has_wave, demo_sweep_deg, demo_wave_deg)
+
 #: Cameras defined in the Bioloid MJCF.
 CAMERAS: tuple[str, ...] = ("front_side", "front", "side")
+#: The camera the preview prefers when none is asked for. A model without a camera of
+#: this name (a user's own MJCF) is shown through MuJoCo's free camera instead.
+DEFAULT_CAMERA = "front_side"
+#: ``camera=`` value asking for MuJoCo's free camera aimed at the robot (unless the model
+#: has a camera of that name).
+FREE_CAMERA = "free"
+
+log = logging.getLogger("upg.preview")
+#: Model files whose camera fallback was already reported (said once per process).
+_noted_fallbacks: set[str] = set()
 
 #: Most simulated time one :meth:`MujocoPreview.step` call advances (s); a long
 #: stall of the caller must not freeze it for seconds of catch-up physics.
@@ -70,8 +86,13 @@ class MujocoPreview:
         True: position actuators track the targets under gravity (the pose
         lags and sags like servos). False: the pose is set to the targets
         exactly at each :meth:`step` (kinematic).
-    camera : str
-        A camera of the model (see :data:`CAMERAS`).
+    camera : str, optional
+        A camera of the model (the Bioloid's: :data:`CAMERAS`), or
+        :data:`FREE_CAMERA`. A named camera the model lacks is an error naming
+        the model file and its cameras. None (default): :data:`DEFAULT_CAMERA`
+        if the model has it, else MuJoCo's free camera aimed at the robot from
+        its front right (:func:`free_camera`), said once in a note
+        (:attr:`camera_note`, logged to ``upg.preview``).
     shadows, reflections : bool
         Off by default: on llvmpipe they multiply the render time several-fold.
     multisample : int
@@ -88,7 +109,7 @@ class MujocoPreview:
     """
 
     def __init__(self, profile: RobotProfile | str = "bioloid", width: int = 320, height: int = 240,
-                 physics: bool = True, camera: str = "front_side", shadows: bool = False,
+                 physics: bool = True, camera: str | None = None, shadows: bool = False,
                  reflections: bool = False, multisample: int = 0, mjcf_path: str | Path | None = None):
         self.profile = load_profile(profile) if isinstance(profile, (str, Path)) else profile
         if width < 16 or height < 16:
@@ -97,10 +118,14 @@ class MujocoPreview:
         self.physics = bool(physics)
         self.shadows, self.reflections = bool(shadows), bool(reflections)
         self.model = load_model(self.profile, mjcf_path)
-        if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
-            known = ", ".join(self.model.camera(i).name for i in range(self.model.ncam))
-            raise PreviewError(f"unknown camera {camera!r}: the model has {known}")
-        self.camera = camera
+        #: The MJCF file the model was loaded from.
+        self.mjcf_file = Path(mjcf_path) if mjcf_path is not None else self.profile.mjcf_path()
+        #: The model camera drawn from, or None: MuJoCo's free camera (:attr:`free_camera`).
+        self.camera: str | None = self._choose_camera(camera)
+        #: Why the free camera is used although no one asked for it (None: it is not).
+        self.camera_note: str | None = None
+        #: The free camera (an ``mujoco.MjvCamera``) when :attr:`camera` is None.
+        self.free_camera: mujoco.MjvCamera | None = None
         # The offscreen buffer must hold the frame; it is fixed when a context is made.
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, self.width)
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, self.height)
@@ -120,6 +145,51 @@ class MujocoPreview:
         self._torque_on = True
         self._closed = False
         self.reset()
+        if self.camera is None:
+            self.free_camera = free_camera(self.model, self.data, self.profile, self.width, self.height)
+            if camera is None:
+                self.camera_note = (f"{self.mjcf_file} has no camera {DEFAULT_CAMERA!r}: the preview uses MuJoCo's "
+                                    "free camera aimed at the robot from its front right (add a <camera> to the "
+                                    "model to choose the view; see docs/preview.md)")
+                if str(self.mjcf_file) not in _noted_fallbacks:
+                    _noted_fallbacks.add(str(self.mjcf_file))
+                    log.warning("note: %s", self.camera_note)
+
+    def _choose_camera(self, camera: str | None) -> str | None:
+        """The model camera to draw from (None: the free camera); an unknown asked-for name raises."""
+        names = [self.model.camera(i).name for i in range(self.model.ncam)]
+        if camera is None:
+            return DEFAULT_CAMERA if DEFAULT_CAMERA in names else None
+        if camera in names:
+            return camera
+        if camera == FREE_CAMERA:
+            return None
+        named = [n for n in names if n]
+        if named:
+            raise PreviewError(f"unknown camera {camera!r}: {self.mjcf_file} has the camera(s) {', '.join(named)} "
+                               f"(or ask for {FREE_CAMERA!r}: MuJoCo's free camera aimed at the robot)")
+        if names:
+            raise PreviewError(f"unknown camera {camera!r}: {self.mjcf_file} has {len(names)} camera(s), none of "
+                               f"them named; give one a name=\"{camera}\" attribute (or ask for {FREE_CAMERA!r}: "
+                               "MuJoCo's free camera aimed at the robot)")
+        raise PreviewError(
+            f"unknown camera {camera!r}: {self.mjcf_file} has no cameras; add one inside its <worldbody>, e.g. "
+            f"{self._camera_example(camera)}, or ask for no camera (render: leave out --camera) or "
+            f"{FREE_CAMERA!r} to get MuJoCo's free camera aimed at the robot")
+
+    def _camera_example(self, name: str) -> str:
+        """An MJCF ``<camera>`` element named ``name`` where the free camera would be, aimed at the torso."""
+        data = mujoco.MjData(self.model)
+        mujoco.mj_forward(self.model, data)
+        cam = free_camera(self.model, data, self.profile, self.width, self.height)
+        az, el = math.radians(cam.azimuth), math.radians(cam.elevation)
+        look = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+        pos = " ".join(f"{v:.2f}" for v in np.asarray(cam.lookat) - cam.distance * look)
+        target = self.profile.torso_frame[0]
+        if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, target) < 0:
+            named = [self.model.body(b).name for b in range(1, self.model.nbody) if self.model.body(b).name]
+            target = named[0] if named else "BODY"
+        return f'<camera name="{name}" pos="{pos}" mode="targetbody" target="{target}"/>'
 
     # --- state ---------------------------------------------------------------
     @property
@@ -272,7 +342,7 @@ class MujocoPreview:
             raise PreviewError("render() after close()")
         r = self._renderer()
         with self._lock:
-            r.update_scene(self.data, camera=self.camera)
+            r.update_scene(self.data, camera=self.camera if self.camera is not None else self.free_camera)
         flags = r.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.reflections
@@ -296,30 +366,6 @@ class MujocoPreview:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def demo_wave_deg(profile: RobotProfile, t: float) -> np.ndarray:
-    """The built-in arm wave at time ``t`` (s): shape (n_joints,), degrees.
-
-    The right arm rises to the side with the forearm up and waves it; the left
-    arm swings gently forward and back; everything eases in from the rest pose over the
-    first second so playback starts without a jump.
-    """
-    ease = 0.5 - 0.5 * math.cos(math.pi * min(max(t, 0.0), 1.0))
-    pose = profile.rest_deg.copy()
-    names = profile.joint_names
-    # Arm forward (pitch 90) then out to the side (roll): the elbow then flexes upward.
-    wave = {
-        "r_shoulder_pitch": 90.0 * ease,
-        "r_shoulder_roll": 70.0 * ease,
-        "r_elbow": ease * (70.0 + 30.0 * math.sin(2 * math.pi * 1.2 * t)),
-        "l_shoulder_pitch": ease * 25.0 * math.sin(2 * math.pi * 0.5 * t),
-        "l_elbow": ease * 20.0,
-    }
-    for name, value in wave.items():
-        if name in names:
-            pose[names.index(name)] = value
-    return np.clip(pose, profile.min_deg, profile.max_deg)
 
 
 def measure_preview_fps(width: int = 320, height: int = 240, seconds: float = 2.0,

@@ -46,7 +46,9 @@ class MujocoSink:
         Robot profile (or its built-in name / path).
     preview : MujocoPreview, optional
         Use this preview (the caller keeps ownership); otherwise one is made
-        by :meth:`open` with ``width``, ``height``, ``physics``, ``camera``.
+        by :meth:`open` with ``width``, ``height``, ``physics``, ``camera``
+        (None: the model's ``front_side`` camera if it has one, else MuJoCo's
+        free camera aimed at the robot; see :class:`MujocoPreview`).
     name : str
         Sink name the engine reports faults under.
     """
@@ -54,7 +56,7 @@ class MujocoSink:
     simulated = True
 
     def __init__(self, profile: RobotProfile | str = "bioloid", preview: MujocoPreview | None = None,
-                 width: int = 320, height: int = 240, physics: bool = True, camera: str = "front_side",
+                 width: int = 320, height: int = 240, physics: bool = True, camera: str | None = None,
                  name: str = "mujoco", mjcf_path: str | Path | None = None):
         self.name = name
         self._profile = profile
