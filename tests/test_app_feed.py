@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import functools
 import socket
-import time
 
 import numpy as np
 import pytest
@@ -16,19 +16,15 @@ from app.training import ComparisonRow, compare, robot_trajectory, train  # noqa
 from core.errors import CancelledError  # noqa: E402
 from core.io.library import Motion  # noqa: E402
 from core.robot import load_profile  # noqa: E402
+from tests.waiting import wait_until  # noqa: E402
 
 
 #: Generous: waits end on the event; this only bounds a failure (the suite runs on loaded machines).
 WAIT_S = 30.0
 
 
-def _wait(predicate, timeout: float) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return predicate()
+#: ``_wait(predicate, timeout)``: :func:`tests.waiting.wait_until`, polling every 20 ms.
+_wait = functools.partial(wait_until, interval_s=0.02)
 
 
 def test_demo_feed_tracks_records_and_retargets():

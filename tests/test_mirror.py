@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import socket
 import threading
@@ -14,6 +15,7 @@ from core.demo import DemoPerformer
 from core.playback.engine import PlaybackEngine
 from core.sources import open_source
 from core.sources.mirror import DISENGAGED, ENGAGED, ENGAGING, Mirror
+from tests.waiting import wait_until
 
 
 class RecordingSink:
@@ -47,13 +49,8 @@ class RecordingSink:
             return [(t, x) for t, x in self.writes if t >= since]
 
 
-def _wait(pred, timeout):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.01)
-    return pred()
+#: ``_wait(pred, timeout)``: :func:`tests.waiting.wait_until`, polling every 10 ms.
+_wait = functools.partial(wait_until, interval_s=0.01)
 
 
 def test_demo_on_mujoco_follows_and_engages_without_a_jump(bioloid):

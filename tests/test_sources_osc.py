@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import socket
 import time
 
@@ -14,6 +15,7 @@ from pythonosc.udp_client import SimpleUDPClient
 from core.joint_sets import OPENNI
 from core.sources import SourceError, open_source
 from core.sources.osc_formats import DPKINECT, NIMATE
+from tests.waiting import wait_until
 
 
 def _quiet(src, for_s: float = 0.3) -> bool:
@@ -23,13 +25,8 @@ def _quiet(src, for_s: float = 0.3) -> bool:
     return src.datagrams == before
 
 
-def _wait(pred, timeout=30.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.005)
-    return pred()
+#: ``_wait(pred, timeout=30.0)``: :func:`tests.waiting.wait_until`, polling every 5 ms.
+_wait = functools.partial(wait_until, timeout_s=30.0)
 
 
 def _msg(address, *args):

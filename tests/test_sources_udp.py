@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import socket
 import time
@@ -13,6 +14,7 @@ from core.demo import DemoPerformer
 from core.joint_sets import KINECT_V1, OPENNI
 from core.sources import open_source
 from core.sources.udp_json import parse_json_frame, MalformedFrame
+from tests.waiting import wait_until
 
 
 def _quiet(src, for_s: float = 0.3) -> bool:
@@ -22,13 +24,8 @@ def _quiet(src, for_s: float = 0.3) -> bool:
     return src.datagrams == before
 
 
-def _wait(pred, timeout=30.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.005)
-    return pred()
+#: ``_wait(pred, timeout=30.0)``: :func:`tests.waiting.wait_until`, polling every 5 ms.
+_wait = functools.partial(wait_until, timeout_s=30.0)
 
 
 @pytest.fixture

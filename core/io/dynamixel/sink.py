@@ -22,26 +22,33 @@ only a servo that stays silent is reported as lost.
 :meth:`open` reads every servo once, so the engine starts from where the real
 robot is; torque is switched on after the first goal positions are on the
 bus, so a servo never jumps to a stale goal left from an earlier session.
+
+The sink's other ideas live next to it, as mixins of :class:`DynamixelSink`:
+:mod:`core.io.dynamixel.sink_status` (what was read: the published readings,
+:meth:`~DynamixelSink.status`, the torque-lost and port-lost records) and
+:mod:`core.io.dynamixel.sink_survey` (the patient read of every servo at open
+and re-arm).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import threading
 import time
 
 import numpy as np
 
 from core.io.dynamixel.bus import ServoBus
-from core.io.dynamixel.status import FATAL_ALARMS, PACKET_ALARMS, DynamixelError, ServoStatus
-from core.playback.sink import Alarm, SinkStatus
+from core.io.dynamixel.sink_status import StatusPublishing
+from core.io.dynamixel.sink_survey import ServoSurvey
+from core.io.dynamixel.status import DynamixelError, ServoStatus
+from core.playback.sink import Alarm
 from core.robot import RobotProfile, load_profile
 
 #: Tries (reply timeouts, ms) when pinging and reading every servo at open and re-arm.
 OPEN_WAITS_MS = (20.0, 60.0, 150.0)
 
 
-class DynamixelSink:
+class DynamixelSink(ServoSurvey, StatusPublishing):
     """A :class:`core.playback.sink.Sink` on a Dynamixel bus.
 
     Parameters
@@ -263,31 +270,7 @@ class DynamixelSink:
             self._torque_lost, self._emergency_off = None, False
         self._needs_torque_on = True
 
-    def status(self) -> SinkStatus:
-        """The latest readings (no I/O; safe from any thread)."""
-        with self._lock:
-            published = dict(self._published)
-            notes = dict(self._miss_notes)
-            alarms: list[Alarm] = [] if self._port_alarm is None else [self._port_alarm]
-            connected, torque_on, lost = self._connected, self._torque_on and self._torque_lost is None, self._torque_lost
-            writes, last_t, missed = self._writes, self._last_write_s, self._missed_reads
-        measured = np.full(len(self.profile.joints), np.nan)
-        servos = {}
-        for k, sid in enumerate(self.profile.servo_ids):
-            entry = published.get(sid)
-            if entry is None:
-                continue
-            measured[k], servos[str(sid)], servo_alarms = entry
-            alarms += servo_alarms
-        for sid, note in notes.items():
-            alarms.append(Alarm(source=f"servo {sid}", kind="missed_read", message=note, fatal=False))
-        detail = {"port": self.bus.port_name, "protocol": self.bus.protocol,
-                  "model": self.bus.table.model, "writes": writes, "last_write_t": last_t,
-                  "missed_reads": missed, "servos": servos}
-        if lost:
-            detail["torque_off_reason"] = lost
-        return SinkStatus(connected=connected, torque_on=torque_on, measured_deg=measured,
-                          alarms=alarms, detail=detail)
+    # status() (no I/O, any thread), and what it shows: core/io/dynamixel/sink_status.py
 
     def reconnect(self) -> list[int]:
         """Reopen the port after it was lost; torque comes back on with the next write."""
@@ -305,119 +288,6 @@ class DynamixelSink:
         self.bus.close()
         with self._lock:
             self._connected = self._torque_on = False
-
-    # --- helpers -----------------------------------------------------------------------
-    def _silent_servos(self) -> list[int]:
-        """The profile's servos that answer no ping, even patiently.
-
-        Raises
-        ------
-        DynamixelError
-            No servo answers at all: the bus is silent (wrong protocol or baud rate, no
-            power, no cable). Found with one servo's patient waits rather than every
-            servo's (18 x 4.25 s on a Bioloid: past the engine's start timeout, which
-            then blamed a hanging sink).
-        """
-        ids = list(self.profile.servo_ids)
-        quiet = [sid for sid in ids if self.bus.ping(sid) is None]      # at the tick's timeout first
-        if ids and len(quiet) == len(ids):
-            if self._patient(lambda: self.bus.ping(ids[0])) is None:
-                raise DynamixelError(
-                    f"no servo of robot {self.profile.name!r} answers on {self.bus.port_name} (protocol "
-                    f"{self.bus.protocol:g}, {self.bus.baudrate} baud): check the protocol and baud rate "
-                    "(the profile's, or the sink's protocol=/baudrate= options), the servos' power and the cable",
-                    kind="silent", servo_id=ids[0])
-            quiet = quiet[1:]
-        return [sid for sid in quiet if not self._patient(lambda s=sid: self.bus.ping(s))]
-
-    def _patient(self, attempt):
-        """``attempt()`` with each timeout of :attr:`open_waits_ms` until it returns non-None."""
-        tick_latency = self.bus.latency_ms
-        try:
-            for wait_ms in self.open_waits_ms:
-                self.bus.set_latency_ms(max(tick_latency, wait_ms))
-                result = attempt()
-                if result is not None:
-                    return result
-            return None
-        finally:
-            self.bus.set_latency_ms(tick_latency)
-
-    def _read_every_servo(self, progress=None) -> list[int]:
-        """Read each profile servo's status (patiently); returns the IDs that never answered."""
-        read, unread = [], []
-        for sid in self.profile.servo_ids:
-            if progress is not None:
-                progress()
-            st = self._patient(lambda s=sid: self._answered_read(s))
-            if st is None:
-                unread.append(sid)
-                st = self.bus.statuses[sid]
-            read.append(st)
-        self._publish(read, None)
-        return unread
-
-    def _answered_read(self, servo_id: int) -> ServoStatus | None:
-        st = self.bus.read_status(servo_id)
-        return st if st.answered else None
-
-    def _check_torque(self, st: ServoStatus) -> None:
-        """Torque read off while this sink had it on: latch-worthy (see module docstring)."""
-        if not st.answered or st.torque_on is not False:
-            return
-        own = [a for a in st.alarms if a in FATAL_ALARMS]
-        why = (f"the servo's own alarm shutdown ({', '.join(own)})" if own else
-               "switched off outside this program (an external emergency stop), or the servo lost power")
-        msg = f"servo {st.servo_id} ({st.joint}) reads torque OFF although it was on: {why}; no goal sent"
-        with self._lock:
-            self._torque_lost = msg
-        raise DynamixelError(msg, kind="torque_lost", servo_id=st.servo_id)
-
-    def _publish(self, read: list[ServoStatus], t: float | None) -> None:
-        """Show what was read; a missed read keeps the servo's last reading, with a note.
-
-        Each servo's entry (angle, JSON row, alarms) is made here, once per reading,
-        so :meth:`status` (every tick, and the GUI) only assembles them.
-        """
-        with self._lock:
-            for st in read:
-                prev = self._shown.get(st.servo_id)
-                if st.answered or st.silent or prev is None or not prev.answered:
-                    shown = dataclasses.replace(st)
-                    if st.answered or st.silent:
-                        self._miss_notes.pop(st.servo_id, None)
-                else:
-                    shown = dataclasses.replace(prev, misses=st.misses, last_comm=st.last_comm)
-                self._shown[st.servo_id] = shown
-                self._published[st.servo_id] = (shown.position_deg, shown.to_json(), [
-                    Alarm(source=f"servo {st.servo_id}", kind=kind, fatal=kind in FATAL_ALARMS,
-                          message=_alarm_text(shown, kind)) for kind in shown.alarms if kind not in PACKET_ALARMS])
-                if not st.answered and not st.silent:
-                    self._missed_reads += 1
-                    self._miss_notes[st.servo_id] = (f"servo {st.servo_id} ({st.joint}) missed a status read "
-                                                     f"({st.last_comm or 'no reply'}); last reading kept")
-            if t is not None:
-                self._writes += 1
-                self._last_write_s = t
-
-    def _mark_port_lost(self, message: str) -> None:
-        with self._lock:
-            self._connected = False
-            self._port_alarm = Alarm(source=f"port {self.bus.port_name}", kind="port_lost",
-                                     message=message, fatal=True)
-
-
-def _alarm_text(st: ServoStatus, kind: str) -> str:
-    who = f"servo {st.servo_id} ({st.joint})"
-    if kind == "silent":
-        return f"{who} does not answer: {st.last_comm}"
-    if kind == "overheat":
-        return f"{who} overheating ({st.temperature_c:.0f} C)"
-    if kind == "overload":
-        return f"{who} overloaded (load {st.load:+.2f})"
-    if kind == "voltage":
-        return f"{who} supply voltage out of range ({st.voltage_v:.1f} V)"
-    return f"{who} reports {kind.replace('_', ' ')}"
 
 
 #: How a sink on an emulator's pty differs from one on real servos. The emulator
