@@ -218,3 +218,21 @@ def test_a_bus_that_comes_up_late_is_waited_for_not_raced(bioloid):
         finally:
             bus.close()
             waker.join()
+
+
+def test_a_rearm_or_reconnect_sets_the_servos_speed_limits_again_before_torque_on(emu, sink, bioloid):
+    # A servo that lost power comes back with its RAM defaults: moving speed 0, "no limit". Found by
+    # an audit (24 Dec): after the re-arm the servo ran with no speed limit of its own.
+    sink.write(bioloid.rest_deg, 0.0)
+    limit = emu.register(5, "moving_speed")
+    for recover in (sink.re_enable_torque, sink.reconnect):
+        sink.torque_off()
+        emu.set_register(5, "moving_speed", 0)           # the brown-out
+        since = time.monotonic()
+        recover()
+        sink.write(bioloid.rest_deg, 1.0)
+        assert emu.register(5, "moving_speed") == limit, recover.__name__
+        writes = [p for p in emu.packets(since=since) if p.instruction == 0x83]
+        order = [p.params[0] for p in writes]
+        assert order.index(32) < order.index(24), (recover.__name__, order)    # speeds, then torque on
+        assert emu.register(5, "torque_enable") == 1

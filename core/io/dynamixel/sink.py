@@ -112,6 +112,7 @@ class DynamixelSink(ServoSurvey, StatusPublishing):
         self._torque_lost: str | None = None     # why torque is off although we had it on
         self._emergency_off = False              # emergency_torque_off() was called: no goals
         self._needs_torque_on = True
+        self._speeds_stale = False              # set by a re-arm or reconnect: a servo may have lost power
         self._last_targets = self.profile.rest_deg.copy()
         self._port_alarm: Alarm | None = None
         self._writes = 0
@@ -188,6 +189,11 @@ class DynamixelSink(ServoSurvey, StatusPublishing):
                                          "no goals until re-armed", kind="torque_lost")
                 self.bus.write_goal_positions(self.profile.degrees_to_positions(targets))
                 if self._needs_torque_on:
+                    if self._speeds_stale and self.hardware_speed_limits:
+                        # A servo that lost power forgot its speed limit (0: none): set it again
+                        # before its torque comes back, the second layer behind the software's.
+                        self.bus.write_moving_speeds(self.profile.max_speed_dps)
+                    self._speeds_stale = False
                     self.bus.set_torque(True)
                     self._needs_torque_on = False
                     with self._lock:
@@ -265,9 +271,10 @@ class DynamixelSink(ServoSurvey, StatusPublishing):
                 self._goal_lock.release()
 
     def re_enable_torque(self) -> None:
-        """After an emergency stop is re-armed: torque on again with the next write."""
+        """After an emergency stop is re-armed: speed limits and torque on again with the next write."""
         with self._lock:
             self._torque_lost, self._emergency_off = None, False
+        self._speeds_stale = True
         self._needs_torque_on = True
 
     # status() (no I/O, any thread), and what it shows: core/io/dynamixel/sink_status.py
@@ -277,6 +284,7 @@ class DynamixelSink(ServoSurvey, StatusPublishing):
         ids = self.bus.reconnect()
         with self._lock:
             self._connected, self._port_alarm, self._torque_lost = True, None, None
+        self._speeds_stale = True
         self._needs_torque_on = True
         return ids
 
