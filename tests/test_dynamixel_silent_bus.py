@@ -19,12 +19,15 @@ PROFILE = load_profile("bioloid")
 
 
 def test_a_bus_where_no_servo_answers_is_named_after_one_servos_waits():
-    with ServoEmulator(protocol=1, ids=PROFILE.servo_ids) as emu:
-        sink = sink_for_port(emu.device_path, PROFILE, protocol=2)
+    # The servos speak protocol 2, the profile says 1 (a profile for other servos, or servos set up
+    # for another protocol). Asking the sink itself for a protocol its servo model does not speak
+    # is refused before the port opens (test_dynamixel_unknown_model).
+    with ServoEmulator(protocol=2, ids=PROFILE.servo_ids) as emu:
+        sink = sink_for_port(emu.device_path, PROFILE)
         pings = []
         real_ping = sink.bus.ping
         sink.bus.ping = lambda sid: pings.append(sid) or real_ping(sid)
-        with pytest.raises(ServoBusError, match=r"no servo of robot 'bioloid' answers .*protocol 2, 1000000 baud"):
+        with pytest.raises(ServoBusError, match=r"no servo of robot 'bioloid' answers .*protocol 1, 1000000 baud"):
             sink.open()
         # one quick round, then only the first servo patiently (not every servo patiently)
         assert len(pings) == len(PROFILE.servo_ids) + len(sink.open_waits_ms)

@@ -184,7 +184,10 @@ def verify(args: argparse.Namespace, protocol: int, baudrate: int) -> int:
     from core.robot import load_profile
 
     profile = load_profile(args.robot or "bioloid")
-    bus = ServoBus(args.port, profile, protocol=protocol, baudrate=baudrate, latency_ms=args.timeout_ms)
+    # any_model: the read-back only reads and clears Torque Enable, the same register on every
+    # model of a protocol (a --protocol override, a model without a control table)
+    bus = ServoBus(args.port, profile, protocol=protocol, baudrate=baudrate, latency_ms=args.timeout_ms,
+                   any_model=True)
     bus.open()                      # DynamixelError (a ServoBusError) -> exit 2 with the reason
     seen_on: set[int] = set()
     last: dict[int, int | None] = {}

@@ -43,6 +43,7 @@ from core.io.dynamixel.bus_torque_off import BROADCAST_ID, TorqueOff  # noqa: F4
 from core.io.dynamixel.bus_transport import (  # noqa: F401 - re-exported: older imports name them here
     _CORRUPT, _NO_DATA_TEXT, _PORT_ERRORS, COMM_SUCCESS, MAX_TAKEN_REPLIES, BusTransport)
 from core.io.dynamixel.ports import SDK_BAUDRATES, BusPortHandler
+from core.errors import ProfileError
 from core.io.dynamixel.status import DynamixelError, ServoStatus
 from core.robot import RobotProfile
 
@@ -75,14 +76,14 @@ class ServoBus(BusTransport, TorqueOff, StatusReading):
 
     def __init__(self, port: str, profile: RobotProfile, protocol: float | None = None,
                  baudrate: int | None = None, latency_ms: float = 3.0, silent_after: int = 3,
-                 silent_after_s: float = 0.1, write_timeout_s: float = 0.05):
+                 silent_after_s: float = 0.1, write_timeout_s: float = 0.05, any_model: bool = False):
         self.port_name = str(port)
         self.profile = profile
         self.protocol = float(protocol if protocol is not None else profile.protocol)
         if self.protocol not in (1.0, 2.0):
             raise DynamixelError(f"protocol must be 1 or 2, got {protocol!r}", kind="misuse")
         self.baudrate = int(baudrate if baudrate is not None else profile.baudrate)
-        self.table: ControlTable = self._pick_table(profile, self.protocol)
+        self.table: ControlTable = self._pick_table(profile, self.protocol, any_model)
         self.ids: tuple[int, ...] = profile.servo_ids
         self.latency_ms = float(latency_ms)
         self.silent_after = int(silent_after)
@@ -105,12 +106,29 @@ class ServoBus(BusTransport, TorqueOff, StatusReading):
         self._io_lock = threading.Lock()
 
     @staticmethod
-    def _pick_table(profile: RobotProfile, protocol: float) -> ControlTable:
-        with contextlib.suppress(Exception):
-            table = control_table(profile.servo_model.name)
-            if table.protocol == protocol:
-                return table
-        return table_for_protocol(protocol)
+    def _pick_table(profile: RobotProfile, protocol: float, any_model: bool = False) -> ControlTable:
+        """The profile's servo model's control table; with ``any_model``, else the protocol's default.
+
+        Driving a model with another model's register map sends the wrong goals (an MX-28 driven
+        as an AX-12A got goals out of its range after torque came on), so that is refused unless
+        ``any_model``: ``estop``'s read-back, which only reads and clears Torque Enable (the same
+        register on every model of a protocol).
+        """
+        name = profile.servo_model.name
+        where = profile.path or profile.name
+        try:
+            table = control_table(name)
+        except ProfileError as exc:
+            if any_model:
+                return table_for_protocol(protocol)
+            raise DynamixelError(f"{where}: {exc}: the servo bus drives only those models (another model's "
+                                 "register map would send the wrong goals)", kind="misuse") from None
+        if table.protocol != protocol:
+            if any_model:
+                return table_for_protocol(protocol)
+            raise DynamixelError(f"{where}: servo model {table.model} speaks protocol {table.protocol:g}, "
+                                 f"not {protocol:g}", kind="misuse")
+        return table
 
     # --- open / close -----------------------------------------------------------
     def open(self) -> None:
