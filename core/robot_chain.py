@@ -34,6 +34,9 @@ _AXES = {"+x": (0, 1.0), "-x": (0, -1.0), "+y": (1, 1.0), "-y": (1, -1.0), "+z":
 MIRROR = np.array([1.0, -1.0, 1.0])
 #: A joint "at a limit" is within this of it (degrees).
 LIMIT_TOLERANCE_DEG = 0.05
+#: Axes closer than this to parallel (degrees, either way along the line) cannot work as two
+#: independent joints: two shoulder axes, or the elbow axis and the forearm, are refused.
+MIN_AXIS_ANGLE_DEG = 10.0
 
 
 @dataclass(frozen=True)
@@ -162,7 +165,11 @@ def build_robot_arms(profile) -> tuple[RobotArm, ...]:
     ------
     ProfileError
         The profile has arms but no model, or the model lacks a named joint,
-        body or site, or the joints do not form a chain.
+        body or site, or the joints do not form a chain, or they cannot aim
+        the arm: two shoulder axes within :data:`MIN_AXIS_ANGLE_DEG` of
+        parallel, or shoulder joints that otherwise turn the upper arm about
+        one line only (:func:`shoulder_spread`), or the elbow axis that close
+        to the forearm (the elbow bends nothing).
     """
     if not profile.arms:
         return ()
@@ -233,6 +240,7 @@ def _read_chains(key, profile) -> tuple:
         fore = turn @ (data.site_xpos[site.id] - elbow)
         if np.linalg.norm(upper) < 1e-6 or np.linalg.norm(fore) < 1e-6:
             raise ProfileError(f"{where}: arm {spec.side!r}: the upper arm or forearm has no length in the model")
+        _check_axes(where, spec, axes, upper, fore)
         specs = [profile.joint(j) for j in spec.joints]
         chains.append(ArmChain(name=spec.side, joints=spec.joints, axes=axes, upper_rest=upper, fore_rest=fore,
                                n_upper=len(ids) - 1, min_deg=np.array([s.min_deg for s in specs]),
@@ -240,6 +248,82 @@ def _read_chains(key, profile) -> tuple:
                                max_speed_dps=np.array([s.max_speed_dps for s in specs])))
     _CACHE[key] = tuple(chains)
     return _CACHE[key]
+
+
+def _line_angle_deg(u: np.ndarray, v: np.ndarray) -> float:
+    """Angle between the lines along ``u`` and ``v`` (0..90 degrees; an axis turns either way)."""
+    u, v = u / np.linalg.norm(u), v / np.linalg.norm(v)
+    return float(np.degrees(np.arctan2(np.linalg.norm(np.cross(u, v)), abs(float(u @ v)))))
+
+
+def _rotate_many(v: np.ndarray, k: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Rodrigues' rotation of vectors ``v`` (n, 3) about unit axes ``k`` (n, 3) by ``q`` (n,) radians."""
+    c, s = np.cos(q)[:, None], np.sin(q)[:, None]
+    return v * c + np.cross(k, v) * s + k * np.sum(k * v, axis=1, keepdims=True) * (1.0 - c)
+
+
+def shoulder_spread(axes: np.ndarray, upper: np.ndarray, n_poses: int = 256) -> float:
+    """How well the shoulder joints can point the upper arm both ways: 0 (one way only) .. 1.
+
+    The most, over shoulder poses (full turns, limits aside; a fixed sample),
+    of ``|u . (w_i x w_j)|`` over pairs of shoulder joints: ``w`` their axes
+    and ``u`` the upper arm at that pose. It is 0 for a shoulder whose joints
+    turn the upper arm about one line only: two parallel axes, or an axis along
+    the upper arm below the other one (a twist); for two joints it is at most
+    the sine of the angle between their axes. A yaw joint that the hanging arm
+    lies along at the zero pose is fine: the arm leaves that line once the
+    next joint turns it.
+    """
+    axes = np.asarray(axes, dtype=np.float64)
+    axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
+    n_s = axes.shape[0]
+    if n_s < 2:
+        return 0.0  # one axis turns the upper arm one way only
+    q = np.random.default_rng(0).uniform(-np.pi, np.pi, size=(n_poses, n_s))
+    q[0] = 0.0  # the zero pose among them
+    # World axes of the joints at each pose: (R_0 ... R_{i-1}) k_i; the upper arm: (R_0 ... R_{n-1}) u0.
+    world = np.empty((n_poses, n_s, 3))
+    for i in range(n_s):
+        w = np.broadcast_to(axes[i], (n_poses, 3)).copy()
+        for j in range(i - 1, -1, -1):
+            w = _rotate_many(w, np.broadcast_to(axes[j], (n_poses, 3)), q[:, j])
+        world[:, i] = w
+    u = np.broadcast_to(upper / np.linalg.norm(upper), (n_poses, 3)).copy()
+    for j in range(n_s - 1, -1, -1):
+        u = _rotate_many(u, np.broadcast_to(axes[j], (n_poses, 3)), q[:, j])
+    best = 0.0
+    for i in range(n_s):
+        for j in range(i + 1, n_s):
+            best = max(best, float(np.max(np.abs(np.sum(u * np.cross(world[:, i], world[:, j]), axis=1)))))
+    return min(best, 1.0)
+
+
+def _check_axes(where: str, spec: ArmSpec, axes: np.ndarray, upper: np.ndarray, fore: np.ndarray) -> None:
+    """Refuse an arm whose joints cannot aim it: a shoulder that turns the upper arm one way only,
+    or an elbow turning about the forearm itself (so the forearm never moves).
+
+    ``axes`` (m, 3), ``upper``/``fore`` the zero pose's segments, all in the torso frame.
+    """
+    limit = MIN_AXIS_ANGLE_DEG
+    aw = f"{where}: arm {spec.side!r}"
+    shoulder = spec.joints[:-1]
+    # One shoulder joint swings the upper arm in a plane by design (a planar arm): nothing to check.
+    if len(shoulder) > 1 and shoulder_spread(axes[:-1], upper) < np.sin(np.radians(limit)):
+        angle, a, b = min((_line_angle_deg(axes[i], axes[j]), shoulder[i], shoulder[j])
+                          for i in range(len(shoulder)) for j in range(i + 1, len(shoulder)))
+        if angle < limit:
+            raise ProfileError(f"{aw}: the axes of shoulder joints {a!r} and {b!r} are {angle:.1f} degrees from "
+                               f"parallel at the zero pose (less than {limit:g}): they turn the upper arm the same "
+                               "way, so the shoulder cannot point it; check the joints' axis in the model")
+        along = min((_line_angle_deg(axes[i], upper), shoulder[i]) for i in range(len(shoulder)))
+        raise ProfileError(f"{aw}: shoulder joints {', '.join(map(repr, shoulder))} turn the upper arm about one "
+                           f"line only (joint {along[1]!r} is {along[0]:.1f} degrees from the upper arm at the "
+                           "zero pose): the shoulder cannot point it; check the joints' axis in the model")
+    angle = _line_angle_deg(axes[-1], fore)
+    if angle < limit:
+        raise ProfileError(f"{aw}: the axis of elbow joint {spec.joints[-1]!r} is {angle:.1f} degrees from the "
+                           f"forearm at the zero pose (less than {limit:g}): it turns the forearm about itself, "
+                           "so the elbow cannot bend the arm; check the joint's axis in the model")
 
 
 def _has(model, kind, name: str) -> bool:

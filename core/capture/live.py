@@ -128,7 +128,8 @@ class ArmsTracker:
     ----------
     joint_set : JointSet
     chains : list of ArmChain
-        All with the same number of joints.
+        All with the same number of joints (the compiled step's arrays are one size);
+        :class:`core.capture.live_robot.LiveRetargeter` keeps one tracker per joint count.
     person : list of str
         The person's arm (``"left"``/``"right"``) that drives each chain.
     mirrored : list of bool
@@ -140,7 +141,9 @@ class ArmsTracker:
                  settings: ChainSettings = DEFAULT_CHAIN_SETTINGS):
         m = chains[0].n_joints
         if any(c.n_joints != m for c in chains):
-            raise ValueError("ArmsTracker needs chains with the same number of joints")
+            raise ValueError("ArmsTracker needs chains with the same number of joints "
+                             f"(got {', '.join(f'{c.name!r}: {c.n_joints}' for c in chains)}): "
+                             "keep one tracker per joint count")
         ls, rs, top, bottom = torso_roles(joint_set)
         idx = joint_set.canonical_indices()
         self.chains = chains

@@ -4,7 +4,9 @@ The live twin of :func:`core.capture.retarget.clips_to_robot`: the same arm
 directions and the same solver step per robot arm
 (:class:`core.capture.live.ArmsTracker`, continuity and speed bound included), then a causal One Euro filter per joint in place of
 the batch path's zero-phase smoothing, and the same speed bound after it
-(one compiled call each: ``chain_track.live_frame`` and ``chain_track.live_filter``).
+(one compiled call each: ``chain_track.live_frame`` and ``chain_track.live_filter``,
+per joint count: arms of different sizes, e.g. a 4-joint arm beside a 3-joint one,
+are solved in one group each, every arm on its own chain as in the batch path).
 Without the filter (``smooth=False``) its output equals the batch path's
 unsmoothed output (tested); with it, they differ by the filters' lag only.
 """
@@ -62,20 +64,16 @@ class LiveRetargeter:
             self._geometric = LiveAngleTracker(joint_set, min_cutoff, beta, d_cutoff, reset_after_s=reset_after_s,
                                                method="geometric")
         arms = profile.arm_chains()
-        self._arms = [(arm, arm.chain.min_deg.tolist(), arm.chain.max_deg.tolist()) for arm in arms]
-        self._solver = ArmsTracker(joint_set, [a.chain for a in arms], [a.person_side for a in arms],
-                                   [a.mirrored for a in arms], chain_settings) if arms else None
-        arm_cols = {c for arm, *_ in self._arms for c in arm.columns}
+        # One solver per joint count: the compiled step handles arms of one size at a time, so a
+        # profile whose arms differ (a 4-joint arm beside a 3-joint one) gets a group per size. Each
+        # arm's joints are its own chain's, solved and filtered as alone; the same as one group.
+        sizes = sorted({a.chain.n_joints for a in arms})
+        self._groups = [_ArmGroup(joint_set, [a for a in arms if a.chain.n_joints == m], chain_settings)
+                        for m in sizes]
+        arm_cols = {c for arm in arms for c in arm.columns}
         sources = profile.source_map()
         self._other = [k for k, src in enumerate(sources) if src is not None and k not in arm_cols]
         self._frame_angles = FrameAngles(joint_set) if self._other else None
-        k, m = len(arms), (arms[0].chain.n_joints if arms else 0)
-        self._filt = np.full((k, m, 3), math.nan)  # One Euro state per arm joint: last time, value, speed
-        self._prev_out = np.full((k, m + 1), math.nan)  # last output per arm joint, then its time
-        self._prev_dirs = np.full((2, 2, 3), math.nan)
-        self._smoothed = np.empty((k, m))
-        self._person = np.array([0 if a.person_side == "left" else 1 for a in arms], dtype=np.int64)
-        self._vmax = np.array([np.radians(a.chain.max_speed_dps) for a in arms]).reshape(k, m)
         OneEuroFilter(min_cutoff, beta, d_cutoff)  # validates the settings
         self._one_euro = np.array([min_cutoff, beta, d_cutoff], dtype=np.float64)
         self._smooth = bool(smooth)
@@ -104,13 +102,14 @@ class LiveRetargeter:
         at_limit = [False] * len(out)
         gap = t - self._last_t
         restart = not (0.0 < gap <= self.reset_after_s)
-        if self._solver is not None:
-            q = self._solver.update(t, positions)
-            chain_track.live_filter(q, float(t), restart, self._smooth, self._filt, self._prev_out, self._solver.dirs,
-                                     self._prev_dirs, self._person, self._vmax, self._one_euro,
-                                     self._settings.speed_ratio, self._catch_up, self._smoothed)
-            raw, smoothed = q.tolist(), self._smoothed.tolist()
-            for (arm, lo, hi), q_arm, s_arm in zip(self._arms, raw, smoothed):
+        for group in self._groups:
+            solver = group.solver
+            q = solver.update(t, positions)
+            chain_track.live_filter(q, float(t), restart, self._smooth, group.filt, group.prev_out, solver.dirs,
+                                     group.prev_dirs, group.person, group.vmax, self._one_euro,
+                                     self._settings.speed_ratio, self._catch_up, group.smoothed)
+            raw, smoothed = q.tolist(), group.smoothed.tolist()
+            for (arm, lo, hi), q_arm, s_arm in zip(group.arms, raw, smoothed):
                 for k, c in enumerate(arm.columns):
                     v = s_arm[k]
                     if v != v:
@@ -135,6 +134,39 @@ class LiveRetargeter:
         self.valid = np.array(valid)
         self.at_limit = np.array(at_limit)
         return np.array(out)
+
+
+class _ArmGroup:
+    """The robot arms of one joint count: one :class:`ArmsTracker` and its One Euro state.
+
+    Attributes
+    ----------
+    arms : list of (RobotArm, list, list)
+        Each arm with its chain's lower and upper limits (degrees, as lists).
+    solver : ArmsTracker
+    filt : ndarray, shape (k, m, 3)
+        One Euro state per arm joint: last time, value, speed.
+    prev_out : ndarray, shape (k, m + 1)
+        Last output per arm joint, then its time.
+    prev_dirs : ndarray, shape (2, 2, 3)
+        The person's directions at the last frame.
+    smoothed : ndarray, shape (k, m)
+    person : ndarray of int, shape (k,)
+    vmax : ndarray, shape (k, m)
+        rad/s.
+    """
+
+    def __init__(self, joint_set: JointSet, arms: list, settings: ChainSettings):
+        k, m = len(arms), arms[0].chain.n_joints
+        self.arms = [(arm, arm.chain.min_deg.tolist(), arm.chain.max_deg.tolist()) for arm in arms]
+        self.solver = ArmsTracker(joint_set, [a.chain for a in arms], [a.person_side for a in arms],
+                                  [a.mirrored for a in arms], settings)
+        self.filt = np.full((k, m, 3), math.nan)
+        self.prev_out = np.full((k, m + 1), math.nan)
+        self.prev_dirs = np.full((2, 2, 3), math.nan)
+        self.smoothed = np.empty((k, m))
+        self.person = np.array([0 if a.person_side == "left" else 1 for a in arms], dtype=np.int64)
+        self.vmax = np.ascontiguousarray(np.array([np.radians(a.chain.max_speed_dps) for a in arms]).reshape(k, m))
 
 
 def warm_up() -> None:
