@@ -72,6 +72,7 @@ def create_window(args: argparse.Namespace, settings=None):
     remembered_broken = None
     try:
         profile = load_profile(robot)
+        profile.arm_chains()            # its arm chains too: one that cannot work is said at start
     except UPGError as exc:
         if args.robot:
             raise                      # asked for on the command line: main() says why and exits

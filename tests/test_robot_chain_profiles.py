@@ -271,3 +271,12 @@ def test_shoulder_spread_is_the_sine_of_the_angle_for_two_joints() -> None:
         spread = shoulder_spread(np.array([[1.0, 0.0, 0.0], b]), upper)
         assert spread == pytest.approx(math.sin(math.radians(angle)), abs=0.02)
 
+
+
+def test_mirror_refuses_a_chain_that_cannot_work_before_its_engine_starts(tmp_path, capsys):
+    from core.cli import main
+
+    bad = _write(tmp_path, "same_axis", axes={"r_shoulder_pitch": _AXES["r_shoulder_roll"]})
+    assert main(["mirror", "--source", "demo://", "--robot", str(bad), "--sink", "mujoco", "--seconds", "1"]) == 2
+    out, err = capsys.readouterr()
+    assert "parallel" in err and "mirroring" not in out

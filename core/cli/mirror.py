@@ -64,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.rate > 0 or (args.seconds is not None and not args.seconds >= 0) or not args.engage_speed > 0:
         raise SourceError("--rate and --engage-speed must be positive, --seconds >= 0")
     profile = load_profile(args.robot)
+    profile.arm_chains()        # read now: an arm chain that cannot work is said before the engine starts
     sinks = [build_sink(spec, profile) for spec in args.sink]
     source = open_source(args.source)
     engine = PlaybackEngine(profile, sinks, rate_hz=args.rate, watchdog_s=args.watchdog,
