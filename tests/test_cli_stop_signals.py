@@ -96,5 +96,9 @@ def test_an_interrupt_no_command_handles_still_stops_every_running_engine(capsys
             raise KeyboardInterrupt          # no command code handles it
 
         assert _run(argparse.Namespace(func=command)) == 130
-        assert not any(emu.torque_states().values())
+        # The torque-off bytes are on the pty when _run returns; the emulator's thread reads them a
+        # moment later (a real servo within microseconds): read back once it had the time.
+        from tests.waiting import wait_until
+
+        assert wait_until(lambda: not any(emu.torque_states().values()), 5.0), emu.torque_states()
     assert "EMERGENCY STOP: Ctrl-C" in capsys.readouterr().out
