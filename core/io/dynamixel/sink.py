@@ -138,6 +138,11 @@ class DynamixelSink(ServoSurvey, StatusPublishing):
                     raise DynamixelError(f"servo(s) {', '.join(map(str, missing))} of robot "
                                          f"{self.profile.name!r} do not answer on {self.bus.port_name}",
                                          kind="silent", servo_id=missing[0])
+            wrong = self._wrong_servos()
+            if wrong:
+                raise DynamixelError(f"servo(s) on {self.bus.port_name} are not what robot {self.profile.name!r} "
+                                     "drives, nothing was written (set them up with Dynamixel Wizard, or fix the "
+                                     "profile): " + "; ".join(wrong), kind="misuse")
             if self.hardware_speed_limits:
                 self.bus.write_moving_speeds(self.profile.max_speed_dps)
             unread = self._read_every_servo()

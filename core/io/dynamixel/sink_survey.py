@@ -5,12 +5,19 @@ sink pings and reads each profile servo with the longer reply timeouts of its
 ``open_waits_ms`` (not time-critical), unlike the per-tick reads that must fit
 ``tick_budget_s``. :meth:`ServoSurvey._silent_servos` finds the servos that
 answer no ping (and tells a silent bus from one silent servo quickly);
-:meth:`ServoSurvey._read_every_servo` reads and publishes every servo once.
+:meth:`ServoSurvey._read_every_servo` reads and publishes every servo once;
+:meth:`ServoSurvey._wrong_servos` finds the servos that are not the profile's model
+or are not set up to hold a goal position.
 """
 
 from __future__ import annotations
 
 from core.io.dynamixel.status import DynamixelError, ServoStatus
+
+#: Protocol-2 operating modes (Operating Mode register), by value; only position control holds a goal.
+OPERATING_MODES = {0: "current control", 1: "velocity control", 3: "position control",
+                   4: "extended position control", 5: "current-based position control", 16: "PWM control"}
+POSITION_CONTROL = 3
 
 
 class ServoSurvey:
@@ -39,6 +46,37 @@ class ServoSurvey:
                     kind="silent", servo_id=ids[0])
             quiet = quiet[1:]
         return [sid for sid in quiet if not self._patient(lambda s=sid: self.bus.ping(s))]
+
+    def _wrong_servos(self) -> list[str]:
+        """One line per profile servo that is not what the profile drives; empty when all are.
+
+        Checked before anything is written: a servo of another model (its model number,
+        which a ping returns) has another register map; a protocol-2 servo in velocity or
+        extended-position mode turns or winds where a goal position should hold it; an
+        AX-12A with both angle limits 0 is in wheel mode and spins. None of these was
+        checked until 24 Dec. A servo that does not answer a read is left to the other checks.
+        """
+        table = self.bus.table
+        problems = []
+        for sid in self.profile.servo_ids:
+            model = self._patient(lambda s=sid: self.bus.ping(s))
+            if model is not None and model != table.model_number:
+                problems.append(f"servo {sid} reports model number {model}, not the {table.model}'s "
+                                f"{table.model_number} (the profile's servo_model)")
+                continue
+            if "operating_mode" in table.registers:
+                mode = self._patient(lambda s=sid: self.bus.read_register(s, "operating_mode"))
+                if mode is not None and mode != POSITION_CONTROL:
+                    problems.append(f"servo {sid} is in operating mode {mode} "
+                                    f"({OPERATING_MODES.get(mode, 'unknown')}), not position control "
+                                    f"({POSITION_CONTROL}): a goal position would not hold it")
+            elif "cw_angle_limit" in table.registers:
+                cw = self._patient(lambda s=sid: self.bus.read_register(s, "cw_angle_limit"))
+                ccw = self._patient(lambda s=sid: self.bus.read_register(s, "ccw_angle_limit"))
+                if cw == 0 and ccw == 0:
+                    problems.append(f"servo {sid} is in wheel mode (CW and CCW angle limits both 0): "
+                                    "it would spin, not hold a goal position")
+        return problems
 
     def _patient(self, attempt):
         """``attempt()`` with each timeout of :attr:`open_waits_ms` until it returns non-None."""
