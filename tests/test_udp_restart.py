@@ -105,6 +105,7 @@ class _Feed:
     """What the panel reads of ``app.live_feed.LiveFeed``, with the live source's counters."""
 
     label = "udp://127.0.0.1:9000"
+    kind, argument = "udp", "127.0.0.1:9000"
     recording = False
 
     def __init__(self, stats):
@@ -126,9 +127,15 @@ class _Feed:
         return self.stats
 
 
+class _Signal:
+    def connect(self, _slot):
+        pass
+
+
 class _Model:
     def __init__(self, feed):
         self.feed = feed
+        self.sourceChanged = _Signal()
 
 
 def test_counters_text_lists_only_the_non_zero_counters():
