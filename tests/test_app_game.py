@@ -43,6 +43,29 @@ def test_demo_vocabulary_fills_the_command_table_and_bindings_reach_the_library(
     assert set(panel.bars) == {"wave", "raise", "flap", "punch", "halt", "_null"}
 
 
+def test_each_pick_binds_its_own_rows_gesture_and_no_drop_down_is_left_over(game, qtbot):
+    # Each change rebuilt every drop-down (twice) from inside the picked one's signal: the old ones
+    # stayed drawn over the table, and a pick in row 1 bound the last row's gesture.
+    from PySide6.QtWidgets import QComboBox
+
+    g, panel = game
+    from core.io.library import Motion
+
+    g.app.add_motion(Motion(name="demo drumming"))
+    with qtbot.waitSignal(g.trainingChanged, timeout=WAIT_MS, check_params_cb=lambda s: s == "ready"):
+        panel.demo_button.click()
+    names = [c.name for c in g.vocabulary.classes]
+    for row in (0, 3, 0, 2):
+        panel.table.cellWidget(row, 2).setCurrentText("demo drumming")
+        assert g.vocabulary.get(names[row]).response == "demo drumming"
+        panel.table.cellWidget(row, 2).setCurrentText(STOP_TEXT)
+        assert g.vocabulary.get(names[row]).response == STOP_RESPONSE
+        boxes = panel.table.viewport().findChildren(QComboBox)
+        assert len(boxes) == panel.table.rowCount() == len(names)
+    untouched = [n for k, n in enumerate(names) if k not in (0, 2, 3)]
+    assert all(g.vocabulary.get(n).response is None for n in untouched)
+
+
 def test_a_performed_gesture_shows_in_big_type_with_live_scores(game, qtbot):
     g, panel = game
     with qtbot.waitSignal(g.trainingChanged, timeout=WAIT_MS, check_params_cb=lambda s: s == "ready"):

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import time
 
-from PySide6.QtCore import Qt
+from PySide6.QtCore import QSignalBlocker, Qt
 from PySide6.QtGui import QFont
 from PySide6.QtWidgets import (QComboBox, QGridLayout, QHBoxLayout, QHeaderView, QLabel, QLineEdit, QListWidget,
                                QProgressBar, QPushButton, QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget)
@@ -147,13 +147,22 @@ class GamePanel(QWidget):
         for row, cls in enumerate(vocab.classes):
             self.table.setItem(row, 0, QTableWidgetItem(cls.name + (" (either hand)" if cls.symmetric else "")))
             self.table.setItem(row, 1, QTableWidgetItem(str(len(cls.takes))))
-            box = QComboBox()
-            box.setSizeAdjustPolicy(QComboBox.AdjustToContents)   # the column sizes to its longest item
-            box.addItems(motions)
+            # Each row keeps its drop-down, updated in place with its signal blocked: rebuilt on every
+            # change (twice: two signals), from inside its own signal, the old ones stayed drawn over
+            # the table and a pick in row 1 bound another row's gesture.
+            box = self.table.cellWidget(row, 2)
+            if not isinstance(box, QComboBox):
+                box = QComboBox()
+                box.setSizeAdjustPolicy(QComboBox.AdjustToContents)   # the column sizes to its longest item
+                box.currentTextChanged.connect(lambda text, b=box: self._bind(b.property("gesture"), text))
+                self.table.setCellWidget(row, 2, box)
+            box.setProperty("gesture", cls.name)
             current = STOP_TEXT if cls.response == STOP_RESPONSE else (cls.response or NO_RESPONSE)
-            box.setCurrentText(current if current in motions else NO_RESPONSE)
-            box.currentTextChanged.connect(lambda text, name=cls.name: self._bind(name, text))
-            self.table.setCellWidget(row, 2, box)
+            with QSignalBlocker(box):
+                if [box.itemText(i) for i in range(box.count())] != motions:
+                    box.clear()
+                    box.addItems(motions)
+                box.setCurrentText(current if current in motions else NO_RESPONSE)
         names = [c.name for c in vocab.classes] + [NULL_CLASS]
         for name in list(self.bars):
             if name not in names:
