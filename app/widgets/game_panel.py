@@ -151,11 +151,11 @@ class GamePanel(QWidget):
             # change (twice: two signals), from inside its own signal, the old ones stayed drawn over
             # the table and a pick in row 1 bound another row's gesture.
             box = self.table.cellWidget(row, 2)
-            if not isinstance(box, QComboBox):
+            placed = isinstance(box, QComboBox)
+            if not placed:
                 box = QComboBox()
                 box.setSizeAdjustPolicy(QComboBox.AdjustToContents)   # the column sizes to its longest item
                 box.currentTextChanged.connect(lambda text, b=box: self._bind(b.property("gesture"), text))
-                self.table.setCellWidget(row, 2, box)
             box.setProperty("gesture", cls.name)
             current = STOP_TEXT if cls.response == STOP_RESPONSE else (cls.response or NO_RESPONSE)
             with QSignalBlocker(box):
@@ -163,6 +163,9 @@ class GamePanel(QWidget):
                     box.clear()
                     box.addItems(motions)
                 box.setCurrentText(current if current in motions else NO_RESPONSE)
+            if not placed:
+                self.table.setCellWidget(row, 2, box)        # with its items: the column takes their width
+        self.table.resizeColumnToContents(2)     # a new motion name may be the longest item
         names = [c.name for c in vocab.classes] + [NULL_CLASS]
         for name in list(self.bars):
             if name not in names:
