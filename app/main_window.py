@@ -27,6 +27,7 @@ from app.widgets.show_panel import add_show_dock
 from app.widgets.skeleton_view import SkeletonPanel
 from app.widgets.timeline import TimelinePanel
 from app.widgets.training_panel import TrainingPanel
+from app.dock_tabs import hide_stale_tab_bars
 from app.widgets.transport import TransportBar
 
 #: Frame timer rate: telemetry sampling and plot redraws (PlotJuggler / acconeer pattern).
@@ -294,6 +295,10 @@ class MainWindow(QMainWindow):
             self._default_sizes()
         else:   # dock sizes only take once the window has its layout: see showEvent
             self._sizes_pending = True
+        # Qt leaves the old groups' tab bars drawn over the panels (app/dock_tabs.py): once the
+        # new layout is in place, they are hidden.
+        QTimer.singleShot(0, lambda: hide_stale_tab_bars(self))
+        QTimer.singleShot(200, lambda: hide_stale_tab_bars(self))
 
     def _default_sizes(self) -> None:
         d = self.docks

@@ -1,6 +1,6 @@
 """Child process of test_app_small_screen: the control room's first run on a screen of the size given.
 
-    QT_QPA_PLATFORM=offscreen:configfile=SCREEN.json python tests/small_screen_driver.py SETTINGS.ini
+    QT_QPA_PLATFORM=offscreen:configfile=SCREEN.json python tests/small_screen_driver.py SETTINGS.ini [--reset]
 
 Prints one JSON line: the window's size, the screen's free area, whether the e-stop's buttons and
 the transport's Stop lie inside the window, unscrolled, and the tab groups beside the tab bars drawn.
@@ -38,7 +38,7 @@ def drawn_tab_bars(win) -> list[frozenset]:
     return sorted(bars, key=sorted)
 
 
-def main(settings_path: str) -> int:
+def main(settings_path: str, reset: bool = False) -> int:
     app = QApplication(sys.argv[:1])
     from app.main_window import MainWindow
     from app.model import AppModel
@@ -49,6 +49,11 @@ def main(settings_path: str) -> int:
     end = time.monotonic() + 1.5
     while time.monotonic() < end:
         app.processEvents()
+    if reset:                                   # View > Reset layout, nothing rearranged
+        win.reset_layout_action.trigger()
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            app.processEvents()
     reachable = {}
     for button in (win.estop_bar.stop_button, win.estop_bar.rearm_button, win.transport.stop_button):
         drawn = QRect(button.mapTo(win, QPoint(0, 0)), button.size())
@@ -64,4 +69,4 @@ def main(settings_path: str) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1]))
+    sys.exit(main(sys.argv[1], reset="--reset" in sys.argv[2:]))

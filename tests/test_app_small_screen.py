@@ -64,14 +64,17 @@ def test_the_window_fits_a_1280x720_screen_with_the_stop_in_reach(qtbot, tmp_pat
         _close(win)
 
 
-@pytest.mark.parametrize("screen", [(1366, 768), (1280, 720)])
-def test_the_first_run_opens_inside_a_laptop_screen(tmp_path, screen):
+@pytest.mark.parametrize("screen, reset", [((1366, 768), False), ((1280, 720), False), ((1366, 768), True)])
+def test_the_first_run_opens_inside_a_laptop_screen(tmp_path, screen, reset):
+    # reset: View > Reset layout right after the first run drew six tab bars for three groups
+    # (ghost copies over the skeleton views and the Transport's buttons, taking their clicks).
     config = tmp_path / "screen.json"
     config.write_text(json.dumps({"screens": [{"name": "laptop", "x": 0, "y": 0, "width": screen[0],
                                                "height": screen[1], "logicalDpi": 96, "logicalBaseDpi": 96,
                                                "dpr": 1}]}))
     env = dict(os.environ, QT_QPA_PLATFORM=f"offscreen:configfile={config}", PYTHONPATH=str(REPO))
-    proc = subprocess.run([sys.executable, str(REPO / "tests" / "small_screen_driver.py"), str(tmp_path / "s.ini")],
+    proc = subprocess.run([sys.executable, str(REPO / "tests" / "small_screen_driver.py"), str(tmp_path / "s.ini")]
+                          + (["--reset"] if reset else []),
                           cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     report = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -105,3 +108,28 @@ def test_each_tab_group_draws_one_tab_bar_on_first_run_reset_and_restart(qtbot, 
         assert drawn_tab_bars(again) == tab_groups(again)
     finally:
         _close(again)
+
+
+def test_a_reset_right_after_the_first_run_leaves_one_tab_bar_per_group_and_they_switch(qtbot, tmp_path):
+    # Six tab bars for three groups after View > Reset layout with nothing rearranged: ghost copies
+    # over the skeleton views and the Transport's buttons, which took their clicks.
+    from PySide6.QtCore import QPoint, Qt
+    from PySide6.QtTest import QTest
+    from PySide6.QtWidgets import QTabBar
+
+    win = _window(qtbot, tmp_path / "s.ini", size=(1366, 768))
+    try:
+        qtbot.wait(1000)                         # the first-run layout settled
+        win.reset_layout_action.trigger()
+        qtbot.wait(600)                          # the new layout applied, the ghosts drawn (old code)
+        assert len(tab_groups(win)) == 3 and drawn_tab_bars(win) == tab_groups(win)
+        bar = next(b for b in win.findChildren(QTabBar) if b.isVisible() and "Optimiser" in
+                   [b.tabText(i) for i in range(b.count())])
+        i = [bar.tabText(k) for k in range(bar.count())].index("Optimiser")
+        QTest.mouseClick(bar, Qt.LeftButton, pos=bar.tabRect(i).center())
+        qtbot.waitUntil(lambda: win.optimiser.isVisible(), timeout=WAIT_MS)
+        spot = win.transport.stop_button
+        hit = win.childAt(spot.mapTo(win, QPoint(spot.width() // 2, spot.height() // 2)))
+        assert hit is spot, hit                  # no tab bar over the Transport's Stop
+    finally:
+        _close(win)
