@@ -159,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.screenshot or args.bench:
         w, h = args.size
-        window.resize(w, h)
+        window.use_size(w, h)
     window.show()
     if args.bench:
         from app.bench import GuiBench

@@ -126,6 +126,11 @@ class MainWindow(QMainWindow):
         self._dock("timeline", "Motion timeline", self.timeline, Qt.TopDockWidgetArea)
         self._dock("game", "Game", GamePanel.for_app(model, settings), Qt.RightDockWidgetArea)
         self.show_panel = add_show_dock(self)
+        # The Transport's buttons (Stop among them) never scroll out of its dock: shrunk once, the
+        # window kept the dock squashed when it grew again (and at the next start), Stop half hidden.
+        w, h = self.transport.buttons_size()
+        bar = self.style().pixelMetric(self.style().PixelMetric.PM_ScrollBarExtent)   # a scroll bar may show
+        self.docks["transport"].widget().setMinimumSize(w + bar, h + bar)
         self._menus()
 
         # Escape / Space and the STOP button over every dialog, menu and modal loop: an
@@ -151,6 +156,7 @@ class MainWindow(QMainWindow):
         self._shut = False
         self._sizes_pending = False
         self._layout_pending = False
+        self._first_run_size: QSize | None = None
         self.restore_settings()
         self._update_title()
 
@@ -232,7 +238,8 @@ class MainWindow(QMainWindow):
         geometry = _saved_bytes(s.value("window/geometry"))
         state = _saved_bytes(s.value("window/state"))
         if geometry is None or not self.restoreGeometry(geometry):
-            self.resize(first_run_size(self.screen().availableGeometry().size()))
+            self._first_run_size = first_run_size(self.screen().availableGeometry().size())
+            self.resize(self._first_run_size)
         if state is None or not self.restoreState(state, SETTINGS_VERSION):
             if self.isVisible():
                 self.default_layout()
@@ -311,11 +318,21 @@ class MainWindow(QMainWindow):
         if "timeline" in d:
             self.resizeDocks([d["timeline"]], [290], Qt.Vertical)
 
+    def use_size(self, width: int, height: int) -> None:
+        """Resize to exactly this (``--size``), not to the screen's free area at the first show."""
+        self._first_run_size = None
+        self.resize(width, height)
+
     def showEvent(self, event) -> None:
         super().showEvent(event)
         if self._layout_pending:
             self._layout_pending = False
             self.default_layout()
+            fit = self._first_run_size
+            if fit is not None and (self.width() > fit.width() or self.height() > fit.height()):
+                # before the layout every dock sat in its first area, and their minimum heights
+                # added up past a laptop screen's: the window is brought back inside the screen
+                self.resize(min(self.width(), fit.width()), min(self.height(), fit.height()))
         if self._sizes_pending:
             self._sizes_pending = False
             self._default_sizes()

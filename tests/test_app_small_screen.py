@@ -133,3 +133,18 @@ def test_a_reset_right_after_the_first_run_leaves_one_tab_bar_per_group_and_they
         assert hit is spot, hit                  # no tab bar over the Transport's Stop
     finally:
         _close(win)
+
+
+def test_the_transport_stop_stays_whole_after_the_window_shrinks_and_grows(qtbot, tmp_path):
+    # Shrunk once, the window kept the Transport dock squashed when it grew again (and at the next
+    # start): Stop, Hold and Finish showed 13 of their 30 px.
+    win = _window(qtbot, tmp_path / "s.ini", size=(1366, 768))
+    try:
+        qtbot.wait(500)
+        for size in ((900, 560), (1366, 768), (1920, 1080)):
+            win.resize(*size)
+            qtbot.wait(300)
+            for button in (win.transport.stop_button, win.transport.hold_button, win.transport.finish_button):
+                assert button.visibleRegion().boundingRect().size() == button.size(), (size, button.text())
+    finally:
+        _close(win)

@@ -262,10 +262,18 @@ class TransportBar(QWidget):
         elif not on and self._model.feed.recording:
             self._model.stop_recording()
 
+    def buttons_size(self):
+        """The size the button grid needs (Stop, Hold and Finish included): its dock never gets less."""
+        margins = self.layout().contentsMargins()
+        hint = self.buttons.sizeHint()
+        return hint.width() + margins.left() + margins.right(), hint.height() + margins.top() + margins.bottom()
+
     def _recording_changed(self, on: bool) -> None:
         self.record_button.blockSignals(True)
         self.record_button.setChecked(on)
-        self.record_button.setText("Stop recording" if on else "Record")
+        # "Stop rec.": the longer "Stop recording" widened its column and pushed the third one
+        # (Mirror live, Blend to next, Finish) off the panel's right edge
+        self.record_button.setText("Stop rec." if on else "Record")
         self.record_button.blockSignals(False)
 
 
