@@ -38,6 +38,13 @@ def drawn_tab_bars(win) -> list[frozenset]:
     return sorted(bars, key=sorted)
 
 
+def _motion_with_a_long_note():
+    """A library motion whose timeline note wraps over several lines in a laptop's dock."""
+    from core.io.library import Motion
+
+    return Motion(name=" ".join(["a motion whose name alone is long enough to wrap the note"] * 2))
+
+
 def main(settings_path: str, reset: bool = False) -> int:
     app = QApplication(sys.argv[:1])
     from app.main_window import MainWindow
@@ -59,10 +66,18 @@ def main(settings_path: str, reset: bool = False) -> int:
         drawn = QRect(button.mapTo(win, QPoint(0, 0)), button.size())
         reachable[button.text()] = (button.isVisible() and win.rect().contains(drawn)
                                     and button.visibleRegion().boundingRect().size() == button.size())
+    tl = win.timeline
+    win.model.add_motion(_motion_with_a_long_note())
+    end = time.monotonic() + 0.5
+    while time.monotonic() < end:
+        app.processEvents()
+    trims_top = tl.trim_joint.mapTo(tl, QPoint(0, 0)).y()
+    plot_bottom = tl.plot.mapTo(tl, QPoint(0, tl.plot.height())).y()
     free = win.screen().availableGeometry()
     print(json.dumps({"size": [win.width(), win.height()], "screen": [free.width(), free.height()],
                       "reachable": reachable, "tab_groups": [sorted(g) for g in tab_groups(win)],
-                      "tab_bars_drawn": [sorted(b) for b in drawn_tab_bars(win)]}))
+                      "tab_bars_drawn": [sorted(b) for b in drawn_tab_bars(win)],
+                      "timeline_plot_under_trims": plot_bottom > trims_top}))
     win.shutdown()
     win.close()
     return 0

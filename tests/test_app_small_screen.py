@@ -82,6 +82,7 @@ def test_the_first_run_opens_inside_a_laptop_screen(tmp_path, screen, reset):
     assert report["size"] == list(screen)                  # 1600x1000 did not fit: the screen's size
     assert all(report["reachable"].values()), report
     assert len(report["tab_groups"]) == 3 and sorted(report["tab_bars_drawn"]) == sorted(report["tab_groups"])
+    assert not report["timeline_plot_under_trims"]       # the wrapped note counted: no overlap
 
 
 def test_each_tab_group_draws_one_tab_bar_on_first_run_reset_and_restart(qtbot, tmp_path):

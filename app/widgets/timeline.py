@@ -35,7 +35,7 @@ SAMPLE_HZ = 30.0
 #: its own unless *still joints* is on (12 flat leg lanes squeezed an arm motion's 6 into a third
 #: of the panel, with labels too small to read).
 STILL_RANGE_DEG = 1.0
-#: Up to this many lanes the joint labels use the panel's font; more get a smaller one.
+#: Up to this many lanes (each tall enough for a line) the joint labels use the panel's font; more get a smaller one.
 FULL_FONT_LANES = 8
 _SECTION_BRUSHES = {"intro": (46, 125, 50, 40), "loop": (21, 101, 192, 40), "outro": (239, 108, 0, 45)}
 
@@ -132,6 +132,21 @@ class TimelinePanel(QWidget):
         model.libraryChanged.connect(self.rebuild)
         self.rebuild()
 
+    def resizeEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        super().resizeEvent(event)
+        self._fit_info()
+        self._lane_font()
+
+    def _fit_info(self) -> None:
+        """The note's wrapped height is the panel's minimum: in a short dock the panel scrolls.
+
+        Counted as one line, the wrapped note pushed the plot down under the trims row, whose
+        labels (dark on the black plot) could not be read (1366x768, first run).
+        """
+        needed = self.info_label.heightForWidth(max(self.info_label.width(), 1))
+        if needed > 0 and needed != self.info_label.minimumHeight():
+            self.info_label.setMinimumHeight(needed)
+
     # --- data ----------------------------------------------------------------------------
     def rebuild(self) -> None:
         """Redraw the lanes for the selected motion (on selection, training, trims)."""
@@ -163,6 +178,7 @@ class TimelinePanel(QWidget):
             note += f" {hidden} still joint{'s' if hidden > 1 else ''} not drawn (<i>still joints</i> shows them)."
         self.info_label.setText(note)
         self.info_label.setToolTip(note)
+        self._fit_info()
         self.redraws += 1
 
     def _demonstration(self, motion) -> tuple[np.ndarray, np.ndarray | None]:
@@ -225,8 +241,17 @@ class TimelinePanel(QWidget):
         n = len(names)
         self.plot.setYRange(0.0, n, padding=0.0)
         self.plot.getAxis("left").setTicks([[(n - k - 0.5, name) for k, name in enumerate(names)], []])
-        font = self.font() if n <= FULL_FONT_LANES else self._small_font
-        self.plot.getAxis("left").setStyle(tickFont=font, tickTextOffset=2)
+        self._lane_font()
+
+    def _lane_font(self) -> None:
+        """The panel's font for the joint labels when each lane has room for it, else a smaller one."""
+        n = max(len(self.lane_names), 1)
+        per_lane = self.plot.height() / n if self.plot.height() > 0 else float("inf")
+        roomy = n <= FULL_FONT_LANES and per_lane >= self.fontMetrics().height() + 2
+        font = self.font() if roomy else self._small_font
+        if font != getattr(self, "_lane_font_used", None):
+            self._lane_font_used = font
+            self.plot.getAxis("left").setStyle(tickFont=font, tickTextOffset=2)
 
     def _lanes(self, demo_t, demo, roll_t, roll) -> None:
         n = len(self.lane_names)
