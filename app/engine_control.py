@@ -9,6 +9,7 @@ whose errors go to the hub's one error handler.
 
 from __future__ import annotations
 
+import time
 from typing import Callable
 
 import numpy as np
@@ -17,6 +18,9 @@ from PySide6.QtCore import QObject, Signal
 from app.engine_host import EngineHost
 from app.telemetry import Telemetry
 from core.robot import RobotProfile
+
+#: A play asked this recently may still be queued in the engine: Hold counts it as playing.
+PLAY_START_S = 1.0
 
 
 class EngineControl(QObject):
@@ -50,6 +54,7 @@ class EngineControl(QObject):
         self.port_wanted: str | None = None
         self.connecting = False
         self.playing_name: str | None = None
+        self._play_asked_at = float("-inf")     # time.monotonic() of the last play or seek asked
         self.host = EngineHost(self.profile, preview=preview, listener=self._on_engine_event)
         self.host.estop_reason_on_start = lambda: self.estop_reason if self.estop_latched else None
         self.telemetry = Telemetry(len(self.profile.joints))
@@ -183,6 +188,7 @@ class EngineControl(QObject):
             self.report_error(f"play {motion.name}: {exc}")
             return
         self.playing_name = motion.name
+        self._play_asked_at = time.monotonic()
         self._watch(engine.play(model, loop=loop, name=motion.name), f"play {motion.name}")
 
     def seek(self, t: float) -> None:
@@ -209,6 +215,7 @@ class EngineControl(QObject):
             self.report_error(f"seek {motion.name}: {exc}", repr(exc))
             return
         self.playing_name = motion.name
+        self._play_asked_at = time.monotonic()
         self._watch(engine.play(player, loop=loop, name=motion.name), f"seek {motion.name}")
 
     def hold_loop(self, on: bool) -> bool:
@@ -223,6 +230,9 @@ class EngineControl(QObject):
             # the motion last asked to play (its play command may still be queued)
             playing = next((m for m in self.document.trained() if m.name == self.playing_name), None) \
                 if engine is not None else None
+            if playing is not None and engine.state.mode != "play" \
+                    and time.monotonic() - self._play_asked_at > PLAY_START_S:
+                playing = None    # it ended (Stop, Finish's outro, the stop): Hold pressed 1 s and said nothing
             if playing is None:
                 self.statusMessage.emit("hold: nothing is playing (play a motion, then Hold keeps its loop)")
                 return False

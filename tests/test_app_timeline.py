@@ -180,6 +180,26 @@ def test_hold_keeps_the_loop_and_finish_plays_the_outro(qtbot, window, demo_moti
     assert not model.engine.state.holding
 
 
+def test_hold_after_stop_says_nothing_is_playing(qtbot, window, demo_motion, monkeypatch):
+    # The last motion asked to play was taken as playing after Stop: Hold stayed pressed a second
+    # and said nothing.
+    import app.engine_control as engine_control
+
+    model, tr = window.model, window.transport
+    messages = []
+    model.statusMessage.connect(messages.append)
+    model.connect_servos(None)
+    qtbot.waitUntil(lambda: model.engine is not None and not model.connecting, timeout=WAIT_MS)
+    model.play_selected(loop=True)
+    _wait_engine(qtbot, model, lambda st: st.mode == "play", "playing")
+    model.stop()
+    _wait_engine(qtbot, model, lambda st: st.mode != "play", "stopped")
+    monkeypatch.setattr(engine_control, "PLAY_START_S", 0.0, raising=False)   # asked long enough ago
+    qtbot.mouseClick(tr.hold_button, Qt.LeftButton)
+    assert not tr.hold_button.isChecked()
+    assert any("nothing is playing" in m for m in messages), messages
+
+
 def test_hold_on_a_motion_without_a_loop_says_so_and_does_not_stay_pressed(qtbot, window, demo_motion):
     import copy
 
