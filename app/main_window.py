@@ -304,8 +304,8 @@ class MainWindow(QMainWindow):
             self._sizes_pending = True
         # Qt leaves the old groups' tab bars drawn over the panels (app/dock_tabs.py): once the
         # new layout is in place, they are hidden.
-        QTimer.singleShot(0, lambda: hide_stale_tab_bars(self))
-        QTimer.singleShot(200, lambda: hide_stale_tab_bars(self))
+        for delay_ms in (0, 200, 1000):      # once more after a loaded machine has laid it out
+            QTimer.singleShot(delay_ms, lambda: hide_stale_tab_bars(self))
 
     def _default_sizes(self) -> None:
         d = self.docks

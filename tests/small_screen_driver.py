@@ -58,7 +58,7 @@ def main(settings_path: str, reset: bool = False) -> int:
         app.processEvents()
     if reset:                                   # View > Reset layout, nothing rearranged
         win.reset_layout_action.trigger()
-        end = time.monotonic() + 1.0
+        end = time.monotonic() + 1.6             # past the window's last stale-tab-bar check (1 s)
         while time.monotonic() < end:
             app.processEvents()
     reachable = {}

@@ -8,8 +8,9 @@ helper (``_wait`` in ``tests/test_app_estop_dialogs.py``) or uses
 
 from __future__ import annotations
 
-import time
 from typing import Callable
+
+from core.game.modes import wait_for
 
 
 def wait_until(condition: Callable[[], object], timeout_s: float, interval_s: float = 0.005) -> bool:
@@ -31,9 +32,4 @@ def wait_until(condition: Callable[[], object], timeout_s: float, interval_s: fl
         True as soon as ``condition()`` holds; after the timeout, whether it holds
         at one last call.
     """
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if condition():
-            return True
-        time.sleep(interval_s)
-    return bool(condition())
+    return wait_for(condition, timeout_s, interval_s)      # the project's own poll (no Qt loop)

@@ -36,7 +36,9 @@ class ServoSurvey:
             then blamed a hanging sink).
         """
         ids = list(self.profile.servo_ids)
-        quiet = [sid for sid in ids if self.bus.ping(sid) is None]      # at the tick's timeout first
+        # at the tick's timeout first; the model numbers the pings return are kept for _wrong_servos
+        self._pinged_models = {sid: self.bus.ping(sid) for sid in ids}
+        quiet = [sid for sid in ids if self._pinged_models[sid] is None]
         if ids and len(quiet) == len(ids):
             if self._patient(lambda: self.bus.ping(ids[0])) is None:
                 raise DynamixelError(
@@ -58,8 +60,11 @@ class ServoSurvey:
         """
         table = self.bus.table
         problems = []
+        pinged = getattr(self, "_pinged_models", {})
         for sid in self.profile.servo_ids:
-            model = self._patient(lambda s=sid: self.bus.ping(s))
+            model = pinged.get(sid)
+            if model is None:
+                model = self._patient(lambda s=sid: self.bus.ping(s))
             if model is not None and model != table.model_number:
                 problems.append(f"servo {sid} reports model number {model}, not the {table.model}'s "
                                 f"{table.model_number} (the profile's servo_model)")
